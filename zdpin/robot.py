@@ -240,6 +240,20 @@ def _frame_id(model: pin.Model, name: str) -> int:
     return min(matches, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else 9)
 
 
+def _fill_reference(full: pin.Model, q_full: np.ndarray, entry: KnownRobot) -> None:
+    """Write a known robot's reference (of the joints it does not lock by default) into q_full."""
+    values = np.array(entry.q_reference, dtype=float)
+    i = 0
+    for j in range(1, full.njoints):
+        if full.names[j] in entry.lock:
+            continue
+        joint = full.joints[j]
+        q_full[joint.idx_q : joint.idx_q + joint.nq] = values[i : i + joint.nq]
+        i += joint.nq
+    if i != values.size:
+        raise ConfigError(f"reference of {entry.urdf} has {values.size} values, expected {i}")
+
+
 def _parse_q(values: Sequence[float] | np.ndarray, size: int, what: str) -> np.ndarray:
     q = np.asarray(values, dtype=float).reshape(-1)
     if q.shape != (size,):
@@ -553,9 +567,11 @@ def load_robot(
         q_full = _parse_q(q_reference, full.nq, f"q_reference of {name}")
     elif entry is not None and entry.srdf is not None:
         q_full = _reference_from_srdf(full, _robot_file(entry, entry.srdf), entry.reference)
-    from_neutral = q_full is None
+    from_neutral = q_full is None and (entry is None or entry.q_reference is None)
     if q_full is None:
         q_full = np.asarray(pin.neutral(full))
+        if entry is not None and entry.q_reference is not None:
+            _fill_reference(full, q_full, entry)
 
     # which joints to lock
     if lock is None:
@@ -586,9 +602,7 @@ def load_robot(
 
     # reference configuration of the reduced model
     q_ref: np.ndarray | None
-    if entry is not None and entry.q_reference is not None and q_reference is None:
-        q_ref = np.array(entry.q_reference, dtype=float)
-    elif from_neutral:
+    if from_neutral:
         q_ref = None  # Robot clamps the neutral configuration into the limits
     else:
         q_ref = np.empty(model.nq)

@@ -1,0 +1,226 @@
+"""The chapter's two reference scenarios (SPEC §5) as presets, and the measured-vs-stated table.
+
+S1: five-link arm, square of side 2.4 m in T = 20 s, τ = 1 ms, h = 0.3, κ = 0; models
+``tdtzd-u`` (main), ``edtzd-u``, ``edtzd-k``, ``newton``.
+S2: three-link arm, square of side 0.5 m in T = 40 s, κ = 0; ``edtzd-k`` and ``edtzd-u`` with h = 1
+at τ = 10 ms and 1 ms.
+
+The settings are the chapter's; nothing here is tuned to make a figure match.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from zdpin.control import RunOptions, RunResult, Sink, run
+from zdpin.errors import UnknownNameError
+from zdpin.paths import Square
+from zdpin.robot import Robot, load_robot
+
+
+@dataclass(frozen=True)
+class ScenarioRun:
+    """One model run of a scenario, with what the chapter states for it.
+
+    Attributes:
+        solver: Solver name.
+        tau: Sampling period τ [s].
+        h: Step size h = τγ.
+        chapter_max_error: The chapter's stated max ‖ε‖ [m] (``None`` where it states none).
+        chapter_relation: ``<`` (an upper bound), ``~`` (about) or ``order`` (order of magnitude).
+        chapter_note: Where the figure comes from.
+    """
+
+    solver: str
+    tau: float
+    h: float
+    chapter_max_error: float | None = None
+    chapter_relation: str = ""
+    chapter_note: str = ""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A reference scenario: arm, start, square path, and the model runs."""
+
+    name: str
+    title: str
+    robot: str
+    q0: tuple[float, ...]
+    side: float
+    period: float
+    kappa: float
+    runs: tuple[ScenarioRun, ...]
+
+    @property
+    def duration(self) -> float:
+        """Run duration T [s]: one lap of the square."""
+        return self.period
+
+    def path(self, robot: Robot) -> Square:
+        """The square from the arm's initial tip position (its top-right corner, SPEC §4)."""
+        return Square(robot.fk(np.array(self.q0)), self.side, self.period)
+
+
+_PI = math.pi
+SCENARIOS: dict[str, Scenario] = {
+    "S1": Scenario(
+        name="S1",
+        title="five-link planar arm, square of side 2.4 m (chapter §1.3, Figs. 1.3-1.5)",
+        robot="planar5",
+        q0=(_PI / 4, _PI / 12, _PI / 4, _PI / 12, _PI / 4),
+        side=2.4,
+        period=20.0,
+        kappa=0.0,
+        runs=(
+            ScenarioRun("tdtzd-u", 1e-3, 0.3, 2.0e-5, "<", "Fig. 1.4: max error below 2.0e-5 m"),
+            ScenarioRun("edtzd-u", 1e-3, 0.3, 6e-5, "~", "Fig. 1.5: 'the Euler model' about 6e-5 m"),
+            ScenarioRun("edtzd-k", 1e-3, 0.3, 6e-5, "~", "Fig. 1.5: 'the Euler model' about 6e-5 m"),
+            ScenarioRun("newton", 1e-3, 1.0, 3e-4, "~", "Fig. 1.5: Newton iteration about 3e-4 m"),
+        ),
+    ),
+    "S2": Scenario(
+        name="S2",
+        title="three-link planar arm, square of side 0.5 m (chapter §1.3, Fig. 1.6)",
+        robot="planar3",
+        q0=(_PI / 6, _PI / 6, _PI / 6),
+        side=0.5,
+        period=40.0,
+        kappa=0.0,
+        runs=(
+            ScenarioRun("edtzd-k", 1e-2, 1.0, 1e-4, "order", "Fig. 1.6: order 1e-4 m at tau = 10 ms"),
+            ScenarioRun("edtzd-u", 1e-2, 1.0, 1e-4, "order", "Fig. 1.6: order 1e-4 m at tau = 10 ms"),
+            ScenarioRun("edtzd-k", 1e-3, 1.0, 1e-5, "order", "Fig. 1.6: order 1e-5 m at tau = 1 ms"),
+            ScenarioRun("edtzd-u", 1e-3, 1.0, 1e-5, "order", "Fig. 1.6: order 1e-5 m at tau = 1 ms"),
+        ),
+    ),
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    """A scenario by name (``S1``, ``S2``)."""
+    key = name.upper()
+    if key not in SCENARIOS:
+        raise UnknownNameError(f"unknown scenario {name!r}; available: {', '.join(SCENARIOS)}")
+    return SCENARIOS[key]
+
+
+@dataclass
+class ScenarioResult:
+    """One model run of a scenario and its result."""
+
+    scenario: Scenario
+    spec: ScenarioRun
+    result: RunResult
+    robot: Robot
+
+    def record(self) -> dict[str, Any]:
+        """The JSON record: scenario, solver, τ, h, κ, duration, steps, errors, the chapter's figure."""
+        r = self.result
+        return {
+            "scenario": self.scenario.name,
+            "solver": self.spec.solver,
+            "tau": self.spec.tau,
+            "h": self.spec.h,
+            "kappa": self.scenario.kappa,
+            "duration": self.scenario.duration,
+            "steps": r.steps,
+            "max_error": r.max_error,
+            "final_error": r.final_error,
+            "chapter_max_error": self.spec.chapter_max_error,
+            "chapter_relation": self.spec.chapter_relation,
+            "chapter_note": self.spec.chapter_note,
+            "wall_time_s": r.wall_time_s,
+            "status": r.status,
+            "max_right_inverse_residual": float(np.nanmax(r.residuals["right_inverse"]))
+            if r.residuals["right_inverse"].size
+            else None,
+        }
+
+
+def run_scenario(
+    name: str,
+    solvers: Sequence[str] | None = None,
+    sinks: Callable[[ScenarioRun], Sequence[Sink]] | None = None,
+    progress: bool | None = False,
+    **overrides: Any,
+) -> list[ScenarioResult]:
+    """Run every model of a scenario as the chapter sets it.
+
+    Args:
+        name: ``S1`` or ``S2``.
+        solvers: Run only these models of the scenario.
+        sinks: Gives the sinks of each model run (e.g. a recorder with one entity prefix per model).
+        progress: Progress bar per run.
+        **overrides: Change a setting of every run (``tau``, ``kappa``, ``h``) — for the studies that
+            explain a difference (SPEC §5), never to make a figure match.
+
+    Returns:
+        One :class:`ScenarioResult` per model run.
+    """
+    sc = get_scenario(name)
+    robot = load_robot(sc.robot)
+    path = sc.path(robot)
+    kappa = float(overrides.pop("kappa", sc.kappa))
+    out = []
+    for spec in sc.runs:
+        if solvers is not None and spec.solver not in solvers:
+            continue
+        spec_run = replace(spec, **{k: v for k, v in overrides.items() if k in ("tau", "h")})
+        if overrides:
+            spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note="changed settings")
+        opts = RunOptions(tau=spec_run.tau, duration=sc.duration, kappa=kappa, progress=progress)
+        kw = {} if spec_run.solver == "newton" else {"h": spec_run.h}
+        res = run(robot, path, spec_run.solver, q0=sc.q0, options=opts, sinks=sinks(spec_run) if sinks else (), **kw)
+        scen = replace(sc, kappa=kappa) if kappa != sc.kappa else sc
+        out.append(ScenarioResult(scen, spec_run, res, robot))
+    return out
+
+
+def paper(
+    sinks: Callable[[Scenario, ScenarioRun], Sequence[Sink]] | None = None, progress: bool | None = False
+) -> list[ScenarioResult]:
+    """Run S1 and S2 with every model, as the chapter sets them."""
+    results: list[ScenarioResult] = []
+    for name, sc in SCENARIOS.items():
+        per_run = (lambda spec, sc=sc: sinks(sc, spec)) if sinks else None
+        results.extend(run_scenario(name, sinks=per_run, progress=progress))
+    return results
+
+
+def _fmt(x: float | None) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
+
+
+def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> str:
+    """The measured-vs-chapter table of scenario records."""
+    head = ["scenario", "model", "tau [s]", "h", "kappa", "max ||e|| [m]", "chapter", "final ||e|| [m]", "wall [s]"]
+    rows = []
+    for r in records:
+        rel = {"<": "< ", "~": "≈ ", "order": "~ "}.get(r.get("chapter_relation", ""), "")
+        chapter = "—" if r.get("chapter_max_error") is None else rel + _fmt(r["chapter_max_error"])
+        rows.append(
+            [
+                r["scenario"],
+                r["solver"],
+                f"{r['tau']:g}",
+                f"{r['h']:g}",
+                f"{r['kappa']:g}",
+                _fmt(r["max_error"]),
+                chapter,
+                _fmt(r["final_error"]),
+                f"{r['wall_time_s']:.2f}",
+            ]
+        )
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(row) + " |" for row in rows]
+        return "\n".join(lines)
+    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths)), *(fmt.format(*row) for row in rows)])
