@@ -146,6 +146,7 @@ class ScenarioResult:
 def run_scenario(
     name: str,
     solvers: Sequence[str] | None = None,
+    taus: Sequence[float] | None = None,
     sinks: Callable[[ScenarioRun], Sequence[Sink]] | None = None,
     progress: bool | None = False,
     **overrides: Any,
@@ -155,6 +156,7 @@ def run_scenario(
     Args:
         name: ``S1`` or ``S2``.
         solvers: Run only these models of the scenario.
+        taus: Run only the runs at these sampling periods (as the chapter sets them).
         sinks: Gives the sinks of each model run (e.g. a recorder with one entity prefix per model).
         progress: Progress bar per run.
         **overrides: Change a setting of every run (``tau``, ``kappa``, ``h``) — for the studies that
@@ -170,6 +172,8 @@ def run_scenario(
     out = []
     for spec in sc.runs:
         if solvers is not None and spec.solver not in solvers:
+            continue
+        if taus is not None and not any(math.isclose(spec.tau, t) for t in taus):
             continue
         spec_run = replace(spec, **{k: v for k, v in overrides.items() if k in ("tau", "h")})
         if overrides:
