@@ -106,14 +106,21 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     _add_viewer_args(p)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``zdpin run: error: ... (see zdpin run --help)``, exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``zdpin``."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="zdpin",
         description="Redundancy resolution of robot arms with zeroing-dynamics pseudoinverse solvers.",
     )
     parser.add_argument("--version", action="version", version="zdpin 0.1.0")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     p = sub.add_parser("run", help="one MVN run on any arm", description="One MVN run on any arm.")

@@ -37,6 +37,11 @@ _POLICIES = ("damp", "continue", "stop")
 RESIDUAL_NAMES = diagnostics.Residuals._fields
 
 
+def residual_names(pinv_error: bool = False) -> tuple[str, ...]:
+    """The residual series a run records (``pinv_error`` only when asked for)."""
+    return tuple(n for n in RESIDUAL_NAMES if pinv_error or n != "pinv_error")
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """Settings of one MVN run.
@@ -251,6 +256,8 @@ class RunResult:
     singular_steps: int = 0
     damped_steps: int = 0
     scaled_steps: int = 0
+    max_residual: dict[str, float] = field(default_factory=dict)
+    min_sigma: float = math.nan
 
     @property
     def steps(self) -> int:
@@ -271,8 +278,8 @@ class RunResult:
             "final_error": self.final_error,
             "wall_time_s": self.wall_time_s,
             "time_per_step_us": 1e6 * self.wall_time_s / max(self.steps_done, 1),
-            "max_residual": {k: float(np.max(v)) if v.size else math.nan for k, v in self.residuals.items()},
-            "min_sigma": float(np.min(self.sigma_min)) if self.sigma_min.size else math.nan,
+            "max_residual": dict(self.max_residual),
+            "min_sigma": self.min_sigma,
             "singular_steps": self.singular_steps,
             "damped_steps": self.damped_steps,
             "scaled_steps": self.scaled_steps,
@@ -309,7 +316,9 @@ class _Buffers:
         self.damped = np.zeros(B, dtype=bool)
 
 
-def _empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int) -> RunResult:
+def _empty_result(
+    settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]
+) -> RunResult:
     def z(*shape: int) -> Array:
         return np.full(shape, np.nan)
 
@@ -323,7 +332,7 @@ def _empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int) ->
         rdot_d=z(n, m),
         eps=z(n, m),
         error_norm=z(n),
-        residuals={k: z(n) for k in RESIDUAL_NAMES},
+        residuals={k: z(n) for k in names},
         sigma_min=z(n),
         manipulability=z(n),
         scale=np.ones(n),
@@ -449,7 +458,9 @@ def run(
     n_total = N + 1
     nq, nv, m = robot.nq, robot.nv, robot.m
     settings = _settings(robot, path, solver, opts, q)
-    result = _empty_result(settings, n_total if opts.keep_arrays else 0, nq, nv, m)
+    result = _empty_result(
+        settings, n_total if opts.keep_arrays else 0, nq, nv, m, residual_names(opts.pinv_error)
+    )
     info = RunInfo(robot, path, solver, opts, q.copy(), N, settings)
     all_sinks = [*sinks]
     if opts.progress is not False:
@@ -572,7 +583,9 @@ class _FlushState:
         self.singular_steps = 0
         self.damped_steps = 0
         self.scaled_steps = 0
-        self.min_sigma: list[float] = []
+        self.min_sigma = math.inf
+        self.names = residual_names(opts.pinv_error)
+        self.max_residual = dict.fromkeys(self.names, -math.inf)
         self.warned_limits = False
 
     def flush(
@@ -590,7 +603,7 @@ class _FlushState:
             return
         J, X = buf.J[:n], buf.X[:n]
         res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
-        residuals = {name: np.asarray(getattr(res, name)) for name in RESIDUAL_NAMES}
+        residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
         sig = diagnostics.sigma_min(J)
         manip = diagnostics.manipulability(J)
         err = np.linalg.norm(buf.eps[:n], axis=1)
@@ -625,7 +638,9 @@ class _FlushState:
         self.singular_steps += int(np.count_nonzero(sig < self.opts.singular_threshold))
         self.damped_steps += int(np.count_nonzero(buf.damped[:n]))
         self.scaled_steps += int(np.count_nonzero(buf.scale[:n] < 1.0))
-        self.min_sigma.append(float(np.min(sig)))
+        self.min_sigma = min(self.min_sigma, float(np.min(sig)))
+        for name, values in residuals.items():
+            self.max_residual[name] = max(self.max_residual[name], float(np.max(values)))
         for s in sinks:
             s.on_block(block)
 
@@ -715,6 +730,8 @@ def _finish(result: RunResult, state: _FlushState, wall: float, sinks: Sequence[
     result.singular_steps = state.singular_steps
     result.damped_steps = state.damped_steps
     result.scaled_steps = state.scaled_steps
+    result.min_sigma = state.min_sigma if n else math.nan
+    result.max_residual = {k: (v if n else math.nan) for k, v in state.max_residual.items()}
     result.limit_violations = {
         state.coord_names[j]: {"count": int(state.count[j]), "worst_excess": float(state.worst[j])}
         for j in np.flatnonzero(state.count)
