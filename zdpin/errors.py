@@ -55,3 +55,7 @@ class SingularityError(ZdpinError, ArithmeticError):
 
 class ZdpinWarning(UserWarning):
     """Base class of zdpin's warnings (unstable step size, joint limits, weak cascade, ...)."""
+
+
+class StateError(ZdpinError, RuntimeError):
+    """An object used out of order, e.g. a solver stepped before its ``reset``."""

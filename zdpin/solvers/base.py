@@ -1,0 +1,380 @@
+"""The solver interface, its step-size record and the name registry.
+
+A solver carries an estimate X ≈ J⁺ (n×m) of the pseudoinverse of a full-row-rank Jacobian
+J (m×n, m ≤ n) along the motion. The control loop uses it in this order at every step k::
+
+    X_k = solver.estimate(J_k)          # the estimate in force at t_k
+    ...                                 # θ̇_k = X_k (...); J̇_k only if solver.needs_jdot
+    solver.step(J_k, Jdot_k)            # advance to X_{k+1}, a prediction for J_{k+1}
+
+Arrays returned by ``reset``, ``estimate`` and ``step`` are not written to again by the solver,
+and the caller must not write to them either (they are its history).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import warnings
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from zdpin.errors import ConfigError, StateError, UnknownNameError, ZdpinWarning
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "FloatArray",
+    "Solver",
+    "StepSize",
+    "make_solver",
+    "register",
+    "solver_class",
+    "solver_descriptions",
+    "solver_names",
+]
+
+INIT_CHOICES = ("pinv", "transpose")
+
+
+def _positive_finite(name: str, value: object, unit: str = "") -> float:
+    """Return ``value`` as a float, or raise ConfigError unless it is finite and > 0."""
+    try:
+        if isinstance(value, (bool, np.bool_)):
+            raise TypeError
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a finite number > 0{unit}, got {value!r}") from None
+    if not (math.isfinite(x) and x > 0.0):
+        raise ConfigError(f"{name} must be a finite number > 0{unit}, got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class StepSize:
+    """Sampling period and ZD gain of a solver.
+
+    Attributes:
+        tau: Sampling period τ [s], finite and > 0.
+        h: Step size h = τγ [-], finite and > 0 (NaN for solvers that have no gain).
+    """
+
+    tau: float
+    h: float
+
+    def __post_init__(self) -> None:
+        _positive_finite("tau", self.tau, " [s]")
+        if not math.isnan(self.h):
+            _positive_finite("h", self.h)
+
+    @property
+    def gamma(self) -> float:
+        """ZD gain γ = h/τ [1/s]."""
+        return self.h / self.tau
+
+    @classmethod
+    def resolve(
+        cls, tau: float, h: float | None, gamma: float | None, default_h: float
+    ) -> StepSize:
+        """Build a step size from τ and at most one of h and γ.
+
+        Args:
+            tau: Sampling period τ [s].
+            h: Step size h = τγ [-], or None.
+            gamma: ZD gain γ [1/s], or None.
+            default_h: The h used when neither h nor γ is given (NaN: no gain).
+
+        Raises:
+            ConfigError: τ, h or γ not finite and > 0, or both h and γ given.
+        """
+        tau_f = _positive_finite("tau", tau, " [s]")
+        if h is not None and gamma is not None:
+            raise ConfigError(
+                f"give either h (= tau*gamma) or gamma, not both: got h={h!r}, gamma={gamma!r}"
+            )
+        if gamma is not None:
+            return cls(tau_f, tau_f * _positive_finite("gamma", gamma, " [1/s]"))
+        if h is not None:
+            return cls(tau_f, _positive_finite("h", h))
+        return cls(tau_f, default_h)
+
+
+class Solver(ABC):
+    """Base class of the pseudoinverse models.
+
+    Subclasses set the class attributes, implement :meth:`step` and, when they keep history,
+    :meth:`_reset_state`. The constructor validates every parameter; ``step`` validates nothing.
+
+    Args:
+        tau: Sampling period τ [s], finite and > 0.
+        h: Step size h = τγ [-], finite and > 0. Default: :attr:`default_h`.
+        gamma: ZD gain γ [1/s] instead of h.
+
+    Raises:
+        ConfigError: A parameter outside its range, or both h and gamma given.
+
+    Warns:
+        ZdpinWarning: h outside the model's stable range :attr:`stable_h`.
+    """
+
+    name: ClassVar[str]
+    """Registry name, e.g. ``"tdtzd-u"``."""
+    description: ClassVar[str]
+    """One line for ``zdpin solvers``."""
+    needs_jdot: ClassVar[bool] = False
+    """Whether :meth:`step` uses J̇_k (the loop computes J̇ only then)."""
+    default_h: ClassVar[float] = 0.3
+    """The h used when neither h nor gamma is given."""
+    stable_h: ClassVar[tuple[float, float] | None] = (0.0, 2.0)
+    """Open interval of h for which the linearised model is stable; None: no bound."""
+
+    def __init__(self, *, tau: float, h: float | None = None, gamma: float | None = None) -> None:
+        self.step_size = StepSize.resolve(tau, h, gamma, self.default_h)
+        self._check_stability(self.step_size.h)
+        self._X: FloatArray | None = None
+        self._k = 0
+
+    def _check_stability(self, h: float) -> None:
+        bounds = self.stable_h
+        if bounds is not None and not bounds[0] < h < bounds[1]:
+            warnings.warn(
+                f"h={h:g} is outside the stable range {bounds[0]:g} < h < {bounds[1]:g} "
+                f"of solver '{self.name}'; the estimate may diverge",
+                ZdpinWarning,
+                stacklevel=3,
+            )
+
+    # -- parameters -------------------------------------------------------------------------
+
+    @property
+    def tau(self) -> float:
+        """Sampling period τ [s]."""
+        return self.step_size.tau
+
+    @property
+    def h(self) -> float:
+        """Step size h = τγ [-] (NaN for solvers without a gain)."""
+        return self.step_size.h
+
+    @property
+    def gamma(self) -> float:
+        """ZD gain γ = h/τ [1/s] (NaN for solvers without a gain)."""
+        return self.step_size.gamma
+
+    @property
+    def steps(self) -> int:
+        """Number of :meth:`step` calls since the last :meth:`reset`."""
+        return self._k
+
+    @property
+    def X(self) -> FloatArray:
+        """The current estimate (a read-only view).
+
+        Raises:
+            StateError: Before :meth:`reset`.
+        """
+        X = self._X
+        if X is None:
+            raise self._not_reset()
+        view = X.view()
+        view.flags.writeable = False
+        return view
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(tau={self.tau:g}, h={self.h:g})"
+
+    # -- the interface ----------------------------------------------------------------------
+
+    def reset(
+        self,
+        J0: ArrayLike,
+        init: str | None = None,
+        *,
+        X0: ArrayLike | None = None,
+        alpha: float | None = None,
+    ) -> FloatArray:
+        """Start (again) from J_0, clearing all history.
+
+        Args:
+            J0: Jacobian J_0 at t_0, shape (m, n), m ≤ n, full row rank.
+            init: ``"pinv"`` (default): X_0 = J_0⁺ by SVD; ``"transpose"``: X_0 = αJ_0ᵀ, no
+                inversion.
+            X0: An explicit X_0, shape (n, m), instead of ``init``.
+            alpha: α for ``init="transpose"``. Default 1/‖J_0 J_0ᵀ‖_F, which is at most
+                1/σ_max(J_0)², so all eigenvalues of J_0 X_0 lie in (0, 1].
+
+        Returns:
+            X_0 (a new array).
+
+        Raises:
+            ConfigError: Bad shapes, non-finite values, an unknown ``init``, or options that do
+                not go together.
+        """
+        J = _as_jacobian(J0)
+        m, n = J.shape
+        if X0 is not None:
+            if init is not None:
+                raise ConfigError(f"give either init={init!r} or X0, not both")
+            if alpha is not None:
+                raise ConfigError("alpha applies to init='transpose' only, not to X0")
+            X = np.array(X0, dtype=np.float64, order="C")
+            if X.shape != (n, m):
+                raise ConfigError(f"X0 must have shape (n, m) = {(n, m)}, got {X.shape}")
+            if not np.all(np.isfinite(X)):
+                raise ConfigError("X0 contains non-finite values")
+        else:
+            choice = "pinv" if init is None else init
+            if choice == "pinv":
+                if alpha is not None:
+                    raise ConfigError("alpha applies to init='transpose' only")
+                X = np.ascontiguousarray(np.linalg.pinv(J))
+            elif choice == "transpose":
+                if alpha is None:
+                    a = 1.0 / float(np.linalg.norm(J @ J.T))
+                else:
+                    a = _positive_finite("alpha", alpha)
+                X = np.ascontiguousarray(a * J.T)
+            else:
+                raise ConfigError(
+                    f"unknown init {choice!r}; choose one of {', '.join(INIT_CHOICES)} or pass X0"
+                )
+        self._k = 0
+        self._X = X
+        self._reset_state(J, X)
+        return X
+
+    def estimate(self, J: FloatArray) -> FloatArray:
+        """The estimate X_k in force at step k.
+
+        For the ZD models this is the stored X_k (``J`` is ignored); for direct solvers
+        (``pinv``, ``dls``) it is computed from J_k.
+
+        Args:
+            J: The Jacobian J_k, shape (m, n).
+
+        Raises:
+            StateError: Before :meth:`reset`.
+        """
+        X = self._X
+        if X is None:
+            raise self._not_reset()
+        return X
+
+    @abstractmethod
+    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+        """Advance the estimate from X_k to X_{k+1}.
+
+        Args:
+            J: The Jacobian J_k at t_k, shape (m, n), float64.
+            Jdot: Its time derivative J̇_k [1/s], shape (m, n); used only if
+                :attr:`needs_jdot`, may be None otherwise.
+
+        Returns:
+            X_{k+1} (a new array).
+
+        Raises:
+            StateError: Before :meth:`reset`.
+        """
+
+    # -- for subclasses ---------------------------------------------------------------------
+
+    def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:  # noqa: B027
+        """Set up history and buffers after :meth:`reset` set ``_X`` (default: nothing)."""
+
+    def _not_reset(self) -> StateError:
+        return StateError(f"solver '{self.name}' has no estimate yet; call reset(J0) first")
+
+    def _no_jdot(self) -> ConfigError:
+        return ConfigError(f"solver '{self.name}' needs Jdot (the time derivative of J), got None")
+
+
+def _as_jacobian(J0: ArrayLike) -> FloatArray:
+    J = np.array(J0, dtype=np.float64, order="C")
+    if J.ndim != 2 or J.shape[0] < 1 or J.shape[0] > J.shape[1]:
+        raise ConfigError(f"J0 must have shape (m, n) with 1 <= m <= n, got {J.shape}")
+    if not np.all(np.isfinite(J)):
+        raise ConfigError("J0 contains non-finite values")
+    return J
+
+
+# -- registry -----------------------------------------------------------------------------
+
+_REGISTRY: dict[str, type[Solver]] = {}
+
+S = TypeVar("S", bound=type[Solver])
+
+
+def register(cls: S) -> S:
+    """Class decorator: add a :class:`Solver` subclass to the registry under ``cls.name``.
+
+    Raises:
+        ConfigError: The name is taken by another class.
+    """
+    name = cls.name
+    if name in _REGISTRY and _REGISTRY[name] is not cls:
+        raise ConfigError(f"solver name {name!r} is already registered by {_REGISTRY[name]!r}")
+    _REGISTRY[name] = cls
+    return cls
+
+
+def solver_names() -> list[str]:
+    """The registered solver names, sorted."""
+    return sorted(_REGISTRY)
+
+
+def solver_descriptions() -> dict[str, str]:
+    """Map of every registered solver name (sorted) to its one-line description."""
+    return {name: _REGISTRY[name].description for name in solver_names()}
+
+
+def solver_class(name: str) -> type[Solver]:
+    """The class registered under ``name``.
+
+    Raises:
+        UnknownNameError: No such solver; the message lists the names that exist.
+    """
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise UnknownNameError(
+            f"unknown solver {name!r}; available: {', '.join(solver_names())}"
+        ) from None
+
+
+def make_solver(name: str, **options: Any) -> Solver:
+    """Construct the solver registered under ``name``.
+
+    Args:
+        name: A name from :func:`solver_names`, e.g. ``"tdtzd-u"``.
+        **options: Constructor options, e.g. ``tau=1e-3, h=0.3`` or ``tau=1e-3, gamma=300.0``.
+
+    Raises:
+        UnknownNameError: No such solver; the message lists the names that exist.
+        ConfigError: An option the solver does not take, or a value outside its range.
+    """
+    cls = solver_class(name)
+    accepted, required = _options_of(cls.__init__)
+    unknown = sorted(set(options) - set(accepted))
+    if unknown:
+        raise ConfigError(
+            f"solver {name!r} takes no option {', '.join(unknown)}; "
+            f"its options: {', '.join(accepted)}"
+        )
+    missing = [p for p in required if p not in options]
+    if missing:
+        raise ConfigError(f"solver {name!r} needs option(s) {', '.join(missing)}")
+    return cls(**options)
+
+
+def _options_of(init: Callable[..., None]) -> tuple[list[str], list[str]]:
+    params = [
+        p
+        for p in inspect.signature(init).parameters.values()
+        if p.name != "self" and p.kind is p.KEYWORD_ONLY
+    ]
+    return [p.name for p in params], [p.name for p in params if p.default is p.empty]
