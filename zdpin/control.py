@@ -51,13 +51,21 @@ class RunOptions:
         duration: Duration T [s], > 0; the run has N = round(T/τ) steps (a warning says so when T is
             not a multiple of τ).
         kappa: Position-feedback gain κ [1/s], ≥ 0.
-        singular_threshold: σ_min(J) below this is a near-singularity event.
-        on_singular: ``damp`` (default: command a damped least-squares solution until the arm leaves
-            the region, then restart the solver from J⁺), ``continue`` (only report), ``stop`` (raise
+        singular_threshold: σ_min(J) below this is a near-singularity event [m/rad for position
+            tasks]. The default 0.05 suits metre-sized arms; ZD estimates lose track of J⁺ once its
+            change per step is comparable to J⁺ itself (about σ_min² ≲ τ‖ṙ_d + κε‖), so a threshold
+            much below that lets a damped fallback start too late.
+        on_singular: ``damp`` (default: command a damped least-squares solution until σ_min(J) is back
+            above twice the threshold, then restart the solver from J⁺), ``continue`` (only report),
+            ``stop`` (raise
             :class:`~zdpin.errors.SingularityError`).
         damping: λ of the damped fallback Jᵀ(JJᵀ + λ²I)⁻¹.
         divergence_limit: A run stops with :class:`~zdpin.errors.DivergenceError` when ‖X‖_F or ‖θ̇‖
             exceeds this (or is not finite).
+        residual_limit: A run stops with :class:`~zdpin.errors.DivergenceError` at the first
+            (undamped) step whose right-inverse residual ‖J X − I‖_F exceeds this: the estimate has
+            left the basin where the models return to J⁺ (e.g. an Euler model with h ≥ 2 settles on a
+            wrong fixed point of X J X = X instead of blowing up).
         velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
             uniformly (``None``: no scaling).
         block: Steps per block (diagnostics, sinks).
@@ -71,10 +79,11 @@ class RunOptions:
     tau: float = 1e-3
     duration: float = 10.0
     kappa: float = 0.0
-    singular_threshold: float = 1e-3
+    singular_threshold: float = 0.05
     on_singular: SingularPolicy = "damp"
-    damping: float = 1e-2
+    damping: float = 0.05
     divergence_limit: float = 1e8
+    residual_limit: float = 0.5
     velocity_limit: tuple[float, ...] | None = None
     block: int = 1000
     keep_arrays: bool = True
@@ -82,7 +91,7 @@ class RunOptions:
     progress: bool | None = True
 
     def __post_init__(self) -> None:
-        for name in ("tau", "duration", "damping", "divergence_limit"):
+        for name in ("tau", "duration", "damping", "divergence_limit", "residual_limit"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a finite value > 0, got {v!r}")
@@ -452,7 +461,9 @@ def run(
         raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
     q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")
     _warn_settings(robot, path, solver, opts, q)
-    vlim = None if opts.velocity_limit is None else robot.check_v(opts.velocity_limit, "velocity_limit")
+    vlim = None if opts.velocity_limit is None else np.asarray(opts.velocity_limit, dtype=float)
+    if vlim is not None and vlim.shape != (robot.nv,):  # +inf allowed: a joint without a limit
+        raise ConfigError(f"velocity_limit must have nv = {robot.nv} values, got {vlim.size}")
 
     N, tau, kappa, B = opts.steps, opts.tau, opts.kappa, opts.block
     n_total = N + 1
@@ -466,7 +477,7 @@ def run(
     if opts.progress is not False:
         all_sinks.append(_Progress())
     buf = _Buffers(B, nq, nv, m)
-    state = _FlushState(robot, opts)
+    state = _FlushState(robot, opts, solver.name)
     needs_jdot = solver.needs_jdot
     thr = opts.singular_threshold
     screen = (1.0 / thr) ** 2 if thr > 0 and opts.on_singular != "continue" else math.inf
@@ -515,9 +526,12 @@ def run(
                             )
                         if not damping_active:
                             damping_active = True
-                            X = _dls(st.J, opts.damping)
-                            qdot = X @ (V[i] + kappa * st.eps)
-                    elif damping_active:
+                            # the damped step keeps the null-space term and the velocity limit
+                            st = mvn_step(
+                                robot, _damped(opts.damping), q, R[i], V[i], kappa, nullspace, t_blk[i], vlim
+                            )
+                            X, qdot = st.X, st.qdot
+                    elif damping_active and sig > 2.0 * thr:  # hysteresis: leave well clear of the region
                         damping_active = False
                         solver.reset(st.J)
                 buf.q[i] = q
@@ -538,10 +552,13 @@ def run(
             state.flush(result, buf, k0, filled, t_blk, R, V, all_sinks)
             in_sink = False
             filled = 0
-    except BaseException as exc:
+    except BaseException as first:
+        exc = first
         if not in_sink and filled:
             try:
                 state.flush(result, buf, k0, filled, t_blk, R, V, all_sinks)
+            except DivergenceError as earlier:  # the estimate was lost before this failure
+                exc = earlier
             except Exception:  # a sink failing on the partial block must not hide the first error
                 pass
         result.status = {
@@ -554,7 +571,9 @@ def run(
             state.events.append(Event(exc.step, exc.step * tau, "divergence", str(exc)))
         _finish(result, state, time.perf_counter() - t_start, all_sinks)
         exc.result = result  # type: ignore[attr-defined]
-        raise
+        if exc is first:
+            raise
+        raise exc from first
     _finish(result, state, time.perf_counter() - t_start, all_sinks)
     return result
 
@@ -566,9 +585,10 @@ def _damped(lam: float) -> Callable[[Array], Array]:
 class _FlushState:
     """What the loop carries from block to block: event state, running summary."""
 
-    def __init__(self, robot: Robot, opts: RunOptions) -> None:
+    def __init__(self, robot: Robot, opts: RunOptions, solver: str) -> None:
         self.robot = robot
         self.opts = opts
+        self.solver = solver
         self.lower, self.upper = robot.lower, robot.upper
         self.coord_names = _coordinate_names(robot)
         self.outside = np.zeros(robot.nq, dtype=bool)
@@ -604,8 +624,24 @@ class _FlushState:
         J, X = buf.J[:n], buf.X[:n]
         res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
         residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
-        sig = diagnostics.sigma_min(J)
-        manip = diagnostics.manipulability(J)
+        lost = ~(residuals["right_inverse"] <= self.opts.residual_limit) & ~buf.damped[:n]
+        failure: DivergenceError | None = None
+        if np.any(lost):  # the estimate is no longer a right inverse: keep only the steps before
+            i = int(np.flatnonzero(lost)[0])
+            k = k0 + i
+            failure = DivergenceError(
+                f"solver {self.solver!r} diverged at step {k} (t = {t[i]:g} s): it lost the pseudoinverse, "
+                f"||J X - I||_F = {residuals['right_inverse'][i]:.3g} > {self.opts.residual_limit:g}",
+                step=k,
+                solver=self.solver,
+            )
+            if i == 0:
+                raise failure
+            n = i
+            J, X = J[:n], X[:n]
+            residuals = {name: v[:n] for name, v in residuals.items()}
+        cond = diagnostics.conditioning(J)
+        sig, manip = cond.sigma_min, cond.manipulability
         err = np.linalg.norm(buf.eps[:n], axis=1)
         events = self._events(k0, t[:n], buf.q[:n], sig, buf.scale[:n])
         block = StepBlock(
@@ -643,6 +679,8 @@ class _FlushState:
             self.max_residual[name] = max(self.max_residual[name], float(np.max(values)))
         for s in sinks:
             s.on_block(block)
+        if failure is not None:
+            raise failure
 
     def _events(self, k0: int, t: Array, Q: Array, sig: Array, scale: Array) -> list[Event]:
         events: list[Event] = []

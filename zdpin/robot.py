@@ -18,6 +18,7 @@ import contextlib
 import math
 import os
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from zdpin.errors import ConfigError, RobotFileError, RobotModelError, UnknownNameError
+from zdpin.errors import ConfigError, RobotFileError, RobotModelError, UnknownNameError, ZdpinWarning
 
 TASKS: dict[str, tuple[int, ...]] = {
     "planar": (0, 1),
@@ -610,7 +611,7 @@ def load_robot(
             jf = full.getJointId(model.names[j])
             a, b = model.joints[j], full.joints[jf]
             q_ref[a.idx_q : a.idx_q + a.nq] = q_full[b.idx_q : b.idx_q + b.nq]
-    return Robot(
+    robot_obj = Robot(
         model=model,
         frame=frame,
         task=task,
@@ -620,3 +621,13 @@ def load_robot(
         q_reference=q_ref,
         name=name,
     )
+    missing = robot_obj.missing_meshes()
+    if missing:
+        shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+        warnings.warn(
+            f"{path.name}: {len(missing)} mesh file(s) not found ({shown}); kinematics are unaffected, "
+            "viewers will not show them (add their folder with package_dirs)",
+            ZdpinWarning,
+            stacklevel=2,
+        )
+    return robot_obj

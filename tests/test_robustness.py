@@ -1,0 +1,291 @@
+"""Bad input, singularities and divergence: clear errors, graceful runs, nothing lost."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from zdpin.cli import main
+from zdpin.control import RunOptions, run
+from zdpin.errors import ConfigError, DivergenceError, RobotFileError, SingularityError, ZdpinError, ZdpinWarning
+from zdpin.io import write_json
+from zdpin.paths import CallablePath, Circle, Line
+from zdpin.planar import planar_urdf
+from zdpin.robot import Robot, load_robot
+from zdpin.solvers import make_solver
+
+# -- URDF ---------------------------------------------------------------------------------------------
+
+
+def _write(tmp_path: Path, text: str, name: str = "arm.urdf") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_joint_whose_child_link_is_missing(tmp_path: Path) -> None:
+    text = planar_urdf([1.0, 1.0]).replace('<child link="link2"/>', '<child link="link_nowhere"/>')
+    with pytest.raises(RobotFileError, match=r"cannot build a model from URDF .*link_nowhere|child"):
+        load_robot(_write(tmp_path, text))
+
+
+def test_missing_mesh_warns_and_the_run_still_works(tmp_path: Path) -> None:
+    text = planar_urdf([1.0, 1.0]).replace(
+        '<sphere radius="0.06"/>', '<mesh filename="package://nowhere/meshes/tip.stl"/>'
+    )
+    with pytest.warns(ZdpinWarning, match=r"1 mesh file\(s\) not found \(package://nowhere/meshes/tip.stl\)"):
+        robot = load_robot(_write(tmp_path, text), task="planar", q_reference=[0.3, 0.6])
+    res = run(robot, Circle(robot.fk(robot.q_reference), 0.1, 1.0), "pinv", options=RunOptions(duration=0.2))
+    assert res.status == "ok"
+
+
+def test_task_rows_that_no_joint_moves(tmp_path: Path) -> None:
+    # a planar arm asked for its z coordinate only has a zero Jacobian: caught before any run
+    text = planar_urdf([1.0, 1.0]).replace('xyz="0.0 0.0 1.0"', 'xyz="1.0 0.0 0.0"')  # axes along x
+    robot_path = _write(tmp_path, text)
+    with pytest.raises(ZdpinError, match="does not depend on any joint"):
+        load_robot(robot_path, task="planar", q_reference=[0.0, 0.0])
+
+
+# -- parameters -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"tau": 0.0}, "tau must be a finite value > 0, got 0.0"),
+        ({"tau": -1e-3}, "tau must be a finite value > 0, got -0.001"),
+        ({"duration": 0.0}, "duration must be a finite value > 0, got 0.0"),
+        ({"duration": -2.0}, "duration must be a finite value > 0, got -2.0"),
+        ({"kappa": -1.0}, "kappa must be a finite value >= 0, got -1.0"),
+        ({"tau": math.nan}, "tau must be a finite value > 0, got nan"),
+        ({"kappa": math.inf}, "kappa must be a finite value >= 0, got inf"),
+    ],
+)
+def test_bad_run_options(kwargs: dict[str, float], message: str) -> None:
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(".", r"\.")):
+        RunOptions(**kwargs)
+
+
+@pytest.mark.parametrize("h", [0.0, -0.5, math.nan])
+def test_bad_step_size(h: float) -> None:
+    with pytest.raises(ConfigError, match="h"):
+        make_solver("edtzd-u", tau=1e-3, h=h)
+
+
+def test_unstable_step_size_warns() -> None:
+    with pytest.warns(ZdpinWarning, match="unstable|stable range"):
+        make_solver("edtzd-u", tau=1e-3, h=2.5)
+
+
+def test_duration_not_a_multiple_of_tau_says_what_is_done(planar3: Robot) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    with pytest.warns(ZdpinWarning, match=r"running N = 100 steps to T = 0.1 s"):
+        res = run(planar3, path, "pinv", options=RunOptions(tau=1e-3, duration=0.1004))
+    assert res.steps == 100
+
+
+@pytest.mark.parametrize(("q0", "message"), [([0.1, 0.2], "q0 must have 3 values, got 2"),
+                                             ([0.1, math.nan, 0.2], "q0 must be finite")])
+def test_bad_q0(planar3: Robot, q0: list[float], message: str) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    with pytest.raises(ConfigError, match=message):
+        run(planar3, path, "pinv", q0=q0, options=RunOptions(duration=0.1))
+
+
+def test_q0_outside_the_limits_warns(panda: Robot) -> None:
+    q0 = panda.q_reference.copy()
+    q0[3] = 0.5  # the Panda's joint 4 lives in [-3.07, -0.07]
+    path = Circle(panda.fk(q0), 0.05, 1.0)
+    with pytest.warns(ZdpinWarning, match=r"q0 lies outside the joint limits at coordinates \[3\]"):
+        run(panda, path, "pinv", q0=q0, options=RunOptions(duration=0.05, kappa=5.0))
+
+
+def test_path_callable_with_bad_output(planar3: Robot) -> None:
+    with pytest.raises(ConfigError, match="expected 2"):
+        CallablePath(lambda t: ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]), dim=2)
+    late_nan = CallablePath(lambda t: ([1.0, 2.0] if t < 0.05 else [math.nan, 2.0], [0.0, 0.0]))
+    with pytest.raises(ConfigError, match="non-finite value at t=0.05"):
+        run(planar3, late_nan, "pinv", options=RunOptions(duration=0.1, block=20))
+
+
+# -- reachability and singularities -------------------------------------------------------------------
+
+
+def _outward(planar3: Robot) -> Line:
+    start = planar3.fk(planar3.q_reference)
+    # 2 m further from the base: beyond the 3 m reach, through the outstretched singularity
+    return Line(start, 2.0 * start / np.linalg.norm(start), 2.0)
+
+
+def test_unreachable_path_default_never_returns_nan(planar3: Robot) -> None:
+    with pytest.warns(ZdpinWarning, match="near singularity"):
+        res = run(planar3, _outward(planar3), "tdtzd-u", options=RunOptions(duration=2.0, kappa=5.0))
+    assert res.status == "ok"
+    assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.qdot))
+    assert res.event_count("singular-enter") >= 1 and res.singular_steps > 0 and res.damped_steps > 0
+
+
+def test_singularity_stop_policy(planar3: Robot) -> None:
+    opts = RunOptions(duration=2.0, kappa=5.0, singular_threshold=0.05, on_singular="stop")
+    with pytest.raises(SingularityError, match=r"sigma_min\(J\) = .* < 0.05 at step (\d+)") as info:
+        run(planar3, _outward(planar3), "pinv", options=opts)
+    partial = info.value.result  # type: ignore[attr-defined]
+    assert partial.status == "singular" and partial.steps_done == info.value.step
+    assert np.all(partial.sigma_min >= 0.05)
+
+
+def test_singularity_continue_policy_only_reports(planar3: Robot) -> None:
+    opts = RunOptions(duration=2.0, kappa=5.0, singular_threshold=0.05, on_singular="continue")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        res = run(planar3, _outward(planar3), "pinv", options=opts)
+    assert res.event_count("singular-enter") >= 1 and res.damped_steps == 0
+
+
+# -- divergence -----------------------------------------------------------------------------------------
+
+
+def test_divergence_stops_at_the_first_bad_step(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    with pytest.warns(ZdpinWarning), pytest.raises(DivergenceError, match=r"solver 'edtzd-u' diverged at step (\d+)") as info:
+        run(planar5, path, "edtzd-u", options=RunOptions(duration=2.0, block=64), h=2.5)
+    err = info.value
+    partial = err.result  # type: ignore[attr-defined]
+    assert err.solver == "edtzd-u" and err.step > 0
+    assert partial.status == "diverged" and partial.steps_done == err.step
+    assert partial.q.shape[0] == err.step and np.all(np.isfinite(partial.qdot))
+    assert partial.event_count("divergence") == 1
+
+
+def test_divergence_in_the_cli_keeps_json_and_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out_json, out_rrd = tmp_path / "run.json", tmp_path / "run.rrd"
+    code = main(["run", "--robot", "planar5", "--path", "circle", "--radius", "0.2", "--duration", "2",
+                 "--solver", "edtzd-u", "--h", "2.5", "--json", str(out_json), "--save", str(out_rrd),
+                 "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 1 and "diverged at step" in err and "Traceback" not in err
+    record = json.loads(out_json.read_text())
+    assert record["status"] == "diverged" and record["steps"] > 0
+    from zdpin.recording import read_scalar_rows
+
+    assert read_scalar_rows(out_rrd, "run/error/norm") == record["steps"] + 1
+
+
+# -- outputs --------------------------------------------------------------------------------------------
+
+
+def test_unwritable_output_fails_before_the_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    t0 = time.perf_counter()
+    code = main(["run", "--robot", "planar5", "--duration", "100", "--json", str(tmp_path / "nope" / "r.json")])
+    assert code == 2 and time.perf_counter() - t0 < 5.0
+    assert "does not exist" in capsys.readouterr().err
+    locked = tmp_path / "ro"
+    locked.mkdir()
+    locked.chmod(0o500)
+    if os.access(locked, os.W_OK):  # root ignores permission bits
+        pytest.skip("running as root: a read-only folder is still writable")
+    assert main(["run", "--robot", "planar5", "--save", str(locked / "r.rrd")]) == 2
+
+
+def test_json_is_written_atomically(tmp_path: Path) -> None:
+    target = tmp_path / "r.json"
+    write_json(target, {"a": 1})
+    with pytest.raises(TypeError):
+        write_json(target, {"a": object()})
+    assert json.loads(target.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
+    out_json = tmp_path / "r.json"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zdpin", "run", "--robot", "planar5", "--duration", "2000", "--no-progress",
+         "--json", str(out_json)],
+        stderr=subprocess.PIPE, text=True,
+    )
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    record = json.loads(out_json.read_text())
+    assert record["status"] == "interrupted" and 0 < record["steps"] < 2_000_000
+
+
+# -- properties -----------------------------------------------------------------------------------------
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    lengths=st.lists(st.floats(0.2, 1.5), min_size=2, max_size=10),
+    seed=st.integers(0, 2**31 - 1),
+    radius_share=st.floats(0.02, 0.3),
+)
+def test_random_planar_chains_never_produce_nan(tmp_path_factory: pytest.TempPathFactory, lengths: list[float],
+                                                seed: int, radius_share: float) -> None:
+    rng = np.random.default_rng(seed)
+    p = tmp_path_factory.mktemp("chain") / "chain.urdf"
+    p.write_text(planar_urdf(lengths))
+    q0 = rng.uniform(-1.0, 1.0, len(lengths))
+    robot = load_robot(p, task="planar", q_reference=q0)
+    start = robot.fk(q0)
+    reach = sum(lengths)
+    # a circle inside the reachable annulus: radius a share of the distance to the workspace boundary
+    radius = radius_share * max(min(reach - np.linalg.norm(start), np.linalg.norm(start)), 1e-3)
+    path = Circle(start, radius, 2.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        res = run(robot, path, "pinv", options=RunOptions(tau=2e-3, duration=2.0, kappa=10.0, progress=False))
+    assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.qdot))
+    if res.damped_steps == 0:
+        assert res.max_error < 0.05 * max(radius, 1e-3) + 1e-4
+
+
+_VALID = planar_urdf([1.0, 0.8, 0.6])
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_urdf_fuzz_raises_only_library_errors(tmp_path: Path, data: st.DataObject) -> None:
+    text = _VALID
+    for _ in range(data.draw(st.integers(1, 4))):
+        kind = data.draw(st.sampled_from(["delete", "insert", "swap_lines", "drop_line", "replace_word"]))
+        i = data.draw(st.integers(0, len(text) - 1))
+        if kind == "delete":
+            text = text[:i] + text[i + data.draw(st.integers(1, 40)) :]
+        elif kind == "insert":
+            text = text[:i] + data.draw(st.sampled_from(["<", ">", '"', "/", "link", "-1e309", "nan", " "])) + text[i:]
+        else:
+            lines = text.splitlines()
+            j = data.draw(st.integers(0, len(lines) - 1))
+            if kind == "swap_lines":
+                k = data.draw(st.integers(0, len(lines) - 1))
+                lines[j], lines[k] = lines[k], lines[j]
+            elif kind == "drop_line":
+                del lines[j]
+            else:
+                word = data.draw(st.sampled_from(["revolute", "fixed", "link1", "joint2", "end_effector", "0.0"]))
+                lines[j] = lines[j].replace(word, data.draw(st.sampled_from(["prismatic", "floating", "x", "", "1e3"])))
+            text = "\n".join(lines)
+    p = tmp_path / "fuzz.urdf"
+    p.write_text(text)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            robot = load_robot(p, task="planar", frame="end_effector")
+        robot.kinematics(robot.q_reference)
+    except ZdpinError:
+        pass
