@@ -136,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", metavar="DIR", help="write one .rrd per scenario into DIR")
     p.add_argument("--plots", metavar="DIR", help="write the chapter-style PNG figures into DIR")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    p.add_argument("--explain", action="store_true",
+                   help="also run the studies that show where the errors come from (pinv, tau/10, kappa > 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sub.add_parser("robots", help="the named arms")
@@ -371,6 +373,13 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             _paper_plots(name, results, plot_dir)
     records = [r.record() for r in all_results]
     print(results_table(records, markdown=args.markdown))
+    if args.explain:
+        from zdpin.scenarios import explain
+
+        studies = [r.record() for name in SCENARIOS for r in explain(name, progress=not args.no_progress)]
+        print("\nwhere the error comes from (studies with changed settings; no chapter figure applies):")
+        print(results_table(studies, markdown=args.markdown))
+        records = records + [{**r, "study": True} for r in studies]
     if args.json:
         write_json(args.json, records)
     if save_dir is not None:

@@ -176,8 +176,9 @@ def run_scenario(
         if taus is not None and not any(math.isclose(spec.tau, t) for t in taus):
             continue
         spec_run = replace(spec, **{k: v for k, v in overrides.items() if k in ("tau", "h")})
-        if overrides:
-            spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note="changed settings")
+        if overrides or kappa != sc.kappa:
+            changed = ", ".join(f"{k} = {v:g}" for k, v in {**overrides, "kappa": kappa}.items() if k != "kappa" or kappa != sc.kappa)
+            spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note=f"study: {changed}")
         opts = RunOptions(tau=spec_run.tau, duration=sc.duration, kappa=kappa, progress=progress)
         kw = {} if spec_run.solver == "newton" else {"h": spec_run.h}
         res = run(robot, path, spec_run.solver, q0=sc.q0, options=opts, sinks=sinks(spec_run) if sinks else (), **kw)
@@ -204,6 +205,9 @@ def _fmt(x: float | None) -> str:
 def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> str:
     """The measured-vs-chapter table of scenario records."""
     head = ["scenario", "model", "tau [s]", "h", "kappa", "max ||e|| [m]", "chapter", "final ||e|| [m]", "wall [s]"]
+    studies = any(r.get("chapter_max_error") is None and r.get("chapter_note") for r in records)
+    if studies:
+        head.append("note")
     rows = []
     for r in records:
         rel = {"<": "< ", "~": "≈ ", "order": "~ "}.get(r.get("chapter_relation", ""), "")
@@ -219,6 +223,7 @@ def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> 
                 chapter,
                 _fmt(r["final_error"]),
                 f"{r['wall_time_s']:.2f}",
+                *([r.get("chapter_note", "") if r.get("chapter_max_error") is None else ""] if studies else []),
             ]
         )
     if markdown:
@@ -228,3 +233,33 @@ def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> 
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths)), *(fmt.format(*row) for row in rows)])
+
+
+#: The studies that explain where a scenario's error comes from (SPEC §5): the same runs with the
+#: exact pseudoinverse (what the forward-Euler joint update alone costs), with τ/10 (an O(τ) share
+#: shrinks tenfold), and with position feedback κ > 0.
+EXPLAIN_KAPPA = 10.0
+
+
+def explain(name: str, progress: bool | None = False) -> list[ScenarioResult]:
+    """Rerun a scenario's models with the settings changed to show where its error comes from.
+
+    For every distinct τ of the scenario: ``pinv`` (exact J⁺ at every step: the share of the
+    forward-Euler joint update θ_{k+1} = θ_k + τθ̇_k), each model at τ/10, and each model with
+    κ = :data:`EXPLAIN_KAPPA`. These are studies, not reproductions: their records carry no chapter
+    figure.
+    """
+    sc = get_scenario(name)
+    out: list[ScenarioResult] = []
+    for tau in sorted({r.tau for r in sc.runs}, reverse=True):
+        spec = ScenarioRun("pinv", tau, math.nan, chapter_note="study: exact J+ every step (joint-update floor)")
+        robot = load_robot(sc.robot)
+        opts = RunOptions(tau=tau, duration=sc.duration, kappa=sc.kappa, progress=progress)
+        out.append(ScenarioResult(sc, spec, run(robot, sc.path(robot), "pinv", q0=sc.q0, options=opts), robot))
+    models = list(dict.fromkeys(r.solver for r in sc.runs))
+    for solver in models:
+        taus = sorted({r.tau for r in sc.runs if r.solver == solver}, reverse=True)
+        for tau in taus:
+            out.extend(run_scenario(name, solvers=[solver], taus=[tau], tau=tau / 10, progress=progress))
+            out.extend(run_scenario(name, solvers=[solver], taus=[tau], kappa=EXPLAIN_KAPPA, progress=progress))
+    return out
