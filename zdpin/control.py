@@ -123,6 +123,7 @@ class Step(NamedTuple):
     eps: Array  #: task error ε_k = r_d ⊖ f
     qdot: Array  #: commanded joint velocity θ̇_k (nv)
     scale: float  #: velocity-limit scaling applied (1: none)
+    null_norm: float = 0.0  #: ‖(I − XJ) z‖, the null-space part of θ̇_k after scaling (0: none)
 
 
 def mvn_step(
@@ -153,16 +154,20 @@ def mvn_step(
     eps = robot.task_error(r_d, f)
     X = X_of(J)
     qdot = X @ (rdot_d + kappa * eps) if kappa else X @ rdot_d
+    null_norm = 0.0
     if nullspace is not None:
         z = nullspace(q, t, J)
-        qdot = qdot + z - X @ (J @ z)
+        qdot_null = z - X @ (J @ z)
+        qdot = qdot + qdot_null
+        null_norm = float(np.linalg.norm(qdot_null))
     scale = 1.0
     if velocity_limit is not None:
         ratio = float(np.max(np.abs(qdot) / velocity_limit))
         if ratio > 1.0:
             scale = 1.0 / ratio
             qdot = qdot * scale
-    return Step(f, J, X, eps, qdot, scale)
+            null_norm *= scale
+    return Step(f, J, X, eps, qdot, scale, null_norm)
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,7 @@ class StepBlock:
     scale: Array
     damped: Array
     events: list[Event]
+    nullspace_norm: Array = field(default_factory=lambda: np.zeros(0))  #: ‖(I − XJ) z‖ per step
 
     def __len__(self) -> int:
         return int(self.t.size)
@@ -267,6 +273,7 @@ class RunResult:
     scaled_steps: int = 0
     max_residual: dict[str, float] = field(default_factory=dict)
     min_sigma: float = math.nan
+    nullspace_norm: Array = field(default_factory=lambda: np.zeros(0))  #: ‖(I − XJ) z‖ per step
 
     @property
     def steps(self) -> int:
@@ -323,6 +330,7 @@ class _Buffers:
         self.X = np.empty((B, nv, m))
         self.scale = np.ones(B)
         self.damped = np.zeros(B, dtype=bool)
+        self.null_norm = np.zeros(B)
 
 
 def _empty_result(
@@ -346,6 +354,7 @@ def _empty_result(
         manipulability=z(n),
         scale=np.ones(n),
         damped=np.zeros(n, dtype=bool),
+        nullspace_norm=np.zeros(n),
     )
 
 
@@ -541,6 +550,7 @@ def run(
                 buf.J[i] = st.J
                 buf.X[i] = X
                 buf.scale[i] = st.scale
+                buf.null_norm[i] = st.null_norm
                 buf.damped[i] = damping_active
                 filled = i + 1
                 if k == N:
@@ -660,11 +670,12 @@ class _FlushState:
             scale=buf.scale[:n],
             damped=buf.damped[:n],
             events=events,
+            nullspace_norm=buf.null_norm[:n],
         )
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
             for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min",
-                         "manipulability", "scale", "damped"):
+                         "manipulability", "scale", "damped", "nullspace_norm"):
                 getattr(result, name)[sl] = getattr(block, name)
             for name, values in residuals.items():
                 result.residuals[name][sl] = values
@@ -757,7 +768,7 @@ def _finish(result: RunResult, state: _FlushState, wall: float, sinks: Sequence[
     n = state.done
     if result.t.size and n < result.t.size:  # a run that stopped: keep only the steps done
         for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min",
-                     "manipulability", "scale", "damped"):
+                     "manipulability", "scale", "damped", "nullspace_norm"):
             setattr(result, name, getattr(result, name)[:n])
         result.residuals = {k: v[:n] for k, v in result.residuals.items()}
     result.steps_done = n
