@@ -37,6 +37,11 @@ _POLICIES = ("damp", "continue", "stop")
 RESIDUAL_NAMES = diagnostics.Residuals._fields
 
 
+#: The per-step series a StepBlock and a RunResult share (besides the residuals).
+_SERIES = ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min", "manipulability", "scale",
+           "damped", "nullspace_norm")
+
+
 def residual_names(pinv_error: bool = False) -> tuple[str, ...]:
     """The residual series a run records (``pinv_error`` only when asked for)."""
     return tuple(n for n in RESIDUAL_NAMES if pinv_error or n != "pinv_error")
@@ -674,8 +679,7 @@ class _FlushState:
         )
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
-            for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min",
-                         "manipulability", "scale", "damped", "nullspace_norm"):
+            for name in _SERIES:
                 getattr(result, name)[sl] = getattr(block, name)
             for name, values in residuals.items():
                 result.residuals[name][sl] = values
@@ -767,8 +771,7 @@ def _coordinate_names(robot: Robot) -> list[str]:
 def _finish(result: RunResult, state: _FlushState, wall: float, sinks: Sequence[Sink]) -> None:
     n = state.done
     if result.t.size and n < result.t.size:  # a run that stopped: keep only the steps done
-        for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min",
-                     "manipulability", "scale", "damped", "nullspace_norm"):
+        for name in _SERIES:
             setattr(result, name, getattr(result, name)[:n])
         result.residuals = {k: v[:n] for k, v in result.residuals.items()}
     result.steps_done = n

@@ -217,7 +217,7 @@ def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> 
                 r["scenario"],
                 r["solver"],
                 f"{r['tau']:g}",
-                f"{r['h']:g}",
+                _fmt(r["h"]) if r["h"] is None or math.isnan(r["h"]) else f"{r['h']:g}",
                 f"{r['kappa']:g}",
                 _fmt(r["max_error"]),
                 chapter,
