@@ -146,8 +146,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="a parameter sweep over a grid (see `zdpin sweep --help`)")
     p.add_argument("grid", nargs="?", help="grid file (TOML or JSON)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,...", help="a grid axis (repeatable)")
-    p.add_argument("--backend", default="process", help="inline, process (default) or ray")
-    p.add_argument("--address", help="Ray cluster address (with --backend ray)")
+    p.add_argument("--backend", default="process",
+                   help="where points run: inline (this process, for debugging), process (default: a local pool "
+                        "on all cores) or dask (a Dask cluster; pip install 'zdpin[cluster]')")
+    p.add_argument("--address", metavar="tcp://HOST:8786",
+                   help="Dask scheduler to connect to (with --backend dask; default: a local cluster on 127.0.0.1)")
+    p.add_argument("--record", action="append", default=[], metavar="all|NAME=V1,V2,...",
+                   help="save a Rerun recording (OUT/recordings/KEY.rrd) of every point (all) or of the points "
+                        "matching (repeatable: all must match)")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
     p.add_argument("--out", metavar="DIR", default="sweep-out", help="output folder (default %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

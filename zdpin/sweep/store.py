@@ -1,0 +1,152 @@
+"""The output folder of a sweep: the append-only log of finished points and the final tables.
+
+``results.jsonl`` gets one line per finished point, appended and flushed to disk (fsync) as the
+point finishes, so a crash loses at most the point being written; a torn last line is dropped
+when the folder is opened again. It is the sweep's memory: points whose key is in it are not run
+again. ``results.csv``, ``results.json`` and ``results.parquet`` (via pyarrow, when installed) hold
+the table of the sweep's grid, one row per point in grid order, each written atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from zdpin.errors import ZdpinWarning
+from zdpin.io import atomic_open, check_writable_dir, write_json
+
+LOG_NAME = "results.jsonl"
+
+
+def _cell(value: Any) -> Any:
+    """A CSV cell: empty for None, JSON for lists, ``repr`` for floats (exact round trip)."""
+    if value is None:
+        return ""
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return value
+
+
+def write_csv(
+    path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]], columns: Sequence[str]
+) -> Path:
+    """Write rows as CSV atomically (columns in this order; keys not in ``columns`` after them)."""
+    names = list(columns) + sorted({k for r in rows for k in r} - set(columns))
+    with atomic_open(path) as fh:
+        w = csv.DictWriter(fh, fieldnames=names, lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _cell(r.get(k)) for k in names})
+    return Path(path)
+
+
+def write_parquet(
+    path: str | os.PathLike[str],
+    rows: Sequence[Mapping[str, Any]],
+    kinds: Mapping[str, str] | None = None,
+) -> Path | None:
+    """Write rows as Parquet atomically; ``None`` (nothing written) without pyarrow.
+
+    Args:
+        path: The file.
+        rows: The rows.
+        kinds: Column → ``str``, ``float``, ``int`` or ``vector``: a fixed schema (the same
+            column types in every sweep); ``None``: types inferred from the values.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    schema = None
+    if kinds is not None:
+        types = {
+            "str": pa.string(),
+            "float": pa.float64(),
+            "int": pa.int64(),
+            "vector": pa.list_(pa.float64()),
+        }
+        schema = pa.schema([(name, types[kind]) for name, kind in kinds.items()])
+    table = pa.Table.from_pylist([dict(r) for r in rows], schema=schema)
+    with atomic_open(path, "wb") as fh:
+        pq.write_table(table, fh)
+    return Path(path)
+
+
+class ResultStore:
+    """A sweep's output folder (created if needed).
+
+    Args:
+        folder: The folder.
+    """
+
+    def __init__(self, folder: str | os.PathLike[str]) -> None:
+        self.folder = check_writable_dir(folder, "sweep output folder")
+        self.log = self.folder / LOG_NAME
+
+    def load(self) -> dict[str, dict[str, Any]]:
+        """The rows of the log by key (the last one of a key wins); drops a torn last line."""
+        rows: dict[str, dict[str, Any]] = {}
+        if not self.log.is_file():
+            return rows
+        data = self.log.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):  # a line cut short by a crash: never finished, so not a result
+            with open(self.log, "r+b") as fh:
+                fh.truncate(end)
+        for number, line in enumerate(data[:end].decode("utf-8", errors="replace").splitlines(), 1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                row = None
+            if not isinstance(row, dict) or "key" not in row:
+                warnings.warn(
+                    f"{self.log}: line {number} is not a result row; ignored",
+                    ZdpinWarning,
+                    stacklevel=2,
+                )
+                continue
+            rows[row["key"]] = row
+        return rows
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Append one row to the log and flush it to disk."""
+        line = json.dumps(row, allow_nan=True) + "\n"
+        with open(self.log, "a", encoding="utf-8") as fh:
+            fh.write(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def write_tables(
+        self,
+        rows: Sequence[Mapping[str, Any]],
+        columns: Sequence[str],
+        stem: str = "results",
+        kinds: Mapping[str, str] | None = None,
+    ) -> list[Path]:
+        """Write ``stem``.csv, .json and .parquet (when pyarrow is installed) atomically."""
+        written = [
+            write_csv(self.folder / f"{stem}.csv", rows, columns),
+            write_json(self.folder / f"{stem}.json", [dict(r) for r in rows]),
+        ]
+        pq = write_parquet(self.folder / f"{stem}.parquet", rows, kinds)
+        if pq is not None:
+            written.append(pq)
+        return written
+
+
+def comparable(row: Mapping[str, Any], drop: Sequence[str] = ()) -> dict[str, Any]:
+    """A row without the ``drop`` columns, NaN as ``None``: rows that compare with ``==``."""
+    return {
+        k: (None if isinstance(v, float) and math.isnan(v) else v)
+        for k, v in row.items()
+        if k not in drop
+    }
