@@ -77,9 +77,11 @@ def motion_figure(result: RunResult, robot: Robot, frames: int = 40, title: str 
 
 def error_axes(ax, runs: Sequence[tuple[str, RunResult]]) -> None:  # type: ignore[no-untyped-def]
     """‖ε‖(t) of several runs on a log axis."""
-    for label, res in runs:
+    styles = ["-", "--", ":", "-."]  # runs that coincide stay visible
+    for i, (label, res) in enumerate(runs):
         err = np.where(res.error_norm > 0, res.error_norm, np.nan)
-        ax.semilogy(res.t, err, lw=1.0, label=f"{label}: max {np.nanmax(res.error_norm):.2e} m")
+        ax.semilogy(res.t, err, styles[i % len(styles)], lw=1.2,
+                    label=f"{label}: max {np.nanmax(res.error_norm):.2e} m")
     ax.set(xlabel="t [s]", ylabel="‖ε‖ [m]", title="position error")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
