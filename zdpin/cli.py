@@ -448,11 +448,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``zdpin`` (and ``python -m zdpin``). Returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
-    from zdpin.errors import ConfigError, UnknownNameError, ZdpinError, ZdpinWarning
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors: the exit code, also when called in process
+        return int(exc.code or 0)
+    from zdpin.errors import ZdpinWarning
 
-    warnings.simplefilter("default", ZdpinWarning)
-    warnings.formatwarning = lambda msg, cat, *a, **k: f"zdpin: warning: {msg}\n"  # type: ignore[assignment]
+    with warnings.catch_warnings():  # warnings as one line each, restored when main returns
+        warnings.simplefilter("default", ZdpinWarning)
+        warnings.showwarning = _show_warning
+        return _dispatch(args)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+    print(f"zdpin: warning: {message}", file=sys.stderr)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from zdpin.errors import ConfigError, UnknownNameError, ZdpinError
+
     try:
         if args.command in ("run", "compare"):
             solvers = [args.solver] if args.command == "run" else [s for s in args.solvers.split(",") if s]

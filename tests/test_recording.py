@@ -1,0 +1,526 @@
+"""Rerun recording: what a saved ``.rrd`` holds, read back with ``rr.chunk.RrdReader``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import warnings
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pyarrow as pa
+import pytest
+import rerun as rr
+
+from zdpin.control import RunOptions, RunResult, Sink, StepBlock, run
+from zdpin.diagnostics import Residuals
+from zdpin.errors import ConfigError, DivergenceError, StateError, ZdpinWarning
+from zdpin.paths import Circle, Square
+from zdpin.recording import (
+    STEP,
+    TIME,
+    Recorder,
+    _JointSet,
+    _runs_and_views,
+    _urdf_joints,
+    close_recording,
+    default_blueprint,
+    open_recording,
+    open_recording_from_args,
+    read_scalar_rows,
+    read_scalars,
+    runs_in,
+    show_notebook,
+)
+from zdpin.robot import Robot
+
+PREFIX = "runs/tdtzd-u"
+#: Every series a Recorder logs per step, and its number of values per row (None: task/joint sized).
+SERIES = [
+    "ee",
+    "trace",
+    "target",
+    "error/norm",
+    "error/log10_norm",
+    "error/eps",
+    "joints/q",
+    "joints/qdot",
+    "diagnostics/residuals",
+    "diagnostics/conditioning",
+    "diagnostics/command",
+]
+
+
+def assert_f32(actual: Any, desired: Any, err_msg: str = "") -> None:
+    """Equal within float32 resolution: positions and transforms are stored as float32."""
+    np.testing.assert_allclose(actual, desired, rtol=1e-6, atol=1e-6, err_msg=err_msg)
+
+
+class Rrd:
+    """Chunks of a saved recording, grouped by entity: static batches and temporal rows by step."""
+
+    def __init__(self, path: Path) -> None:
+        reader = rr.chunk.RrdReader(path)
+        self.recordings = reader.recordings()
+        self.blueprints = reader.blueprints()
+        self.static: dict[str, list[pa.RecordBatch]] = defaultdict(list)
+        temporal: dict[str, list[pa.RecordBatch]] = defaultdict(list)
+        for chunk in reader.stream():
+            batch = chunk.to_record_batch()
+            (self.static if chunk.is_static else temporal)[chunk.entity_path].append(batch)
+        self.temporal = {e: pa.Table.from_batches(b).sort_by(STEP) for e, b in temporal.items()}
+
+    def entity(self, name: str) -> pa.Table:
+        return self.temporal["/" + name]
+
+    def values(self, name: str, column: str) -> np.ndarray:
+        return np.array(self.entity(name).column(column).to_pylist(), dtype=float)
+
+    def steps(self, name: str) -> np.ndarray:
+        return np.array(self.entity(name).column(STEP).to_pylist())
+
+    def static_columns(self, name: str) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for batch in self.static.get("/" + name, []):
+            out.update({k: v[-1] for k, v in batch.to_pydict().items()})
+        return out
+
+    def texts(self, name: str) -> list[tuple[int, str, str]]:
+        t = self.entity(name)
+        return [
+            (s, lvl[0], txt[0])
+            for s, lvl, txt in zip(
+                t.column(STEP).to_pylist(),
+                t.column("TextLog:level").to_pylist(),
+                t.column("TextLog:text").to_pylist(),
+                strict=True,
+            )
+        ]
+
+
+def _square(robot: Robot) -> Square:
+    return Square(robot.fk(np.asarray(robot.q_reference)), 0.5, 2.0)
+
+
+def _run(
+    robot: Robot,
+    path: Any,
+    sinks: list[Sink],
+    duration: float = 0.3,
+    block: int = 100,
+    **options: Any,
+) -> RunResult:
+    opts = RunOptions(tau=1e-3, duration=duration, block=block, progress=False, **options)
+    return run(robot, path, "tdtzd-u", options=opts, sinks=sinks, h=0.3)
+
+
+@pytest.fixture(scope="module")
+def planar_run(planar5: Robot, tmp_path_factory: pytest.TempPathFactory) -> tuple[RunResult, Rrd]:
+    """planar5 along a square, 0.3 s at τ = 1 ms (N = 300: 301 samples) in blocks of 100."""
+    path = tmp_path_factory.mktemp("rec") / "planar.rrd"
+    result = _run(planar5, _square(planar5), [Recorder.to_file(path)])
+    return result, Rrd(path)
+
+
+@pytest.fixture(scope="module")
+def panda_run(panda: Robot, tmp_path_factory: pytest.TempPathFactory) -> tuple[RunResult, Rrd]:
+    """The Panda (fingers locked) along a small circle, 0.1 s in blocks of 40."""
+    path = tmp_path_factory.mktemp("rec") / "panda.rrd"
+    circle = Circle(panda.fk(np.asarray(panda.q_reference)), 0.05, 1.0)
+    result = _run(panda, circle, [Recorder.to_file(path)], duration=0.1, block=40)
+    return result, Rrd(path)
+
+
+# -- one run, read back ---------------------------------------------------------------------------
+
+
+def test_every_series_has_one_row_per_step(planar_run: tuple[RunResult, Rrd]) -> None:
+    result, rrd = planar_run
+    n = result.steps + 1
+    assert n == 301 and result.status == "ok"
+    assert len(rrd.recordings) == 1 and rrd.blueprints  # a default blueprint was sent
+    for name in SERIES:
+        np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(n), err_msg=name)
+        ns = np.array(rrd.entity(f"{PREFIX}/{name}").column(TIME).cast(pa.int64()).to_pylist())
+        np.testing.assert_array_equal(ns, np.round(1e9 * result.t).astype(np.int64), err_msg=name)
+    # nothing else per step but the joints (one row per joint and step) and the events
+    logged = {e.strip("/") for e in rrd.temporal}
+    expected = {f"{PREFIX}/{s}" for s in SERIES} | {f"{PREFIX}/robot/joints", f"{PREFIX}/events"}
+    assert logged == expected
+
+
+def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
+    result, rrd = planar_run
+    P = PREFIX
+
+    def scalars(name: str) -> np.ndarray:
+        return rrd.values(f"{P}/{name}", "Scalars:scalars")
+
+    # float64 series are exact
+    np.testing.assert_array_equal(scalars("error/norm")[:, 0], result.error_norm)
+    np.testing.assert_array_equal(scalars("error/eps"), result.eps)
+    np.testing.assert_array_equal(scalars("joints/q"), planar5.joint_angles(result.q))
+    np.testing.assert_array_equal(scalars("joints/qdot"), result.qdot)
+    names = [r for r in Residuals._fields if r != "pinv_error"]
+    residuals = np.column_stack([result.residuals[r] for r in names])
+    np.testing.assert_array_equal(scalars("diagnostics/residuals"), residuals)
+    cond = np.column_stack([result.sigma_min, result.manipulability])
+    np.testing.assert_array_equal(scalars("diagnostics/conditioning"), cond)
+    log10 = np.log10(np.maximum(result.error_norm, 1e-16))
+    np.testing.assert_array_equal(scalars("error/log10_norm")[:, 0], log10)
+    # positions within float32 tolerance; a planar task is drawn at the tip frame's height
+    z = planar5.placement(result.q[0]).translation[2]
+    ee = np.column_stack([result.f, np.full(len(result.f), z)])
+    target = np.column_stack([result.r_d, np.full(len(result.r_d), z)])
+    positions = "Points3D:positions"
+    assert_f32(rrd.values(f"{P}/ee", positions)[:, 0], ee)
+    assert_f32(rrd.values(f"{P}/trace", positions)[:, 0], ee)
+    assert_f32(rrd.values(f"{P}/target", positions)[:, 0], target)
+
+
+def test_static_path_settings_and_planar_geometry(
+    planar5: Robot, planar_run: tuple[RunResult, Rrd]
+) -> None:
+    result, rrd = planar_run
+    strip = np.array(rrd.static_columns(f"{PREFIX}/path")["LineStrips3D:strips"][0])
+    path = _square(planar5)
+    expected = path.polyline(result.steps * 1e-3, samples=result.steps + 1)
+    assert_f32(strip, expected)  # r_d at every t_k, drawn once
+    settings = rrd.static_columns(f"{PREFIX}/settings")["TextDocument:text"][0]
+    assert '"solver": "tdtzd-u"' in settings and '"tau": 0.001' in settings
+    assert "/__properties/runs.tdtzd-u.settings" in rrd.static
+    # the planar arm's visuals: a body per link, a marker per joint, a tip
+    geometry = [e for e in rrd.static if "/robot/planar5/visual_geometries/" in e]
+    for link in ("base_link", "link1", "link3", "link5", "end_effector"):
+        assert any(f"/visual_geometries/{link}/" in e for e in geometry), link
+    kinds = {c.split(":")[0] for e in geometry for b in rrd.static[e] for c in b.schema.names}
+    assert {"Cylinders3D", "Ellipsoids3D"} <= kinds
+
+
+def test_each_moving_joint_has_one_transform_per_step(
+    planar5: Robot, planar_run: tuple[RunResult, Rrd]
+) -> None:
+    result, rrd = planar_run
+    joints = rrd.entity(f"{PREFIX}/robot/joints")
+    child = joints.column("Transform3D:child_frame").to_pylist()
+    steps = np.array(joints.column(STEP).to_pylist())
+    links = [f"{PREFIX}/link{i}" for i in range(1, 6)]
+    assert sorted({c[0] for c in child}) == links
+    for link in links:
+        mine = np.array([c[0] == link for c in child])
+        np.testing.assert_array_equal(steps[mine], np.arange(result.steps + 1))
+    # the fixed tip joint is static, the URDF root is attached to the run's own entity frame
+    tip = rrd.static_columns(f"{PREFIX}/robot/static/end_effector_joint")
+    assert tip["Transform3D:child_frame"] == [f"{PREFIX}/end_effector"]
+    root = rrd.static_columns(f"{PREFIX}/robot/root")
+    assert root["Transform3D:parent_frame"] == [f"tf#/{PREFIX}"]
+    assert root["Transform3D:child_frame"] == [f"{PREFIX}/base_link"]
+
+
+def test_events_and_end_of_run_are_text_log_entries(planar5: Robot, tmp_path: Path) -> None:
+    path = tmp_path / "events.rrd"
+    with pytest.warns(ZdpinWarning, match="near singularity"):
+        # a threshold above σ_min(J): a near-singularity event at step 0 (reported only)
+        result = _run(
+            planar5,
+            _square(planar5),
+            [Recorder.to_file(path)],
+            singular_threshold=10.0,
+            on_singular="continue",
+        )
+    assert result.event_count("singular-enter") == 1
+    texts = Rrd(path).texts(f"{PREFIX}/events")
+    assert texts[0][:2] == (0, "WARN") and texts[0][2].startswith("singular-enter: sigma_min")
+    assert texts[-1][:2] == (300, "INFO") and texts[-1][2].startswith("run ok: 301 steps recorded")
+
+
+# -- the Panda: meshes, locked joints, joint transforms -------------------------------------------
+
+
+def test_panda_meshes_resolved_and_collision_left_out(panda_run: tuple[RunResult, Rrd]) -> None:
+    _, rrd = panda_run
+    meshes = {
+        e.split("/visual_geometries/")[1].split("/")[0]
+        for e, batches in rrd.static.items()
+        if "/visual_geometries/" in e and any("Asset3D:blob" in b.schema.names for b in batches)
+    }
+    links = {f"panda_link{i}" for i in range(8)} | {"panda_hand", "panda_leftfinger"}
+    assert links <= meshes  # every package:// mesh resolved and embedded
+    assert not any("collision" in e for e in rrd.static)
+
+
+def test_panda_joint_transform_equals_pinocchio_placement(
+    panda: Robot, panda_run: tuple[RunResult, Rrd]
+) -> None:
+    result, rrd = panda_run
+    P = PREFIX
+    joints = rrd.entity(f"{P}/robot/joints")
+    steps = np.array(joints.column(STEP).to_pylist())
+    child = [c[0] for c in joints.column("Transform3D:child_frame").to_pylist()]
+    parent = [c[0] for c in joints.column("Transform3D:parent_frame").to_pylist()]
+    translation = np.array([t[0] for t in joints.column("Transform3D:translation").to_pylist()])
+    quaternion = np.array([q[0] for q in joints.column("Transform3D:quaternion").to_pylist()])
+    assert len(set(child)) == 7
+    for link in set(child):
+        assert np.count_nonzero(np.array(child) == link) == result.steps + 1
+    model, data = panda.model, panda.model.createData()
+    for k in (0, 37, result.steps):
+        pin.framesForwardKinematics(model, data, result.q[k])
+        for i in np.flatnonzero(steps == k):
+            a, b = parent[i].removeprefix(f"{P}/"), child[i].removeprefix(f"{P}/")
+            M = data.oMf[model.getFrameId(a)].inverse() * data.oMf[model.getFrameId(b)]
+            R = pin.Quaternion(*quaternion[i][[3, 0, 1, 2]]).normalized().toRotationMatrix()
+            assert_f32(translation[i], M.translation, err_msg=b)
+            np.testing.assert_allclose(R, M.rotation, atol=2e-6, err_msg=b)
+
+
+def test_panda_locked_fingers_stay_at_their_value(
+    panda: Robot, panda_run: tuple[RunResult, Rrd]
+) -> None:
+    _, rrd = panda_run
+    finger = rrd.static_columns(f"{PREFIX}/robot/static/panda_finger_joint1")
+    d = panda.locked["panda_finger_joint1"]
+    # the left finger slides along +y of the hand from z = 0.0584
+    assert_f32(finger["Transform3D:translation"][0], [0.0, d, 0.0584])
+    assert "panda_finger_joint1" not in panda.joint_names
+
+
+def test_joint_set_matches_rerun_urdf_transforms(panda: Robot, rng: np.random.Generator) -> None:
+    tree = rr.urdf.UrdfTree.from_file_path(panda.urdf_path)
+    joints = _urdf_joints(tree, "")
+    values = rng.uniform(-0.02, 0.02, size=(6, len(joints)))
+    t, q = _JointSet(joints).transforms(values)
+    for i, (j, uj) in enumerate(zip(joints, tree.joints(), strict=True)):
+        for k in range(values.shape[0]):
+            ref = uj.compute_transform(values[k, i], clamp=False)
+            assert ref.translation is not None and ref.quaternion is not None
+            ref_t = np.array(ref.translation.as_arrow_array().to_pylist()[0])
+            ref_q = np.array(ref.quaternion.as_arrow_array().to_pylist()[0])
+            np.testing.assert_allclose(t[k, i], ref_t, atol=1e-6, err_msg=j.name)
+            assert abs(abs(float(q[k, i] @ ref_q)) - 1.0) < 1e-6, j.name
+
+
+# -- failures -------------------------------------------------------------------------------------
+
+
+class _RaiseAt(Sink):
+    """Raises when handed the block that starts at step ``k``."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+
+    def on_block(self, block: StepBlock) -> None:
+        if block.k0 == self.k:
+            raise RuntimeError(f"stop at step {self.k}")
+
+
+@pytest.mark.parametrize("recorder_first", [False, True])
+def test_a_failing_sink_leaves_a_readable_rrd(
+    planar5: Robot, tmp_path: Path, recorder_first: bool
+) -> None:
+    """A sink raises on the block starting at k = 150 (blocks of 50 steps).
+
+    The recorder keeps exactly the blocks it was handed before the failure: steps 0 … 149 when
+    the raising sink comes first in the list, 0 … 199 when the recorder comes first (it got the
+    block k = 150 … 199 before the other sink raised). Either way the file is complete and ends
+    with an ERROR entry for the failed run.
+    """
+    path = tmp_path / "partial.rrd"
+    recorder, raiser = Recorder.to_file(path), _RaiseAt(150)
+    sinks = [recorder, raiser] if recorder_first else [raiser, recorder]
+    with pytest.raises(RuntimeError, match="stop at step 150") as info:
+        _run(planar5, _square(planar5), sinks, block=50)
+    result: RunResult = info.value.result  # type: ignore[attr-defined]
+    assert result.status == "failed"
+    k = 200 if recorder_first else 150
+    assert recorder.steps_logged == k
+    rrd = Rrd(path)
+    for name in SERIES:
+        np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(k), err_msg=name)
+    norm = rrd.values(f"{PREFIX}/error/norm", "Scalars:scalars")[:, 0]
+    np.testing.assert_array_equal(norm, result.error_norm[:k])
+    last = rrd.texts(f"{PREFIX}/events")[-1]
+    assert (
+        last[:2] == (k - 1, "ERROR") and "run failed" in last[2] and "stop at step 150" in last[2]
+    )
+
+
+def test_divergence_is_logged_and_the_steps_before_kept(planar5: Robot, tmp_path: Path) -> None:
+    path = tmp_path / "diverged.rrd"
+    opts = RunOptions(tau=1e-3, duration=0.3, block=100, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)  # h outside the stable range, on purpose
+        with pytest.raises(DivergenceError) as info:
+            run(
+                planar5,
+                _square(planar5),
+                "tdtzd-u",
+                options=opts,
+                sinks=[Recorder.to_file(path)],
+                h=10.0,
+            )
+    result: RunResult = info.value.result  # type: ignore[attr-defined]
+    k = result.steps_done
+    assert 0 < k < 100  # diverged inside the first block: the partial block was handed over
+    rrd = Rrd(path)
+    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/error/norm"), np.arange(k))
+    texts = rrd.texts(f"{PREFIX}/events")
+    divergence = [t for t in texts if t[2].startswith("divergence:")]
+    assert len(divergence) == 1 and divergence[0][1] == "ERROR"
+    assert texts[-1][1] == "ERROR" and texts[-1][2].startswith("run diverged")
+
+
+# -- several runs, recordings, outputs ------------------------------------------------------------
+
+
+def test_several_runs_share_one_recording(planar5: Robot, tmp_path: Path) -> None:
+    path = tmp_path / "compare.rrd"
+    rec = open_recording(save=path)
+    results = {}
+    for prefix, solver in [("cmp/zd", "tdtzd-u"), ("cmp/pinv", "pinv")]:
+        opts = RunOptions(tau=1e-3, duration=0.1, block=40, progress=False)
+        kw: dict[str, Any] = {"h": 0.3} if solver == "tdtzd-u" else {}
+        results[prefix] = run(
+            planar5, _square(planar5), solver, options=opts, sinks=[Recorder(rec, prefix)], **kw
+        )
+    with pytest.raises(ConfigError, match="already used"):
+        Recorder(rec, "cmp/zd").on_start(_info(planar5))
+    close_recording(rec)
+    rrd = Rrd(path)
+    assert len(rrd.recordings) == 1
+    for prefix, result in results.items():
+        norm = rrd.values(f"{prefix}/error/norm", "Scalars:scalars")[:, 0]
+        np.testing.assert_array_equal(norm, result.error_norm)
+        joints = rrd.entity(f"{prefix}/robot/joints")
+        frames = {c[0] for c in joints.column("Transform3D:child_frame").to_pylist()}
+        assert frames == {f"{prefix}/link{i}" for i in range(1, 6)}  # each run its own robot
+        assert any(e.startswith(f"/{prefix}/robot/planar5/visual_geometries") for e in rrd.static)
+    assert runs_in(path) == ["cmp/zd", "cmp/pinv"]
+    views = _runs_and_views(path)  # each run's camera, for the notebook's blueprint
+    assert all(view is not None and len(view[0]) == 3 for view in views.values())
+
+
+def _info(robot: Robot) -> Any:
+    """The RunInfo a run hands its sinks, taken from a 1-step run."""
+
+    class Grab(Sink):
+        def on_start(self, info: Any) -> None:
+            self.info = info
+
+    grab = Grab()
+    run(
+        robot,
+        _square(robot),
+        "pinv",
+        options=RunOptions(tau=1e-3, duration=1e-3, progress=False),
+        sinks=[grab],
+    )
+    return grab.info
+
+
+def test_each_recorder_file_gets_its_own_recording_id(planar5: Robot, tmp_path: Path) -> None:
+    ids = []
+    for i in range(2):
+        path = tmp_path / f"run{i}.rrd"
+        _run(planar5, _square(planar5), [Recorder.to_file(path)], duration=0.01)
+        ids.append(Rrd(path).recordings[0].recording_id)
+    assert ids[0] != ids[1]
+
+
+def test_a_recorder_records_one_run(planar5: Robot) -> None:
+    recorder = Recorder(open_recording())  # no output: buffered in memory
+    recorder.on_start(_info(planar5))
+    with pytest.raises(StateError, match="one run"):
+        recorder.on_start(_info(planar5))
+    with pytest.raises(ConfigError, match="entity prefix"):
+        Recorder(open_recording(), "runs/bad name")
+    with pytest.raises(ConfigError, match="RecordingStream"):
+        Recorder("file.rrd")  # type: ignore[arg-type]
+
+
+def test_blocks_are_gathered_and_sent_in_few_calls(planar5: Robot, tmp_path: Path) -> None:
+    sent: list[int] = []
+
+    class Watch(Sink):  # runs after the recorder: sees how many steps it has sent so far
+        def on_block(self, block: StepBlock) -> None:
+            sent.append(recorder.steps_logged)
+
+    recorder = Recorder.to_file(tmp_path / "gather.rrd", flush_steps=120, flush_seconds=1e3)
+    result = _run(planar5, _square(planar5), [recorder, Watch()], block=50)
+    # blocks of 50: sent once 120 steps have gathered (after 150, 300), the last step at the end
+    assert sent == [0, 0, 150, 150, 150, 300, 300]
+    assert recorder.steps_logged == result.steps + 1 == 301
+    with pytest.raises(ConfigError, match="flush_steps"):
+        Recorder(open_recording(), flush_steps=0)
+
+
+def test_open_recording_from_the_standard_cli_flags(planar5: Robot, tmp_path: Path) -> None:
+    parser = argparse.ArgumentParser()
+    rr.script_add_args(parser)
+    args = parser.parse_args(["--save", str(tmp_path / "cli.rrd")])
+    rec = open_recording_from_args(args)
+    _run(planar5, _square(planar5), [Recorder(rec, close=True)], duration=0.01)
+    assert Rrd(tmp_path / "cli.rrd").steps(f"{PREFIX}/error/norm").tolist() == list(range(11))
+
+
+def test_default_blueprint_needs_a_run() -> None:
+    assert isinstance(default_blueprint(["a/b", "c"]), rr.blueprint.Blueprint)
+    with pytest.raises(ConfigError, match="at least one"):
+        default_blueprint([])
+
+
+# -- notebooks ------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def notebook_viewer(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[bytes]]:
+    """rerun's notebook widget, imported with a dummy asset URL (inlining it takes ~20 s), with
+    the data it is sent captured instead of delivered to a browser."""
+    pytest.importorskip("rerun_notebook")
+    if "rerun_notebook" not in sys.modules:
+        monkeypatch.setenv("RERUN_NOTEBOOK_ASSET", "http://127.0.0.1:9/widget.js")
+    import rerun_notebook
+
+    sent: list[bytes] = []
+    monkeypatch.setattr(rerun_notebook.Viewer, "send_rrd", lambda self, data: sent.append(data))
+    yield sent
+
+
+def test_show_notebook_replays_a_saved_run(
+    planar5: Robot,
+    notebook_viewer: list[bytes],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    path = tmp_path / "nb.rrd"
+    _run(planar5, _square(planar5), [Recorder.to_file(path)], duration=0.05)
+    monkeypatch.delenv("RERUN_NOTEBOOK_ASSET", raising=False)
+    viewer = show_notebook(path, width=800, height=500, display=False)
+    assert os.environ["RERUN_NOTEBOOK_ASSET"] == "inline"  # offline unless told otherwise
+    assert type(viewer).__name__ == "Viewer"
+    assert sum(len(b) for b in notebook_viewer) > 0.5 * path.stat().st_size
+    with pytest.raises(ConfigError, match="no recording file"):
+        show_notebook(tmp_path / "missing.rrd", display=False)
+
+
+def test_read_scalars_gives_a_series_by_step(planar5: Robot, tmp_path: Path) -> None:
+    path = tmp_path / "read.rrd"
+    result = _run(planar5, _square(planar5), [Recorder.to_file(path, "run")], block=64)
+    steps, values = read_scalars(path, "run/error/eps")
+    np.testing.assert_array_equal(steps, np.arange(301))
+    np.testing.assert_array_equal(values, result.eps)
+    assert read_scalar_rows(path, "/run/joints/q") == 301
+    assert read_scalar_rows(path, "run/nothing") == 0
+
+
+def test_log10_floor_keeps_the_plot_finite(planar_run: tuple[RunResult, Rrd]) -> None:
+    result, rrd = planar_run
+    log10 = rrd.values(f"{PREFIX}/error/log10_norm", "Scalars:scalars")[:, 0]
+    assert np.all(np.isfinite(log10)) and log10.min() >= -16.0
+    assert math.isclose(log10[-1], math.log10(result.error_norm[-1]))
