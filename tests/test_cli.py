@@ -24,8 +24,27 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
 
 def test_run_writes_json_rrd_and_exports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     js, rrd = tmp_path / "r.json", tmp_path / "r.rrd"
-    code, out, err = _run(["run", "--robot", "planar5", "--path", "square", "--side", "0.5", "--solver", "tdtzd-u",
-                           "--json", str(js), "--save", str(rrd), "--export", str(tmp_path / "r.npz"), *SHORT], capsys)
+    code, out, err = _run(
+        [
+            "run",
+            "--robot",
+            "planar5",
+            "--path",
+            "square",
+            "--side",
+            "0.5",
+            "--solver",
+            "tdtzd-u",
+            "--json",
+            str(js),
+            "--save",
+            str(rrd),
+            "--export",
+            str(tmp_path / "r.npz"),
+            *SHORT,
+        ],
+        capsys,
+    )
     assert code == 0, err
     rec = json.loads(js.read_text())
     assert rec["solver"] == "tdtzd-u" and rec["steps"] == 500 and rec["status"] == "ok"
@@ -54,8 +73,10 @@ def test_exports(tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]
 
 def test_run_on_an_example_robot_data_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     js = tmp_path / "p.json"
-    code, out, err = _run(["run", "--robot", "panda", "--path", "circle", "--radius", "0.05", "--plane", "xz",
-                           "--json", str(js), *SHORT], capsys)
+    code, out, err = _run(
+        ["run", "--robot", "panda", "--path", "circle", "--radius", "0.05", "--plane", "xz", "--json", str(js), *SHORT],
+        capsys,
+    )
     assert code == 0, err
     assert json.loads(js.read_text())["max_error"] < 1e-3
     assert "panda" in out
@@ -65,16 +86,46 @@ def test_pose_task_and_urdf_path(tmp_path: Path, capsys: pytest.CaptureFixture[s
     from zdpin.robot import load_robot
 
     urdf = load_robot("ur5").urdf_path
-    code, out, err = _run(["run", "--urdf", str(urdf), "--frame", "tool0", "--task", "pose", "--q0",
-                           "0,-1.2,1.5,-1.9,-1.57,0", "--path", "lissajous", "--size", "0.05", *SHORT], capsys)
+    code, out, err = _run(
+        [
+            "run",
+            "--urdf",
+            str(urdf),
+            "--frame",
+            "tool0",
+            "--task",
+            "pose",
+            "--q0",
+            "0,-1.2,1.5,-1.9,-1.57,0",
+            "--path",
+            "lissajous",
+            "--size",
+            "0.05",
+            *SHORT,
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert "pose task (m=6)" in out
 
 
 def test_compare_writes_one_recording_with_every_solver(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rrd, js = tmp_path / "c.rrd", tmp_path / "c.json"
-    code, out, err = _run(["compare", "--robot", "planar5", "--solvers", "tdtzd-u,newton,pinv", "--save", str(rrd),
-                           "--json", str(js), *SHORT], capsys)
+    code, out, err = _run(
+        [
+            "compare",
+            "--robot",
+            "planar5",
+            "--solvers",
+            "tdtzd-u,newton,pinv",
+            "--save",
+            str(rrd),
+            "--json",
+            str(js),
+            *SHORT,
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert sorted(runs_in(rrd)) == ["runs/newton", "runs/pinv", "runs/tdtzd-u"]
     assert [r["solver"] for r in json.loads(js.read_text())] == ["tdtzd-u", "newton", "pinv"]
@@ -83,19 +134,50 @@ def test_compare_writes_one_recording_with_every_solver(tmp_path: Path, capsys: 
 
 
 def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = _run(["paper", "--json", str(tmp_path / "p.json"), "--save", str(tmp_path),
-                           "--plots", str(tmp_path / "fig"), "--no-progress"], capsys)
+    code, out, err = _run(
+        [
+            "paper",
+            "--json",
+            str(tmp_path / "p.json"),
+            "--save",
+            str(tmp_path),
+            "--plots",
+            str(tmp_path / "fig"),
+            "--no-progress",
+        ],
+        capsys,
+    )
     assert code == 0, err
     records = json.loads((tmp_path / "p.json").read_text())
     assert [(r["scenario"], r["solver"]) for r in records][:4] == [
-        ("S1", "tdtzd-u"), ("S1", "edtzd-u"), ("S1", "edtzd-k"), ("S1", "newton")]
-    keys = {"scenario", "solver", "tau", "h", "kappa", "duration", "steps", "max_error", "final_error",
-            "chapter_max_error", "wall_time_s"}
+        ("S1", "tdtzd-u"),
+        ("S1", "edtzd-u"),
+        ("S1", "edtzd-k"),
+        ("S1", "newton"),
+    ]
+    keys = {
+        "scenario",
+        "solver",
+        "tau",
+        "h",
+        "kappa",
+        "duration",
+        "steps",
+        "max_error",
+        "final_error",
+        "chapter_max_error",
+        "wall_time_s",
+    }
     assert all(keys <= set(r) for r in records) and len(records) == 8
     assert len(runs_in(tmp_path / "S1.rrd")) == 4 and len(runs_in(tmp_path / "S2.rrd")) == 4
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
-    assert pngs == ["S1_fig1.3_joints.png", "S1_fig1.4_motion.png", "S1_fig1.5_errors.png", "S2_fig1.6_errors.png",
-                    "S2_motion.png"]
+    assert pngs == [
+        "S1_fig1.3_joints.png",
+        "S1_fig1.4_motion.png",
+        "S1_fig1.5_errors.png",
+        "S2_fig1.6_errors.png",
+        "S2_motion.png",
+    ]
     assert "chapter" in out and "S2" in out
 
 
@@ -120,8 +202,11 @@ def test_robots_and_solvers(capsys: pytest.CaptureFixture[str]) -> None:
         (["run", "--export", "x.xlsx"], 2, "unknown format"),
         (["run", "--json", "/nonexistent/dir/r.json"], 2, "does not exist"),
         (["run", "--urdf", "/nonexistent.urdf"], 1, "URDF file not found"),
-        (["run", "--solver", "edtzd-u", "--h", "2.5", "--path", "circle", "--radius", "0.2", "--duration", "2"],
-         1, "diverged at step"),
+        (
+            ["run", "--solver", "edtzd-u", "--h", "2.5", "--path", "circle", "--radius", "0.2", "--duration", "2"],
+            1,
+            "diverged at step",
+        ),
         (["run", "--task", "pose"], 2, "the task has m = 6 rows but the arm only nv = 5 joints"),
         (["paper", "--plots", "/proc/zdpin"], 2, "cannot create --plots folder"),
         (["nosuch"], 2, "invalid choice: 'nosuch'"),
@@ -137,8 +222,12 @@ def test_bad_input_gives_one_line(argv: list[str], code: int, words: str, capsys
 
 def test_subprocess_entry_points(tmp_path: Path) -> None:
     js = tmp_path / "s.json"
-    proc = subprocess.run([sys.executable, "-m", "zdpin", "run", "--robot", "planar3", "--json", str(js), *SHORT],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "zdpin", "run", "--robot", "planar3", "--json", str(js), *SHORT],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(js.read_text())["steps"] == 500
     proc = subprocess.run([sys.executable, "-m", "zdpin", "run", "--robot", "nope"], capture_output=True, text=True)

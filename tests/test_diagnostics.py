@@ -43,9 +43,7 @@ def rng() -> np.random.Generator:
 
 
 @pytest.mark.parametrize("shape", [(2, 5), (3, 7), (6, 7), (4, 4)])
-def test_batched_residuals_equal_per_step_definitions(
-    shape: tuple[int, int], rng: np.random.Generator
-) -> None:
+def test_batched_residuals_equal_per_step_definitions(shape: tuple[int, int], rng: np.random.Generator) -> None:
     m, n = shape
     J = rng.standard_normal((4, 3, m, n))
     X = np.linalg.pinv(J) + 0.01 * rng.standard_normal((4, 3, n, m))
@@ -98,9 +96,7 @@ def test_a_right_inverse_that_is_not_moore_penrose(rng: np.random.Generator) -> 
     batch=st.integers(1, 5),
     seed=st.integers(0, 2**32 - 1),
 )
-def test_moore_penrose_inverse_has_zero_residuals(
-    m: int, extra: int, batch: int, seed: int
-) -> None:
+def test_moore_penrose_inverse_has_zero_residuals(m: int, extra: int, batch: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     J = rng.standard_normal((batch, m, m + extra)) + 3 * np.eye(m, m + extra)
     res = residuals(J, np.linalg.pinv(J), pinv_error=True)

@@ -31,17 +31,11 @@ from zdpin.solvers import solver_names
 # -- gradients ------------------------------------------------------------------------------------
 
 
-def _fd_gradient(
-    robot: Robot, objective: Objective, q: np.ndarray, eps: float = 1e-6
-) -> np.ndarray:
+def _fd_gradient(robot: Robot, objective: Objective, q: np.ndarray, eps: float = 1e-6) -> np.ndarray:
     """Central differences of w along q ⊕ ±eps e_i (the tangent coordinates)."""
     return np.array(
         [
-            (
-                objective.value(robot.integrate(q, e, eps))
-                - objective.value(robot.integrate(q, e, -eps))
-            )
-            / (2 * eps)
+            (objective.value(robot.integrate(q, e, eps)) - objective.value(robot.integrate(q, e, -eps))) / (2 * eps)
             for e in np.eye(robot.nv)
         ]
     )
@@ -111,9 +105,7 @@ def test_make_nullspace_parses_names_and_weights(panda: Robot) -> None:
     J = panda.jacobian(q)
     np.testing.assert_allclose(both(q, 0.0, J), both.terms[0](q, 0.0, J) + both.terms[1](q, 0.0, J))
     np.testing.assert_allclose(both.gradient(q), both(q, 0.0, J))
-    assert both.value(q) == pytest.approx(
-        0.2 * both.terms[0].value(q) + 3.0 * both.terms[1].value(q)
-    )
+    assert both.value(q) == pytest.approx(0.2 * both.terms[0].value(q) + 3.0 * both.terms[1].value(q))
 
 
 @pytest.mark.parametrize(
@@ -159,9 +151,7 @@ def test_limit_margins(panda: Robot, kinova: Robot) -> None:
     Q = np.stack([panda.q_reference, q])
     M = limit_margins(panda, Q)
     assert M.shape == (2, 7) and M[1, 3] == pytest.approx(-0.1)
-    assert limit_margins(
-        panda, panda.lower + panda.upper - panda.lower, relative=True
-    ).min() == pytest.approx(0.0)
+    assert limit_margins(panda, panda.lower + panda.upper - panda.lower, relative=True).min() == pytest.approx(0.0)
     # the Kinova's continuous joints have no limits: only its three revolute joints count
     assert limited_joints(kinova) == [n for n in kinova.joint_names if n.endswith(("2", "3", "5"))]
     assert limit_margins(kinova, kinova.q_reference).shape == (3,)
@@ -173,9 +163,7 @@ def test_velocity_limits_from_the_urdf(panda: Robot) -> None:
     assert v is not None and np.allclose(v, panda.velocity_limit)
     path = Lissajous(panda.fk(panda.q_reference), 0.05, 0.05, 1.0, plane="xz")
     unlimited = (math.inf, *v[1:])  # a joint without a limit is allowed
-    res = run(
-        panda, path, "pinv", options=RunOptions(tau=2e-3, duration=0.2, velocity_limit=unlimited)
-    )
+    res = run(panda, path, "pinv", options=RunOptions(tau=2e-3, duration=0.2, velocity_limit=unlimited))
     assert res.status == "ok"
 
 
@@ -191,11 +179,7 @@ def _figure_eight(robot: Robot, period: float = 10.0) -> Lissajous:
 def test_task_identity_holds_with_the_nullspace_term(panda: Robot, solver: str) -> None:
     """J θ̇ = ṙ_d + κε up to the solver's right-inverse residual: J θ̇ − b = (JX − I)(b − J z)."""
     kappa = 5.0
-    ns = (
-        JointCentring(panda, 3.0)
-        + Manipulability(panda, 1.0)
-        + PostureTarget(panda, np.zeros(7), 0.5)
-    )
+    ns = JointCentring(panda, 3.0) + Manipulability(panda, 1.0) + PostureTarget(panda, np.zeros(7), 0.5)
     opts = RunOptions(tau=2e-3, duration=0.6, kappa=kappa, progress=False)
     res = run(panda, _figure_eight(panda, 4.0), solver, options=opts, nullspace=ns)
     assert res.status == "ok"
@@ -224,25 +208,17 @@ def figure_eight_runs(panda: Robot) -> dict[str, RunResult]:
     runs = {
         "pinv": plain,
         "pinv+centring": run(panda, path, "pinv", options=opts, nullspace=JointCentring(panda)),
-        "pinv+manipulability": run(
-            panda, path, "pinv", options=opts, nullspace=Manipulability(panda)
-        ),
+        "pinv+manipulability": run(panda, path, "pinv", options=opts, nullspace=Manipulability(panda)),
         "tdtzd-u": run(panda, path, "tdtzd-u", options=opts, h=0.3),
-        "tdtzd-u+centring": run(
-            panda, path, "tdtzd-u", options=opts, h=0.3, nullspace=JointCentring(panda)
-        ),
+        "tdtzd-u+centring": run(panda, path, "tdtzd-u", options=opts, h=0.3, nullspace=JointCentring(panda)),
     }
     return runs
 
 
-def test_centring_keeps_the_panda_off_its_limits(
-    panda: Robot, figure_eight_runs: dict[str, RunResult]
-) -> None:
+def test_centring_keeps_the_panda_off_its_limits(panda: Robot, figure_eight_runs: dict[str, RunResult]) -> None:
     runs = figure_eight_runs
     worst = {name: float(limit_margins(panda, r.q).min()) for name, r in runs.items()}
-    assert (
-        worst["pinv"] < 0 and runs["pinv"].limit_violations
-    )  # plain pinv drifts out of its limits
+    assert worst["pinv"] < 0 and runs["pinv"].limit_violations  # plain pinv drifts out of its limits
     assert worst["pinv+centring"] > 0.15 and not runs["pinv+centring"].limit_violations
     assert worst["pinv+centring"] > worst["pinv"] + 1.0
     assert worst["tdtzd-u+centring"] > worst["tdtzd-u"] + 0.05
@@ -268,9 +244,7 @@ def test_velocity_scaling_never_exceeds_the_limits(panda: Robot) -> None:
     assert base.scaled_steps == 0 and not np.any(base.scale < 1)
     for fraction in (0.9, 0.3):  # mild, harsh
         limit = fraction * peak
-        opts = RunOptions(
-            tau=2e-3, duration=10.0, kappa=5.0, progress=False, velocity_limit=tuple(limit)
-        )
+        opts = RunOptions(tau=2e-3, duration=10.0, kappa=5.0, progress=False, velocity_limit=tuple(limit))
         res = run(panda, path, "pinv", options=opts, nullspace=ns)
         assert np.all(np.abs(res.qdot) <= limit * (1 + 1e-12))
         assert res.scaled_steps == int(np.count_nonzero(res.scale < 1)) > 0

@@ -26,7 +26,7 @@ def test_square_corners_direction_and_timing() -> None:
     sq = Square(start, a, T)
     corners = {0.0: (0, 0), 5.0: (-a, 0), 10.0: (-a, -a), 15.0: (0, -a), 20.0: (0, 0)}
     for t, (du, dw) in corners.items():
-        np.testing.assert_allclose(sq(t)[0], start + [du, dw], atol=1e-12)
+        np.testing.assert_allclose(sq(t)[0], start + np.array([du, dw]), atol=1e-12)
     # each side at constant speed a / (T/4), counterclockwise: −x, −y, +x, +y
     speed = a / (T / 4)
     for t, v in {2.5: (-1, 0), 7.5: (0, -1), 12.5: (1, 0), 17.5: (0, 1)}.items():
@@ -34,8 +34,11 @@ def test_square_corners_direction_and_timing() -> None:
     # the start is the top-right corner: the square lies at −x and −y of it
     r, _ = sq.evaluate(np.linspace(0, T, 2001))
     assert np.all(r <= start + 1e-12) and np.all(r >= start - a - 1e-12)
-    np.testing.assert_allclose(r[1000], start + [-a, -a], atol=1e-12)  # t = 10 s
-    side_lengths = [np.linalg.norm(np.array(c1) - np.array(c0)) for c0, c1 in zip(list(corners.values())[:-1], list(corners.values())[1:])]
+    np.testing.assert_allclose(r[1000], start + np.array([-a, -a]), atol=1e-12)  # t = 10 s
+    side_lengths = [
+        np.linalg.norm(np.array(c1) - np.array(c0))
+        for c0, c1 in zip(list(corners.values())[:-1], list(corners.values())[1:], strict=False)
+    ]
     np.testing.assert_allclose(side_lengths, a)
 
 
@@ -94,7 +97,7 @@ def test_pose_path_holds_orientation() -> None:
 def test_bad_paths() -> None:
     with pytest.raises(ConfigError, match="side must be a finite value > 0, got -1"):
         Square([0, 0], -1, 1)
-    with pytest.raises(UnknownNameError, match="unknown path 'spiral'.*square, circle"):
+    with pytest.raises(UnknownNameError, match=r"unknown path 'spiral'.*square, circle"):
         make_path("spiral", [0, 0], 1.0)
     with pytest.raises(ConfigError, match="expected 2"):
         CallablePath(lambda t: ([0.0, 0.0], [0.0]))

@@ -184,9 +184,7 @@ def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult
     assert_f32(rrd.values(f"{P}/target", positions)[:, 0], target)
 
 
-def test_static_path_settings_and_planar_geometry(
-    planar5: Robot, planar_run: tuple[RunResult, Rrd]
-) -> None:
+def test_static_path_settings_and_planar_geometry(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = planar_run
     strip = np.array(rrd.static_columns(f"{PREFIX}/path")["LineStrips3D:strips"][0])
     path = _square(planar5)
@@ -203,9 +201,7 @@ def test_static_path_settings_and_planar_geometry(
     assert {"Cylinders3D", "Ellipsoids3D"} <= kinds
 
 
-def test_each_moving_joint_has_one_transform_per_step(
-    planar5: Robot, planar_run: tuple[RunResult, Rrd]
-) -> None:
+def test_each_moving_joint_has_one_transform_per_step(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = planar_run
     joints = rrd.entity(f"{PREFIX}/robot/joints")
     child = joints.column("Transform3D:child_frame").to_pylist()
@@ -255,9 +251,7 @@ def test_panda_meshes_resolved_and_collision_left_out(panda_run: tuple[RunResult
     assert not any("collision" in e for e in rrd.static)
 
 
-def test_panda_joint_transform_equals_pinocchio_placement(
-    panda: Robot, panda_run: tuple[RunResult, Rrd]
-) -> None:
+def test_panda_joint_transform_equals_pinocchio_placement(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = panda_run
     P = PREFIX
     joints = rrd.entity(f"{P}/robot/joints")
@@ -280,9 +274,7 @@ def test_panda_joint_transform_equals_pinocchio_placement(
             np.testing.assert_allclose(R, M.rotation, atol=2e-6, err_msg=b)
 
 
-def test_panda_locked_fingers_stay_at_their_value(
-    panda: Robot, panda_run: tuple[RunResult, Rrd]
-) -> None:
+def test_panda_locked_fingers_stay_at_their_value(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
     _, rrd = panda_run
     finger = rrd.static_columns(f"{PREFIX}/robot/static/panda_finger_joint1")
     d = panda.locked["panda_finger_joint1"]
@@ -321,9 +313,7 @@ class _RaiseAt(Sink):
 
 
 @pytest.mark.parametrize("recorder_first", [False, True])
-def test_a_failing_sink_leaves_a_readable_rrd(
-    planar5: Robot, tmp_path: Path, recorder_first: bool
-) -> None:
+def test_a_failing_sink_leaves_a_readable_rrd(planar5: Robot, tmp_path: Path, recorder_first: bool) -> None:
     """A sink raises on the block starting at k = 150 (blocks of 50 steps).
 
     The recorder keeps exactly the blocks it was handed before the failure: steps 0 … 149 when
@@ -346,9 +336,7 @@ def test_a_failing_sink_leaves_a_readable_rrd(
     norm = rrd.values(f"{PREFIX}/error/norm", "Scalars:scalars")[:, 0]
     np.testing.assert_array_equal(norm, result.error_norm[:k])
     last = rrd.texts(f"{PREFIX}/events")[-1]
-    assert (
-        last[:2] == (k - 1, "ERROR") and "run failed" in last[2] and "stop at step 150" in last[2]
-    )
+    assert last[:2] == (k - 1, "ERROR") and "run failed" in last[2] and "stop at step 150" in last[2]
 
 
 def test_divergence_is_logged_and_the_steps_before_kept(planar5: Robot, tmp_path: Path) -> None:
@@ -386,9 +374,7 @@ def test_several_runs_share_one_recording(planar5: Robot, tmp_path: Path) -> Non
     for prefix, solver in [("cmp/zd", "tdtzd-u"), ("cmp/pinv", "pinv")]:
         opts = RunOptions(tau=1e-3, duration=0.1, block=40, progress=False)
         kw: dict[str, Any] = {"h": 0.3} if solver == "tdtzd-u" else {}
-        results[prefix] = run(
-            planar5, _square(planar5), solver, options=opts, sinks=[Recorder(rec, prefix)], **kw
-        )
+        results[prefix] = run(planar5, _square(planar5), solver, options=opts, sinks=[Recorder(rec, prefix)], **kw)
     with pytest.raises(ConfigError, match="already used"):
         Recorder(rec, "cmp/zd").on_start(_info(planar5))
     close_recording(rec)

@@ -54,7 +54,7 @@ def test_tip_at_the_chapter_start(planar5: Robot, planar3: Robot) -> None:
 
 
 def _fd_check(robot: Robot, q: np.ndarray, v: np.ndarray, eps: float = 1e-6) -> None:
-    f0, J0 = robot.kinematics(q)
+    _f0, J0 = robot.kinematics(q)
     fp, Jp = robot.kinematics(robot.integrate(q, v, eps))
     fm, Jm = robot.kinematics(robot.integrate(q, v, -eps))
     if robot.task == "pose":  # the orientation part: compare the world angular velocity
@@ -180,8 +180,10 @@ def test_unknown_task() -> None:
 
 def test_floating_base_is_refused(tmp_path: Path) -> None:
     text = planar_urdf([1.0, 1.0]).replace(
-        '<link name="base_link">', '<link name="world"/>\n  <joint name="float" type="floating">'
-        '<parent link="world"/><child link="base_link"/></joint>\n  <link name="base_link">', 1
+        '<link name="base_link">',
+        '<link name="world"/>\n  <joint name="float" type="floating">'
+        '<parent link="world"/><child link="base_link"/></joint>\n  <link name="base_link">',
+        1,
     )
     p = tmp_path / "floating.urdf"
     p.write_text(text)

@@ -97,8 +97,9 @@ def test_duration_not_a_multiple_of_tau_says_what_is_done(planar3: Robot) -> Non
     assert res.steps == 100
 
 
-@pytest.mark.parametrize(("q0", "message"), [([0.1, 0.2], "q0 must have 3 values, got 2"),
-                                             ([0.1, math.nan, 0.2], "q0 must be finite")])
+@pytest.mark.parametrize(
+    ("q0", "message"), [([0.1, 0.2], "q0 must have 3 values, got 2"), ([0.1, math.nan, 0.2], "q0 must be finite")]
+)
 def test_bad_q0(planar3: Robot, q0: list[float], message: str) -> None:
     path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
     with pytest.raises(ConfigError, match=message):
@@ -117,7 +118,7 @@ def test_path_callable_with_bad_output(planar3: Robot) -> None:
     with pytest.raises(ConfigError, match="expected 2"):
         CallablePath(lambda t: ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]), dim=2)
     late_nan = CallablePath(lambda t: ([1.0, 2.0] if t < 0.05 else [math.nan, 2.0], [0.0, 0.0]))
-    with pytest.raises(ConfigError, match="non-finite value at t=0.05"):
+    with pytest.raises(ConfigError, match=r"non-finite value at t=0\.05"):
         run(planar3, late_nan, "pinv", options=RunOptions(duration=0.1, block=20))
 
 
@@ -160,7 +161,10 @@ def test_singularity_continue_policy_only_reports(planar3: Robot) -> None:
 
 def test_divergence_stops_at_the_first_bad_step(planar5: Robot) -> None:
     path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
-    with pytest.warns(ZdpinWarning), pytest.raises(DivergenceError, match=r"solver 'edtzd-u' diverged at step (\d+)") as info:
+    with (
+        pytest.warns(ZdpinWarning),
+        pytest.raises(DivergenceError, match=r"solver 'edtzd-u' diverged at step (\d+)") as info,
+    ):
         run(planar5, path, "edtzd-u", options=RunOptions(duration=2.0, block=64), h=2.5)
     err = info.value
     partial = err.result  # type: ignore[attr-defined]
@@ -172,9 +176,28 @@ def test_divergence_stops_at_the_first_bad_step(planar5: Robot) -> None:
 
 def test_divergence_in_the_cli_keeps_json_and_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out_json, out_rrd = tmp_path / "run.json", tmp_path / "run.rrd"
-    code = main(["run", "--robot", "planar5", "--path", "circle", "--radius", "0.2", "--duration", "2",
-                 "--solver", "edtzd-u", "--h", "2.5", "--json", str(out_json), "--save", str(out_rrd),
-                 "--no-progress"])
+    code = main(
+        [
+            "run",
+            "--robot",
+            "planar5",
+            "--path",
+            "circle",
+            "--radius",
+            "0.2",
+            "--duration",
+            "2",
+            "--solver",
+            "edtzd-u",
+            "--h",
+            "2.5",
+            "--json",
+            str(out_json),
+            "--save",
+            str(out_rrd),
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 1 and "diverged at step" in err and "Traceback" not in err
     record = json.loads(out_json.read_text())
@@ -212,9 +235,21 @@ def test_json_is_written_atomically(tmp_path: Path) -> None:
 def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
     out_json = tmp_path / "r.json"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "zdpin", "run", "--robot", "planar5", "--duration", "2000", "--no-progress",
-         "--json", str(out_json)],
-        stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "zdpin",
+            "run",
+            "--robot",
+            "planar5",
+            "--duration",
+            "2000",
+            "--no-progress",
+            "--json",
+            str(out_json),
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
     )
     time.sleep(4.0)
     proc.send_signal(signal.SIGINT)
@@ -234,8 +269,9 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
     seed=st.integers(0, 2**31 - 1),
     radius_share=st.floats(0.02, 0.3),
 )
-def test_random_planar_chains_never_produce_nan(tmp_path_factory: pytest.TempPathFactory, lengths: list[float],
-                                                seed: int, radius_share: float) -> None:
+def test_random_planar_chains_never_produce_nan(
+    tmp_path_factory: pytest.TempPathFactory, lengths: list[float], seed: int, radius_share: float
+) -> None:
     rng = np.random.default_rng(seed)
     p = tmp_path_factory.mktemp("chain") / "chain.urdf"
     p.write_text(planar_urdf(lengths))
@@ -257,7 +293,9 @@ def test_random_planar_chains_never_produce_nan(tmp_path_factory: pytest.TempPat
 _VALID = planar_urdf([1.0, 0.8, 0.6])
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_urdf_fuzz_raises_only_library_errors(tmp_path: Path, data: st.DataObject) -> None:
     text = _VALID

@@ -323,9 +323,7 @@ def test_euler_unknown_rule_starts_with_J_minus_1_equal_J0(
         assert_close(X[k + 1], expected)
 
 
-def taylor_expected(
-    J: list[Array], tauJd: Callable[[int], Array], X0: Array, h: float
-) -> list[Array]:
+def taylor_expected(J: list[Array], tauJd: Callable[[int], Array], X0: Array, h: float) -> list[Array]:
     """The SPEC's Taylor rule with its start, written out term by term."""
     X = [X0]
     X.append(2 * X[0] - X[0] @ J[0] @ X[0])  # X_1: Newton
@@ -350,13 +348,7 @@ def test_taylor_known_rule_and_start(sequence: tuple[list[Array], list[Array], A
         assert_close(actual, want)
     # The data discriminate: the misprinted h-term (J̇ in place of J) gives another X_3.
     k = 2
-    misprint = (
-        -tau * X[k] @ Jd[k] @ X[k]
-        - h * zd_residual(X[k], Jd[k])
-        + 1.5 * X[k]
-        - X[k - 1]
-        + 0.5 * X[k - 2]
-    )
+    misprint = -tau * X[k] @ Jd[k] @ X[k] - h * zd_residual(X[k], Jd[k]) + 1.5 * X[k] - X[k - 1] + 0.5 * X[k - 2]
     assert fro(misprint - X[3]) > 1e-3
 
 
@@ -388,9 +380,7 @@ def test_zd_mp_rules(sequence: tuple[list[Array], list[Array], Array]) -> None:
     Xk = run_steps("zd-mp-k", J, Jd, X0, tau=tau, h=h)
     Xu = run_steps("zd-mp-u", J, Jd, X0, tau=tau, h=h)
     for k in range(len(J)):
-        np.testing.assert_allclose(
-            Xk[k + 1], zd_mp_expected(Xk[k], J[k], tau * Jd[k], h), atol=1e-12
-        )
+        np.testing.assert_allclose(Xk[k + 1], zd_mp_expected(Xk[k], J[k], tau * Jd[k], h), atol=1e-12)
         D = J[k] - J[k - 1] if k else np.zeros_like(J[0])  # J_{−1} = J_0
         np.testing.assert_allclose(Xu[k + 1], zd_mp_expected(Xu[k], J[k], D, h), atol=1e-12)
 
@@ -449,9 +439,7 @@ FIXED_KW: dict[str, dict[str, float]] = {"dls": {"damping": 1e-8}}
 
 @pytest.mark.parametrize("init", ["perturbed", "transpose"])
 @pytest.mark.parametrize("name", solver_names())
-def test_fixed_jacobian_converges_to_a_right_inverse(
-    name: str, init: str, rng: np.random.Generator
-) -> None:
+def test_fixed_jacobian_converges_to_a_right_inverse(name: str, init: str, rng: np.random.Generator) -> None:
     J = rng.standard_normal((3, 7))
     Jdot = np.zeros_like(J)
     s = make_solver(name, tau=1e-3, **FIXED_KW.get(name, {}))
@@ -475,9 +463,7 @@ def test_fixed_jacobian_converges_to_a_right_inverse(
     ("name", "stable", "unstable"),
     [("edtzd-u", 1.9, 2.1), ("edtzd-k", 1.9, 2.1), ("zd-mp-u", 1.9, 2.1), ("tdtzd-u", 0.95, 1.05)],
 )
-def test_documented_stable_range(
-    name: str, stable: float, unstable: float, rng: np.random.Generator
-) -> None:
+def test_documented_stable_range(name: str, stable: float, unstable: float, rng: np.random.Generator) -> None:
     """Euler-type rules are stable for 0 < h < 2, the Taylor rule for 0 < h < 1."""
     J = rng.standard_normal((2, 5))
     X0 = np.linalg.pinv(J) + 1e-3 * rng.standard_normal((5, 2))

@@ -93,9 +93,7 @@ def test_bad_points_fail_before_running() -> None:
         run_sweep({"tau": [-1.0]}, backend="inline")
     with pytest.raises(UnknownNameError, match="known robots"):
         run_sweep({"robot": ["planar7"]}, backend="inline")
-    with pytest.raises(
-        ConfigError, match="unknown sweep backend 'ray'; choose one of: inline, process, dask"
-    ):
+    with pytest.raises(ConfigError, match="unknown sweep backend 'ray'; choose one of: inline, process, dask"):
         run_sweep({"tau": [1e-3]}, backend="ray")
     with pytest.raises(ConfigError, match="for --backend dask"):
         run_sweep({"tau": [1e-3]}, backend="process", address="tcp://127.0.0.1:8786")
@@ -135,9 +133,7 @@ def test_grid_file_toml_and_json(tmp_path: Path) -> None:
     points = g.points()
     assert len(points) == 2 * 3 + 2
     assert [g.records(p) for p in points] == [False] * 6 + [True] * 2
-    (tmp_path / "g.json").write_text(
-        json.dumps({"solver": ["edtzd-k"], "h": [0.5, 1.0, 1.5], "duration": 0.5})
-    )
+    (tmp_path / "g.json").write_text(json.dumps({"solver": ["edtzd-k"], "h": [0.5, 1.0, 1.5], "duration": 0.5}))
     from_json = {point_key(p) for p in load_grid(tmp_path / "g.json").points()}
     assert from_json == {point_key(p) for p in points if p["solver"] == "edtzd-k"}
     (tmp_path / "g.yaml").write_text("")
@@ -169,14 +165,10 @@ def test_failed_points_are_rows_with_their_error(inline_rows: list[dict[str, Any
                 "min_sigma",
             ):
                 assert math.isfinite(r[c]) and r[c] > 0, c
-            assert r["max_error"] < 0.05 and r["h_used"] == (
-                1.0 if r["solver"] == "newton" else 0.3
-            )
+            assert r["max_error"] < 0.05 and r["h_used"] == (1.0 if r["solver"] == "newton" else 0.3)
 
 
-def test_process_pool_gives_the_same_table(
-    inline_rows: list[dict[str, Any]], tmp_path: Path
-) -> None:
+def test_process_pool_gives_the_same_table(inline_rows: list[dict[str, Any]], tmp_path: Path) -> None:
     res = run_sweep(SMALL, tmp_path, backend="process", workers=2)
     assert res.ran == 10 and res.lost == 0 and res.failed == 4
     assert table(res.rows) == table(inline_rows)
@@ -184,9 +176,7 @@ def test_process_pool_gives_the_same_table(
     assert table(written) == table(inline_rows)  # NaN is null there
 
 
-def test_dask_cluster_gives_the_same_table(
-    inline_rows: list[dict[str, Any]], tmp_path: Path
-) -> None:
+def test_dask_cluster_gives_the_same_table(inline_rows: list[dict[str, Any]], tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")  # CI installs zdpin[test], which has it
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
@@ -196,9 +186,7 @@ def test_dask_cluster_gives_the_same_table(
     assert table(res.rows) == table(inline_rows)
 
 
-def test_tables_are_written_as_csv_json_parquet(
-    tmp_path: Path, inline_rows: list[dict[str, Any]]
-) -> None:
+def test_tables_are_written_as_csv_json_parquet(tmp_path: Path, inline_rows: list[dict[str, Any]]) -> None:
     store = ResultStore(tmp_path)
     files = store.write_tables(inline_rows, COLUMNS, kinds=COLUMN_KINDS)
     assert [f.name for f in files] == ["results.csv", "results.json", "results.parquet"]
@@ -238,9 +226,7 @@ def test_resume_skips_finished_points(tmp_path: Path) -> None:
 
 
 def test_recordings_only_for_the_points_asked_for(tmp_path: Path) -> None:
-    grid = Grid.of(
-        {"solver": ["newton", "tdtzd-u"], "duration": 0.2}, record={"solver": ["tdtzd-u"]}
-    )
+    grid = Grid.of({"solver": ["newton", "tdtzd-u"], "duration": 0.2}, record={"solver": ["tdtzd-u"]})
     res = run_sweep(grid, tmp_path, backend="inline")
     rec = {r["solver"]: r["recording"] for r in res.rows}
     key = point_key(next(p for p in grid.points() if p["solver"] == "tdtzd-u"))
@@ -344,9 +330,7 @@ def test_cli_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "6 points: 0 run, 6 already done (skipped)" in capsys.readouterr().out
 
 
-def test_cli_sweep_grid_file_on_a_local_dask_cluster(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_cli_sweep_grid_file_on_a_local_dask_cluster(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("distributed")
     (tmp_path / "grid.json").write_text(json.dumps({"solver": ["edtzd-k"], "duration": 0.3}))
     argv = [
@@ -378,18 +362,12 @@ def test_cli_sweep_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert "give a grid file" in capsys.readouterr().err
     assert exit_code(["sweep", "--param", "solvr=newton", "--out", str(tmp_path)]) == 2
     assert "unknown sweep parameter 'solvr'" in capsys.readouterr().err
-    assert (
-        exit_code(["sweep", "--param", "tau=1e-3", "--backend", "ray", "--out", str(tmp_path)]) == 2
-    )
+    assert exit_code(["sweep", "--param", "tau=1e-3", "--backend", "ray", "--out", str(tmp_path)]) == 2
     assert not any(tmp_path.iterdir())  # nothing ran
 
 
 def test_cli_record_option_selects_points() -> None:
-    grid = grid_from_args(
-        None, ["solver=newton,tdtzd-u", "tau=1e-2,1e-3"], ["solver=tdtzd-u", "tau=1e-3"]
-    )
-    assert [(p["solver"], p["tau"]) for p in grid.points() if grid.records(p)] == [
-        ("tdtzd-u", 1e-3)
-    ]
+    grid = grid_from_args(None, ["solver=newton,tdtzd-u", "tau=1e-2,1e-3"], ["solver=tdtzd-u", "tau=1e-3"])
+    assert [(p["solver"], p["tau"]) for p in grid.points() if grid.records(p)] == [("tdtzd-u", 1e-3)]
     everything = grid_from_args(None, ["solver=newton,tdtzd-u"], ["all"])
     assert all(everything.records(p) for p in everything.points())

@@ -20,7 +20,7 @@ EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
 
 
-class _Usage(Exception):
+class _UsageError(Exception):
     """A bad command-line value (exit code 2)."""
 
 
@@ -28,9 +28,9 @@ def _floats(text: str, what: str) -> list[float]:
     try:
         values = [float(x) for x in text.replace(" ", "").split(",") if x]
     except ValueError:
-        raise _Usage(f"{what} must be comma-separated numbers, got {text!r}") from None
+        raise _UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
     if not values:
-        raise _Usage(f"{what} is empty")
+        raise _UsageError(f"{what} is empty")
     return values
 
 
@@ -61,11 +61,20 @@ def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Reru
     g = p.add_argument_group("Rerun output")
     g.add_argument("--save", metavar="FILE", help=save_help)
     g.add_argument("--spawn", action="store_true", help="spawn the native Rerun viewer")
-    g.add_argument("--connect", nargs="?", const="rerun+http://127.0.0.1:9876/proxy", metavar="URL",
-                   help="stream to a running viewer (default %(const)s)")
+    g.add_argument(
+        "--connect",
+        nargs="?",
+        const="rerun+http://127.0.0.1:9876/proxy",
+        metavar="URL",
+        help="stream to a running viewer (default %(const)s)",
+    )
     g.add_argument("--serve", action="store_true", help="serve the web viewer (on --bind, loopback by default)")
-    g.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
-                   help="address the web viewer and gRPC proxy listen on (default %(default)s; others warn)")
+    g.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address the web viewer and gRPC proxy listen on (default %(default)s; others warn)",
+    )
 
 
 def _add_task_args(p: argparse.ArgumentParser) -> None:
@@ -78,8 +87,12 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--lock", action="append", default=[], metavar="JOINT[=VALUE]", help="lock a joint (repeatable)")
     g.add_argument("--q0", metavar="V1,V2,...", help="start configuration (default: the robot's reference)")
     g = p.add_argument_group("path")
-    g.add_argument("--path", default="circle", choices=["square", "circle", "line", "lissajous", "figure8"],
-                   help="desired path, placed at the start (default %(default)s)")
+    g.add_argument(
+        "--path",
+        default="circle",
+        choices=["square", "circle", "line", "lissajous", "figure8"],
+        help="desired path, placed at the start (default %(default)s)",
+    )
     g.add_argument("--side", type=_positive_float, help="square side [m]")
     g.add_argument("--radius", type=_positive_float, help="circle radius [m]")
     g.add_argument("--size", type=_positive_float, help="line length or Lissajous amplitude [m]")
@@ -91,14 +104,31 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     gg = g.add_mutually_exclusive_group()
     gg.add_argument("--h", type=_positive_float, help="step size h = τγ (default: the solver's)")
     gg.add_argument("--gamma", type=_positive_float, help="ZD gain γ [1/s]")
-    g.add_argument("--kappa", type=_nonneg_float, default=None,
-                   help="position-feedback gain κ [1/s] (default 10 for `run`/`compare`)")
-    g.add_argument("--on-singular", choices=["damp", "continue", "stop"], default="damp",
-                   help="near a singularity: damped fallback, only report, or stop (default %(default)s)")
-    g.add_argument("--nullspace", action="append", default=[], metavar="OBJECTIVE[:WEIGHT]",
-                   help="secondary objective in the null space: centring, limits, manipulability, posture (repeatable)")
-    g.add_argument("--velocity-limits", choices=["on", "off"], default="off",
-                   help="scale commands to the URDF joint velocity limits (default %(default)s)")
+    g.add_argument(
+        "--kappa",
+        type=_nonneg_float,
+        default=None,
+        help="position-feedback gain κ [1/s] (default 10 for `run`/`compare`)",
+    )
+    g.add_argument(
+        "--on-singular",
+        choices=["damp", "continue", "stop"],
+        default="damp",
+        help="near a singularity: damped fallback, only report, or stop (default %(default)s)",
+    )
+    g.add_argument(
+        "--nullspace",
+        action="append",
+        default=[],
+        metavar="OBJECTIVE[:WEIGHT]",
+        help="secondary objective in the null space: centring, limits, manipulability, posture (repeatable)",
+    )
+    g.add_argument(
+        "--velocity-limits",
+        choices=["on", "off"],
+        default="off",
+        help="scale commands to the URDF joint velocity limits (default %(default)s)",
+    )
     g = p.add_argument_group("outputs")
     g.add_argument("--json", metavar="FILE", help="write the run record as JSON")
     g.add_argument("--export", metavar="FILE", help="write the per-step time series (.npz, .csv or .mat)")
@@ -136,8 +166,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", metavar="DIR", help="write one .rrd per scenario into DIR")
     p.add_argument("--plots", metavar="DIR", help="write the chapter-style PNG figures into DIR")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
-    p.add_argument("--explain", action="store_true",
-                   help="also run the studies that show where the errors come from (pinv, tau/10, kappa > 0)")
+    p.add_argument(
+        "--explain",
+        action="store_true",
+        help="also run the studies that show where the errors come from (pinv, tau/10, kappa > 0)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sub.add_parser("robots", help="the named arms")
@@ -146,14 +179,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="a parameter sweep over a grid (see `zdpin sweep --help`)")
     p.add_argument("grid", nargs="?", help="grid file (TOML or JSON)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,...", help="a grid axis (repeatable)")
-    p.add_argument("--backend", default="process",
-                   help="where points run: inline (this process, for debugging), process (default: a local pool "
-                        "on all cores) or dask (a Dask cluster; pip install 'zdpin[cluster]')")
-    p.add_argument("--address", metavar="tcp://HOST:8786",
-                   help="Dask scheduler to connect to (with --backend dask; default: a local cluster on 127.0.0.1)")
-    p.add_argument("--record", action="append", default=[], metavar="all|NAME=V1,V2,...",
-                   help="save a Rerun recording (OUT/recordings/KEY.rrd) of every point (all) or of the points "
-                        "matching (repeatable: all must match)")
+    p.add_argument(
+        "--backend",
+        default="process",
+        help="where points run: inline (this process, for debugging), process (default: a local pool "
+        "on all cores) or dask (a Dask cluster; pip install 'zdpin[cluster]')",
+    )
+    p.add_argument(
+        "--address",
+        metavar="tcp://HOST:8786",
+        help="Dask scheduler to connect to (with --backend dask; default: a local cluster on 127.0.0.1)",
+    )
+    p.add_argument(
+        "--record",
+        action="append",
+        default=[],
+        metavar="all|NAME=V1,V2,...",
+        help="save a Rerun recording (OUT/recordings/KEY.rrd) of every point (all) or of the points "
+        "matching (repeatable: all must match)",
+    )
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
     p.add_argument("--out", metavar="DIR", default="sweep-out", help="output folder (default %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -232,7 +276,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
         if value:
             check_writable(value, f"--{flag}")
     if getattr(args, "export", None) and Path(args.export).suffix.lower() not in EXPORT_FORMATS:
-        raise _Usage(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
+        raise _UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
 
 
 def _open_viewer(args: argparse.Namespace, name: str) -> Any:
@@ -306,7 +350,7 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
 
                 if not isinstance(exc, ZdpinError) or not hasattr(exc, "result"):
                     raise
-                results.append((solver.name, exc.result))  # type: ignore[attr-defined]
+                results.append((solver.name, exc.result))
                 print(f"zdpin: error: {exc}", file=sys.stderr)
                 status = EXIT_FAILED
                 if len(made) == 1:
@@ -334,15 +378,32 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
 
 
 def _compare_table(results: Sequence[tuple[str, Any]]) -> str:
-    head = ["solver", "status", "max ||e|| [m]", "final ||e|| [m]", "max ||JX-I||", "max ||XJX-X||",
-            "max ||XJJ'-J'||", "us/step"]
+    head = [
+        "solver",
+        "status",
+        "max ||e|| [m]",
+        "final ||e|| [m]",
+        "max ||JX-I||",
+        "max ||XJX-X||",
+        "max ||XJJ'-J'||",
+        "us/step",
+    ]
     rows = []
     for name, res in results:
         s = res.summary()
         mr = s["max_residual"]
-        rows.append([name, s["status"], f"{s['max_error']:.3e}", f"{s['final_error']:.3e}",
-                     f"{mr.get('right_inverse', math.nan):.2e}", f"{mr.get('zd', math.nan):.2e}",
-                     f"{mr.get('min_norm', math.nan):.2e}", f"{s['time_per_step_us']:.1f}"])
+        rows.append(
+            [
+                name,
+                s["status"],
+                f"{s['max_error']:.3e}",
+                f"{s['final_error']:.3e}",
+                f"{mr.get('right_inverse', math.nan):.2e}",
+                f"{mr.get('zd', math.nan):.2e}",
+                f"{mr.get('min_norm', math.nan):.2e}",
+                f"{s['time_per_step_us']:.1f}",
+            ]
+        )
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths)), *(fmt.format(*r) for r in rows)])
@@ -362,11 +423,13 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         if save_dir is not None:
             from zdpin.recording import Recorder, open_recording
 
-            rec = open_recording(application_id="zdpin", recording_name=f"paper {name}",
-                                 save=str(save_dir / f"{name}.rrd"))
+            rec = open_recording(
+                application_id="zdpin", recording_name=f"paper {name}", save=str(save_dir / f"{name}.rrd")
+            )
 
             def sinks(spec: Any, rec: Any = rec) -> list[Any]:
                 return [Recorder(rec, prefix=f"{spec.solver}_tau{spec.tau:g}")]
+
         try:
             results = run_scenario(name, sinks=sinks if rec is not None else None, progress=not args.no_progress)
         finally:
@@ -400,19 +463,27 @@ def _paper_plots(name: str, results: Sequence[Any], out: Path) -> None:
 
     if name == "S1":
         main = next(r for r in results if r.spec.solver == "tdtzd-u")
-        plots.save(plots.joint_figure(main.result, "S1, tdtzd-u: joint angles and velocities (Fig. 1.3)"),
-                   out / "S1_fig1.3_joints.png")
-        plots.save(plots.motion_figure(main.result, main.robot, title="S1, tdtzd-u: motion and error (Fig. 1.4)"),
-                   out / "S1_fig1.4_motion.png")
+        plots.save(
+            plots.joint_figure(main.result, "S1, tdtzd-u: joint angles and velocities (Fig. 1.3)"),
+            out / "S1_fig1.3_joints.png",
+        )
+        plots.save(
+            plots.motion_figure(main.result, main.robot, title="S1, tdtzd-u: motion and error (Fig. 1.4)"),
+            out / "S1_fig1.4_motion.png",
+        )
         runs = [(r.spec.solver, r.result) for r in results if r.spec.solver != "tdtzd-u"]
-        plots.save(plots.error_figure(runs, "S1: Euler-type models and Newton iteration (Fig. 1.5)"),
-                   out / "S1_fig1.5_errors.png")
+        plots.save(
+            plots.error_figure(runs, "S1: Euler-type models and Newton iteration (Fig. 1.5)"),
+            out / "S1_fig1.5_errors.png",
+        )
     else:
         runs = [(f"{r.spec.solver}, tau={r.spec.tau:g} s", r.result) for r in results]
         plots.save(plots.error_figure(runs, "S2: three-link arm, h = 1 (Fig. 1.6)"), out / "S2_fig1.6_errors.png")
         main = results[-1]
-        plots.save(plots.motion_figure(main.result, main.robot, title=f"S2, {main.spec.solver}: motion and error"),
-                   out / "S2_motion.png")
+        plots.save(
+            plots.motion_figure(main.result, main.robot, title=f"S2, {main.spec.solver}: motion and error"),
+            out / "S2_motion.png",
+        )
 
 
 def _cmd_robots() -> int:
@@ -478,7 +549,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         if args.command == "solvers":
             return _cmd_solvers()
         return _cmd_sweep(args)
-    except _Usage as exc:
+    except _UsageError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except (ConfigError, UnknownNameError) as exc:

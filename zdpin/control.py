@@ -38,8 +38,21 @@ RESIDUAL_NAMES = diagnostics.Residuals._fields
 
 
 #: The per-step series a StepBlock and a RunResult share (besides the residuals).
-_SERIES = ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min", "manipulability", "scale",
-           "damped", "nullspace_norm")
+_SERIES = (
+    "t",
+    "q",
+    "qdot",
+    "f",
+    "r_d",
+    "rdot_d",
+    "eps",
+    "error_norm",
+    "sigma_min",
+    "manipulability",
+    "scale",
+    "damped",
+    "nullspace_norm",
+)
 
 
 def residual_names(pinv_error: bool = False) -> tuple[str, ...]:
@@ -338,9 +351,7 @@ class _Buffers:
         self.null_norm = np.zeros(B)
 
 
-def _empty_result(
-    settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]
-) -> RunResult:
+def _empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
     def z(*shape: int) -> Array:
         return np.full(shape, np.nan)
 
@@ -473,7 +484,7 @@ def run(
         raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
     elif not math.isclose(solver.tau, opts.tau):
         raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
-    q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")
+    q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
     _warn_settings(robot, path, solver, opts, q)
     vlim = None if opts.velocity_limit is None else np.asarray(opts.velocity_limit, dtype=float)
     if vlim is not None and vlim.shape != (robot.nv,):  # +inf allowed: a joint without a limit
@@ -483,9 +494,7 @@ def run(
     n_total = N + 1
     nq, nv, m = robot.nq, robot.nv, robot.m
     settings = _settings(robot, path, solver, opts, q)
-    result = _empty_result(
-        settings, n_total if opts.keep_arrays else 0, nq, nv, m, residual_names(opts.pinv_error)
-    )
+    result = _empty_result(settings, n_total if opts.keep_arrays else 0, nq, nv, m, residual_names(opts.pinv_error))
     info = RunInfo(robot, path, solver, opts, q.copy(), N, settings)
     all_sinks = [*sinks]
     if opts.progress is not False:
@@ -517,9 +526,7 @@ def run(
             filled = 0
             for i in range(count):
                 k = k0 + i
-                estimate = solver.estimate
-                if damping_active:
-                    estimate = _damped(opts.damping)
+                estimate: Callable[[Array], Array] = _damped(opts.damping) if damping_active else solver.estimate
                 st = mvn_step(robot, estimate, q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
                 X, qdot = st.X, st.qdot
                 xx = float(np.vdot(X, X))
@@ -541,9 +548,7 @@ def run(
                         if not damping_active:
                             damping_active = True
                             # the damped step keeps the null-space term and the velocity limit
-                            st = mvn_step(
-                                robot, _damped(opts.damping), q, R[i], V[i], kappa, nullspace, t_blk[i], vlim
-                            )
+                            st = mvn_step(robot, _damped(opts.damping), q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
                             X, qdot = st.X, st.qdot
                     elif damping_active and sig > 2.0 * thr:  # hysteresis: leave well clear of the region
                         damping_active = False
@@ -740,9 +745,7 @@ class _FlushState:
                             stacklevel=4,
                         )
             self.outside = out[-1].copy()
-        if any(e.kind == "singular-enter" for e in events) and not any(
-            e.kind == "singular-enter" for e in self.events
-        ):
+        if any(e.kind == "singular-enter" for e in events) and not any(e.kind == "singular-enter" for e in self.events):
             warnings.warn(
                 f"near singularity: sigma_min(J) fell below {thr:g} at t = "
                 f"{next(e.t for e in events if e.kind == 'singular-enter'):g} s ({self.opts.on_singular})",

@@ -99,10 +99,7 @@ def residuals(J: ArrayLike, X: ArrayLike, *, pinv_error: bool = False) -> Residu
     Xa = _as_stack(X, "X")
     m, n = Ja.shape[-2:]
     if Xa.shape[-2:] != (n, m):
-        raise ConfigError(
-            f"X must have shape (..., n, m) = (..., {n}, {m}) for J of shape {Ja.shape}, "
-            f"got {Xa.shape}"
-        )
+        raise ConfigError(f"X must have shape (..., n, m) = (..., {n}, {m}) for J of shape {Ja.shape}, got {Xa.shape}")
     JT = np.swapaxes(Ja, -1, -2)
     JX = Ja @ Xa
     XJ = Xa @ Ja

@@ -246,9 +246,7 @@ class PostureTarget(Objective):
 
     name = "posture"
 
-    def __init__(
-        self, robot: Robot, q_target: Sequence[float] | Array | None = None, weight: float = 1.0
-    ) -> None:
+    def __init__(self, robot: Robot, q_target: Sequence[float] | Array | None = None, weight: float = 1.0) -> None:
         super().__init__(robot, weight)
         target = _reference(robot) if q_target is None else q_target
         self.q_target = robot.check_q(target, "q_target")
@@ -378,9 +376,7 @@ class CallableObjective:
 
     name = "callable"
 
-    def __init__(
-        self, fn: Callable[[Array, float], Any], weight: float = 1.0, nv: int | None = None
-    ) -> None:
+    def __init__(self, fn: Callable[[Array, float], Any], weight: float = 1.0, nv: int | None = None) -> None:
         if not callable(fn):
             raise ConfigError(f"the null-space objective must be callable z(q, t), got {fn!r}")
         self.fn = fn
@@ -391,9 +387,7 @@ class CallableObjective:
         z = np.asarray(self.fn(q, t), dtype=float)
         nv = self.nv if self.nv is not None else J.shape[1]
         if z.shape != (nv,):
-            raise ConfigError(
-                f"the null-space callable must return {nv} values, got shape {z.shape}"
-            )
+            raise ConfigError(f"the null-space callable must return {nv} values, got shape {z.shape}")
         return self.weight * z
 
     def __add__(self, other: Objective | CallableObjective | Combined) -> Combined:
@@ -419,9 +413,7 @@ class Combined:
             elif isinstance(term, (Objective, CallableObjective)):
                 flat.append(term)
             else:
-                raise ConfigError(
-                    f"a Combined objective takes Objective or CallableObjective terms, got {term!r}"
-                )
+                raise ConfigError(f"a Combined objective takes Objective or CallableObjective terms, got {term!r}")
         if not flat:
             raise ConfigError("a Combined objective needs at least one term")
         self.terms: tuple[Term, ...] = tuple(flat)
@@ -429,9 +421,7 @@ class Combined:
     def _objectives(self) -> list[Objective]:
         bad = [t for t in self.terms if not isinstance(t, Objective)]
         if bad:
-            raise ConfigError(
-                f"{bad[0]!r} has no scalar criterion, so this sum has no value or gradient"
-            )
+            raise ConfigError(f"{bad[0]!r} has no scalar criterion, so this sum has no value or gradient")
         return [t for t in self.terms if isinstance(t, Objective)]
 
     def value(self, q: Array) -> float:
@@ -481,8 +471,7 @@ def make_objective(name: str, robot: Robot, weight: float | None = None) -> Obje
     key = _ALIASES.get(name, name)
     if key not in OBJECTIVES:
         raise UnknownNameError(
-            f"unknown null-space objective {name!r}; choose from: {', '.join(OBJECTIVES)} "
-            "(optionally name:weight)"
+            f"unknown null-space objective {name!r}; choose from: {', '.join(OBJECTIVES)} (optionally name:weight)"
         )
     cls = OBJECTIVES[key][0]
     return cls(robot) if weight is None else cls(robot, weight=weight)
@@ -511,14 +500,10 @@ def make_nullspace(specs: Sequence[str], robot: Robot) -> Objective | Combined |
             except ValueError as exc:
                 if isinstance(exc, ConfigError):
                     raise
-                raise ConfigError(
-                    f"weight of null-space objective {spec!r} must be a number, got {w!r}"
-                ) from exc
+                raise ConfigError(f"weight of null-space objective {spec!r} must be a number, got {w!r}") from exc
         objective = make_objective(name, robot, weight)
         if objective.name in seen:
-            raise ConfigError(
-                f"null-space objective {objective.name!r} given twice; give it once with a weight"
-            )
+            raise ConfigError(f"null-space objective {objective.name!r} given twice; give it once with a weight")
         seen.add(objective.name)
         terms.append(objective)
     if not terms:

@@ -278,7 +278,7 @@ class Line(Waypoints):
     name = "line"
 
     def __init__(self, start: Sequence[float] | Array, offset: Sequence[float] | Array, duration: float) -> None:
-        super().__init__([np.asarray(offset, dtype=float)], [_positive("duration", duration)], start=start)
+        super().__init__(np.asarray([offset], dtype=float), [_positive("duration", duration)], start=start)
 
 
 class CallablePath(DesiredPath):
@@ -290,7 +290,7 @@ class CallablePath(DesiredPath):
         if not callable(fn):
             raise ConfigError(f"a path function must be callable, got {type(fn).__name__}")
         self.fn = fn
-        r, v = self._call(0.0, dim)
+        r, _v = self._call(0.0, dim)
         self.dim = r.size
 
     def _call(self, t: float, dim: int | None) -> tuple[Array, Array]:

@@ -87,14 +87,19 @@ def planar_urdf(
             material=orange,
         )
 
-    links = [Link(name="base_link", visuals=[
-        Visual(
-            name="base",
-            origin=_origin((0.0, 0.0, -0.05)),
-            geometry=Geometry(cylinder=Cylinder(radius=0.15, length=0.04)),
-            material=grey,
+    links = [
+        Link(
+            name="base_link",
+            visuals=[
+                Visual(
+                    name="base",
+                    origin=_origin((0.0, 0.0, -0.05)),
+                    geometry=Geometry(cylinder=Cylinder(radius=0.15, length=0.04)),
+                    material=grey,
+                )
+            ],
         )
-    ])]
+    ]
     joints = []
     parent = "base_link"
     for i, length in enumerate(ls, start=1):
@@ -153,9 +158,7 @@ def planar_urdf(
         )
     )
     urdf = URDF(robot=Robot(name=name, links=links, joints=joints), load_meshes=False)
-    text: bytes = etree.tostring(
-        urdf.write_xml(), xml_declaration=True, encoding="utf-8", pretty_print=True
-    )
+    text: bytes = etree.tostring(urdf.write_xml(), xml_declaration=True, encoding="utf-8", pretty_print=True)
     return text.decode("utf-8")
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
-def _plt():  # type: ignore[no-untyped-def]
+def _plt() -> Any:
     import matplotlib
 
     if "matplotlib.pyplot" not in __import__("sys").modules:
@@ -75,13 +75,14 @@ def motion_figure(result: RunResult, robot: Robot, frames: int = 40, title: str 
     return fig
 
 
-def error_axes(ax, runs: Sequence[tuple[str, RunResult]]) -> None:  # type: ignore[no-untyped-def]
+def error_axes(ax: Any, runs: Sequence[tuple[str, RunResult]]) -> None:
     """‖ε‖(t) of several runs on a log axis."""
     styles = ["-", "--", ":", "-."]  # runs that coincide stay visible
     for i, (label, res) in enumerate(runs):
         err = np.where(res.error_norm > 0, res.error_norm, np.nan)
-        ax.semilogy(res.t, err, styles[i % len(styles)], lw=1.2,
-                    label=f"{label}: max {np.nanmax(res.error_norm):.2e} m")
+        ax.semilogy(
+            res.t, err, styles[i % len(styles)], lw=1.2, label=f"{label}: max {np.nanmax(res.error_norm):.2e} m"
+        )
     ax.set(xlabel="t [s]", ylabel="‖ε‖ [m]", title="position error")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)

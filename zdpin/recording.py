@@ -119,8 +119,7 @@ def _check_prefix(prefix: str) -> str:
     bad = [p for p in parts if not _PREFIX_PART.match(p)]
     if not parts or bad:
         raise ConfigError(
-            f"entity prefix {prefix!r} must be one or more '/'-separated names "
-            "made of letters, digits, '_', '-', '.'"
+            f"entity prefix {prefix!r} must be one or more '/'-separated names made of letters, digits, '_', '-', '.'"
         )
     return "/".join(parts)
 
@@ -309,9 +308,7 @@ class Recorder(Sink):
         flush_seconds: float = 0.2,
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
-            raise ConfigError(
-                f"recording must be a rerun.RecordingStream, got {type(recording).__name__}"
-            )
+            raise ConfigError(f"recording must be a rerun.RecordingStream, got {type(recording).__name__}")
         if path_samples < 2:
             raise ConfigError(f"path_samples must be >= 2, got {path_samples!r}")
         if not (isinstance(flush_steps, int) and flush_steps >= 1):
@@ -365,8 +362,7 @@ class Recorder(Sink):
         runs = _RUNS.setdefault(self.recording.get_recording_id(), {})
         if self.prefix in runs:
             raise ConfigError(
-                f"entity prefix {self.prefix!r} is already used in this recording; "
-                "give each run its own prefix"
+                f"entity prefix {self.prefix!r} is already used in this recording; give each run its own prefix"
             )
         runs[self.prefix] = None
         self._P: str = self.prefix
@@ -377,9 +373,7 @@ class Recorder(Sink):
         self._coords = _task_positions(info.robot, info.q0)
         self._label = run_label(self._P)
         # pinv_error is only computed on request (an SVD per step)
-        self._residual_names = [
-            r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error
-        ]
+        self._residual_names = [r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error]
         self._log_settings(info)
         self._joints = _JointSet([])
         self._joint_columns: list[int] = []  # column of each animated joint in joint_angles(q)
@@ -396,9 +390,7 @@ class Recorder(Sink):
         path_points = self._log_path(info)
         self._log_styles(info.robot)
         runs[self._P] = view = _camera(info.robot, info.q0, path_points)
-        self.recording.send_property(
-            self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1])
-        )
+        self.recording.send_property(self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1]))
         self._last_send = time.perf_counter()
         if self.send_blueprint:
             self.recording.send_blueprint(
@@ -432,10 +424,7 @@ class Recorder(Sink):
         self._pending.append(part)
         self._pending_steps += n
         self._pending_events.extend(block.events)
-        if (
-            self._pending_steps >= self.flush_steps
-            or time.perf_counter() - self._last_send >= self.flush_seconds
-        ):
+        if self._pending_steps >= self.flush_steps or time.perf_counter() - self._last_send >= self.flush_seconds:
             self._send()
 
     def _send(self) -> None:
@@ -465,9 +454,7 @@ class Recorder(Sink):
             rec.send_columns(f"{P}/robot/joints", indexes=rep, columns=cols)
         for name in ("ee", "trace", "target"):
             positions = data["target" if name == "target" else "ee"]
-            rec.send_columns(
-                f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions)
-            )
+            rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
         for name in _SCALAR_SERIES:
             cols = rr.Scalars.columns(scalars=data[name])
             rec.send_columns(f"{P}/{name}", indexes=idx, columns=cols)
@@ -543,9 +530,7 @@ class Recorder(Sink):
             t, q = j.transforms(np.array([value]))
             rec.log(
                 f"{P}/robot/static/{j.name}",
-                rr.Transform3D(
-                    translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child
-                ),
+                rr.Transform3D(translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child),
                 static=True,
             )
         self._joints = _JointSet(animated)
@@ -580,9 +565,7 @@ class Recorder(Sink):
             rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.5), colors=[color]),
             static=True,
         )
-        axes = (
-            ["x", "y", "z", "rx", "ry", "rz"][: robot.m] if robot.task != "planar" else ["x", "y"]
-        )
+        axes = ["x", "y", "z", "rx", "ry", "rz"][: robot.m] if robot.task != "planar" else ["x", "y"]
         joints = robot.joint_names
         styles = {
             "error/norm": [f"‖ε‖ {lab}"],
@@ -654,8 +637,7 @@ class Recorder(Sink):
         text = (
             f"run {result.status}: {self.steps_logged} steps recorded, "
             f"max ‖ε‖ = {result.max_error:.3g} m, "
-            f"final ‖ε‖ = {result.final_error:.3g} m"
-            + (f" ({result.error})" if result.error else "")
+            f"final ‖ε‖ = {result.final_error:.3g} m" + (f" ({result.error})" if result.error else "")
         )
         self.recording.send_columns(
             f"{self._P}/events",
@@ -667,9 +649,7 @@ class Recorder(Sink):
         )
         body = json.dumps(summary, indent=2)
         doc = f"# Run `{self._P}`: {result.status}\n\n```json\n{body}\n```\n"
-        self.recording.log(
-            f"{self._P}/summary", rr.TextDocument(doc, media_type="text/markdown"), static=True
-        )
+        self.recording.log(f"{self._P}/summary", rr.TextDocument(doc, media_type="text/markdown"), static=True)
         self.recording.send_property(self._property_name("summary"), rr.AnyValues(**_flat(raw)))
 
 
@@ -826,9 +806,7 @@ def open_recording_from_args(args: Any, application_id: str = APPLICATION_ID) ->
     return open_recording(application_id, save=save, connect=connect, serve=serve, spawn=spawn)
 
 
-def default_blueprint(
-    prefixes: Sequence[str], views: Mapping[str, View | None] | None = None
-) -> rrb.Blueprint:
+def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] | None = None) -> rrb.Blueprint:
     """The default layout for the runs under ``prefixes``: 3-D views side by side, shared plots.
 
     One 3-D view per run (robot, desired path, trace, tip and target); the log10 ‖ε‖ plot and the
@@ -845,9 +823,7 @@ def default_blueprint(
         raise ConfigError("default_blueprint needs at least one run prefix")
 
     def plot(name: str, entity: str, **kwargs: Any) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            name=name, origin="/", contents=[f"/{p}/{entity}" for p in runs], **kwargs
-        )
+        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}/{entity}" for p in runs], **kwargs)
 
     trace_range = rrb.VisibleTimeRanges(
         [
@@ -889,14 +865,8 @@ def default_blueprint(
     )
     text = rrb.Tabs(
         rrb.TextLogView(name="events", origin="/", contents=[f"/{p}/events" for p in runs]),
-        *(
-            rrb.TextDocumentView(name=f"settings · {run_label(p)}", origin=f"/{p}/settings")
-            for p in runs
-        ),
-        *(
-            rrb.TextDocumentView(name=f"summary · {run_label(p)}", origin=f"/{p}/summary")
-            for p in runs
-        ),
+        *(rrb.TextDocumentView(name=f"settings · {run_label(p)}", origin=f"/{p}/settings") for p in runs),
+        *(rrb.TextDocumentView(name=f"summary · {run_label(p)}", origin=f"/{p}/summary") for p in runs),
     )
     errors = rrb.Vertical(
         plot("log10 ‖ε‖ [m]", "error/log10_norm"),
@@ -1002,9 +972,7 @@ def show_notebook(
     runs = _runs_and_views(path)
     blueprint = default_blueprint(list(runs), views=runs) if runs else None
     for entry in reader.recordings():
-        rec = rr.RecordingStream(
-            entry.application_id, recording_id=entry.recording_id, send_properties=False
-        )
+        rec = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
         viewer.add_recording(rec, blueprint=blueprint)
         rr.send_chunks(reader.stream(store=entry), recording=rec)
         rec.flush()

@@ -505,7 +505,8 @@ class Robot:
     def describe(self) -> str:
         """One line: name, DOF, task, frame."""
         locked = f", locked {', '.join(self.locked)}" if self.locked else ""
-        return f"{self.name or self.urdf_path.stem}: nq={self.nq} nv={self.nv}, {self.task} task (m={self.m}) on {self.frame!r}{locked}"
+        name = self.name or self.urdf_path.stem
+        return f"{name}: nq={self.nq} nv={self.nv}, {self.task} task (m={self.m}) on {self.frame!r}{locked}"
 
 
 def load_robot(

@@ -177,10 +177,12 @@ def run_scenario(
             continue
         spec_run = replace(spec, **{k: v for k, v in overrides.items() if k in ("tau", "h")})
         if overrides or kappa != sc.kappa:
-            changed = ", ".join(f"{k} = {v:g}" for k, v in {**overrides, "kappa": kappa}.items() if k != "kappa" or kappa != sc.kappa)
+            changed = ", ".join(
+                f"{k} = {v:g}" for k, v in {**overrides, "kappa": kappa}.items() if k != "kappa" or kappa != sc.kappa
+            )
             spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note=f"study: {changed}")
         opts = RunOptions(tau=spec_run.tau, duration=sc.duration, kappa=kappa, progress=progress)
-        kw = {} if spec_run.solver == "newton" else {"h": spec_run.h}
+        kw: dict[str, Any] = {} if spec_run.solver == "newton" else {"h": spec_run.h}
         res = run(robot, path, spec_run.solver, q0=sc.q0, options=opts, sinks=sinks(spec_run) if sinks else (), **kw)
         scen = replace(sc, kappa=kappa) if kappa != sc.kappa else sc
         out.append(ScenarioResult(scen, spec_run, res, robot))

@@ -78,9 +78,7 @@ class StepSize:
         return self.h / self.tau
 
     @classmethod
-    def resolve(
-        cls, tau: float, h: float | None, gamma: float | None, default_h: float
-    ) -> StepSize:
+    def resolve(cls, tau: float, h: float | None, gamma: float | None, default_h: float) -> StepSize:
         """Build a step size from τ and at most one of h and γ.
 
         Args:
@@ -94,9 +92,7 @@ class StepSize:
         """
         tau_f = _positive_finite("tau", tau, " [s]")
         if h is not None and gamma is not None:
-            raise ConfigError(
-                f"give either h (= tau*gamma) or gamma, not both: got h={h!r}, gamma={gamma!r}"
-            )
+            raise ConfigError(f"give either h (= tau*gamma) or gamma, not both: got h={h!r}, gamma={gamma!r}")
         if gamma is not None:
             return cls(tau_f, tau_f * _positive_finite("gamma", gamma, " [1/s]"))
         if h is not None:
@@ -234,15 +230,10 @@ class Solver(ABC):
                     raise ConfigError("alpha applies to init='transpose' only")
                 X = np.ascontiguousarray(np.linalg.pinv(J))
             elif choice == "transpose":
-                if alpha is None:
-                    a = 1.0 / float(np.linalg.norm(J @ J.T))
-                else:
-                    a = _positive_finite("alpha", alpha)
+                a = 1.0 / float(np.linalg.norm(J @ J.T)) if alpha is None else _positive_finite("alpha", alpha)
                 X = np.ascontiguousarray(a * J.T)
             else:
-                raise ConfigError(
-                    f"unknown init {choice!r}; choose one of {', '.join(INIT_CHOICES)} or pass X0"
-                )
+                raise ConfigError(f"unknown init {choice!r}; choose one of {', '.join(INIT_CHOICES)} or pass X0")
         self._k = 0
         self._X = X
         self._reset_state(J, X)
@@ -341,9 +332,7 @@ def solver_class(name: str) -> type[Solver]:
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise UnknownNameError(
-            f"unknown solver {name!r}; available: {', '.join(solver_names())}"
-        ) from None
+        raise UnknownNameError(f"unknown solver {name!r}; available: {', '.join(solver_names())}") from None
 
 
 def make_solver(name: str, **options: Any) -> Solver:
@@ -361,10 +350,7 @@ def make_solver(name: str, **options: Any) -> Solver:
     accepted, required = _options_of(cls.__init__)
     unknown = sorted(set(options) - set(accepted))
     if unknown:
-        raise ConfigError(
-            f"solver {name!r} takes no option {', '.join(unknown)}; "
-            f"its options: {', '.join(accepted)}"
-        )
+        raise ConfigError(f"solver {name!r} takes no option {', '.join(unknown)}; its options: {', '.join(accepted)}")
     missing = [p for p in required if p not in options]
     if missing:
         raise ConfigError(f"solver {name!r} needs option(s) {', '.join(missing)}")
@@ -372,9 +358,5 @@ def make_solver(name: str, **options: Any) -> Solver:
 
 
 def _options_of(init: Callable[..., None]) -> tuple[list[str], list[str]]:
-    params = [
-        p
-        for p in inspect.signature(init).parameters.values()
-        if p.name != "self" and p.kind is p.KEYWORD_ONLY
-    ]
+    params = [p for p in inspect.signature(init).parameters.values() if p.name != "self" and p.kind is p.KEYWORD_ONLY]
     return [p.name for p in params], [p.name for p in params if p.default is p.empty]

@@ -213,9 +213,7 @@ class Newton(Solver):
         if gamma is not None and not (
             isinstance(gamma, (int, float)) and math.isclose(gamma * tau, 1.0, rel_tol=1e-12)
         ):
-            raise ConfigError(
-                f"newton has h = tau*gamma = 1 fixed; got gamma={gamma!r} with tau={tau!r}"
-            )
+            raise ConfigError(f"newton has h = tau*gamma = 1 fixed; got gamma={gamma!r} with tau={tau!r}")
         super().__init__(tau=tau)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:

@@ -41,17 +41,13 @@ Outcome = tuple[int, "dict[str, Any] | BaseException"]
 def check_backend(backend: str, address: str | None, workers: int | None) -> None:
     """Fail early on a backend that does not exist or options that do not go with it."""
     if backend not in BACKENDS:
-        raise ConfigError(
-            f"unknown sweep backend {backend!r}; choose one of: {', '.join(BACKENDS)}"
-        )
+        raise ConfigError(f"unknown sweep backend {backend!r}; choose one of: {', '.join(BACKENDS)}")
     if address is not None and backend != "dask":
         raise ConfigError(f"an address is for --backend dask, got backend {backend!r}")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
     if workers is not None and address is not None:
-        raise ConfigError(
-            "workers sets the size of a local cluster; a cluster at an address has its own"
-        )
+        raise ConfigError("workers sets the size of a local cluster; a cluster at an address has its own")
     if backend == "dask":
         _distributed()
 
@@ -95,9 +91,7 @@ def _process(tasks: Sequence[Task], n: int) -> Iterator[Outcome]:
     pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
     try:
         with _worker_environment():  # all workers start during the submissions
-            index: dict[Future[Any], int] = {
-                pool.submit(run_point, *t): i for i, t in enumerate(tasks)
-            }
+            index: dict[Future[Any], int] = {pool.submit(run_point, *t): i for i, t in enumerate(tasks)}
         pending = set(index)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -33,9 +33,7 @@ from zdpin.sweep.views import (
 MAX_PRINTED_ROWS = 40
 
 
-def grid_from_args(
-    grid_file: str | None, params: Sequence[str], record: Sequence[str] = ()
-) -> Grid:
+def grid_from_args(grid_file: str | None, params: Sequence[str], record: Sequence[str] = ()) -> Grid:
     """The grid of the command line: the file's, with the ``--param`` axes set in every product."""
     axes = dict(parse_axis(p) for p in params)
     if grid_file is None and not axes:
@@ -43,11 +41,7 @@ def grid_from_args(
     grid = load_grid(grid_file) if grid_file else Grid(({},))
     grid = grid.with_axes(axes)
     if record:
-        spec = (
-            True
-            if "all" in record
-            else ({name: values for name, values in map(parse_axis, record)},)
-        )
+        spec = True if "all" in record else ({name: values for name, values in map(parse_axis, record)},)
         grid = Grid(grid.products, spec)
     return grid
 
@@ -76,9 +70,7 @@ def rows_table(rows: Sequence[dict[str, Any]], limit: int = MAX_PRINTED_ROWS) ->
         ]
         for r in rows[:limit]
     ]
-    widths = [
-        max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)
-    ]
+    widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     lines = [
         fmt.format(*head),
@@ -100,9 +92,7 @@ def write_views(result: SweepResult) -> list[str]:
     store = ResultStore(result.out) if result.out is not None else None
     slopes = residual_slopes(result.rows)
     if slopes:
-        texts.append(
-            "steady-state residual vs tau, fitted log-log slopes:\n" + format_slopes(slopes)
-        )
+        texts.append("steady-state residual vs tau, fitted log-log slopes:\n" + format_slopes(slopes))
         if store is not None:
             store.write_tables(slopes, list(slopes[0]), stem="slopes")
             plot_residual_vs_tau(slopes, store.folder / "residual_vs_tau.png")
@@ -137,7 +127,5 @@ def cli_sweep(args: argparse.Namespace) -> int:
         print()
         print(text)
     if result.out is not None:
-        print(
-            f"\nresults: {result.out}/ (results.csv, results.json, results.parquet, results.jsonl)"
-        )
+        print(f"\nresults: {result.out}/ (results.csv, results.json, results.parquet, results.jsonl)")
     return 0

@@ -55,12 +55,8 @@ PARAMS: dict[str, Param] = {
     "task": Param("str", None, "planar, position or pose (default per robot)"),
     "frame": Param("str", None, "task frame (default: the robot's tool frame)"),
     "q0": Param("vector", None, "start configuration [rad] (default: the robot's reference)"),
-    "path": Param(
-        "str", "circle", "square, circle, line, lissajous or figure8, placed at the start"
-    ),
-    "size": Param(
-        "float", None, "square side, circle radius, line length, Lissajous amplitude [m]"
-    ),
+    "path": Param("str", "circle", "square, circle, line, lissajous or figure8, placed at the start"),
+    "size": Param("float", None, "square side, circle radius, line length, Lissajous amplitude [m]"),
     "period": Param("float", None, "period of the path [s] (default: the duration)"),
     "plane": Param("str", "xy", "plane of the path for 3-D tasks (xy, xz, yz)"),
     "duration": Param("float", 10.0, "run duration T [s]"),
@@ -81,9 +77,7 @@ _POLICIES = ("damp", "continue", "stop")
 
 def _check_name(name: str) -> str:
     if name not in PARAMS:
-        raise UnknownNameError(
-            f"unknown sweep parameter {name!r}; parameters: {', '.join(PARAM_NAMES)}"
-        )
+        raise UnknownNameError(f"unknown sweep parameter {name!r}; parameters: {', '.join(PARAM_NAMES)}")
     return name
 
 
@@ -104,9 +98,7 @@ def _range(name: str, text: str) -> list[float]:
     parts = text.split(":")
     log = len(parts) == 4 and parts[3] == "log"
     if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
-        raise ConfigError(
-            f"{name}: a range is START:STOP:COUNT or START:STOP:COUNT:log, got {text!r}"
-        )
+        raise ConfigError(f"{name}: a range is START:STOP:COUNT or START:STOP:COUNT:log, got {text!r}")
     a, b = _float(name, parts[0]), _float(name, parts[1])
     try:
         n = int(parts[2])
@@ -123,9 +115,7 @@ def _range(name: str, text: str) -> list[float]:
 
 def _value(name: str, value: Any) -> Any:
     """One value of a parameter, converted to its kind (``None`` and ``"default"``: unset)."""
-    if value is None or (
-        isinstance(value, str) and value.strip().lower() in ("default", "none", "")
-    ):
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("default", "none", "")):
         return None
     kind = PARAMS[name].kind
     if kind == "float":
@@ -156,21 +146,14 @@ def axis_values(name: str, values: Any) -> tuple[Any, ...]:
         sep = ";" if kind == "vector" else ","
         parts = [p.strip() for p in values.split(sep)]
         items: list[Any] = [p for p in parts if p] or [""]
-    elif (
-        kind == "vector"
-        and isinstance(values, Sequence)
-        and values
-        and not isinstance(values[0], (list, tuple))
-    ):
+    elif kind == "vector" and isinstance(values, Sequence) and values and not isinstance(values[0], (list, tuple)):
         items = [values]  # one vector
     elif isinstance(values, Sequence):
         items = list(values)
     else:
         items = [values]
     if kind == "float":  # ranges also inside lists (TOML h = ["0.1:2.5:13"])
-        items = [
-            x for v in items for x in (_range(name, v) if isinstance(v, str) and ":" in v else [v])
-        ]
+        items = [x for v in items for x in (_range(name, v) if isinstance(v, str) and ":" in v else [v])]
     if not items:
         raise ConfigError(f"axis {name} has no values")
     return tuple(_value(name, v) for v in items)
@@ -212,15 +195,12 @@ def resolve(raw: Mapping[str, Any]) -> list[Point]:
         clash = [k for k in _SCENARIO_SETS if k in given]
         if clash:
             raise ConfigError(
-                f"scenario {given['scenario']} sets the robot, q0 and path; "
-                f"do not give {', '.join(clash)} with it"
+                f"scenario {given['scenario']} sets the robot, q0 and path; do not give {', '.join(clash)} with it"
             )
         sc = get_scenario(str(given["scenario"]))
         runs = [(r.solver, r.tau, r.h) for r in sc.runs]
         if "solver" in given:
-            runs = [r for r in runs if r[0] == given["solver"]] or [
-                (given["solver"], runs[0][1], runs[0][2])
-            ]
+            runs = [r for r in runs if r[0] == given["solver"]] or [(given["solver"], runs[0][1], runs[0][2])]
         fixed = {
             "scenario": sc.name,
             "robot": sc.robot,
@@ -246,16 +226,10 @@ def resolve(raw: Mapping[str, Any]) -> list[Point]:
             if p[name] is not None and not p[name] > 0:
                 raise ConfigError(f"{name} must be > 0, got {p[name]!r}")
         if p["path"] not in PATH_KINDS:
-            raise UnknownNameError(
-                f"unknown path {p['path']!r}; choose one of: {', '.join(PATH_KINDS)}"
-            )
+            raise UnknownNameError(f"unknown path {p['path']!r}; choose one of: {', '.join(PATH_KINDS)}")
         if p["on_singular"] not in _POLICIES:
-            raise ConfigError(
-                f"on_singular must be one of {', '.join(_POLICIES)}, got {p['on_singular']!r}"
-            )
-        RunOptions(
-            tau=p["tau"], duration=p["duration"], kappa=p["kappa"], on_singular=p["on_singular"]
-        )
+            raise ConfigError(f"on_singular must be one of {', '.join(_POLICIES)}, got {p['on_singular']!r}")
+        RunOptions(tau=p["tau"], duration=p["duration"], kappa=p["kappa"], on_singular=p["on_singular"])
         points.append(p)
     return points
 
@@ -289,9 +263,7 @@ class Grid:
         products = [axes] if isinstance(axes, Mapping) else list(axes)
         if not products:
             raise ConfigError("a grid needs at least one product of axes")
-        made = tuple(
-            {_check_name(k): axis_values(k, v) for k, v in prod.items()} for prod in products
-        )
+        made = tuple({_check_name(k): axis_values(k, v) for k, v in prod.items()} for prod in products)
         return cls(made, _record_spec(record))
 
     def points(self) -> list[Point]:
@@ -308,9 +280,7 @@ class Grid:
         """Whether ``point`` gets a recording."""
         if isinstance(self.record, bool):
             return self.record
-        return any(
-            all(_matches(point.get(k), vals) for k, vals in spec.items()) for spec in self.record
-        )
+        return any(all(_matches(point.get(k), vals) for k, vals in spec.items()) for spec in self.record)
 
     def with_axes(self, axes: Mapping[str, tuple[Any, ...]]) -> Grid:
         """The grid with ``axes`` set in every product (replacing those of the same name)."""
@@ -387,9 +357,7 @@ def _toml(path: Path, text: str) -> Any:
         try:
             import tomli as tomllib
         except ModuleNotFoundError:
-            raise ConfigError(
-                f"reading {path} needs Python >= 3.11 or the tomli package; or use JSON"
-            ) from None
+            raise ConfigError(f"reading {path} needs Python >= 3.11 or the tomli package; or use JSON") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -140,9 +140,7 @@ def run_sweep(
     return result
 
 
-def _recording(
-    store: ResultStore | None, key: str, point: Point, grid: Grid, record: bool | None
-) -> str | None:
+def _recording(store: ResultStore | None, key: str, point: Point, grid: Grid, record: bool | None) -> str | None:
     wanted = grid.records(point) if record is None else record
     if not wanted:
         return None

@@ -33,9 +33,7 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def write_csv(
-    path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]], columns: Sequence[str]
-) -> Path:
+def write_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> Path:
     """Write rows as CSV atomically (columns in this order; keys not in ``columns`` after them)."""
     names = list(columns) + sorted({k for r in rows for k in r} - set(columns))
     with atomic_open(path) as fh:
@@ -145,8 +143,4 @@ class ResultStore:
 
 def comparable(row: Mapping[str, Any], drop: Sequence[str] = ()) -> dict[str, Any]:
     """A row without the ``drop`` columns, NaN as ``None``: rows that compare with ``==``."""
-    return {
-        k: (None if isinstance(v, float) and math.isnan(v) else v)
-        for k, v in row.items()
-        if k not in drop
-    }
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items() if k not in drop}

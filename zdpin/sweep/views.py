@@ -26,9 +26,7 @@ from zdpin.sweep.grid import PARAM_NAMES
 Row = Mapping[str, Any]
 
 
-def varying_params(
-    rows: Sequence[Row], exclude: Sequence[str] = (), given: Sequence[str] = ()
-) -> list[str]:
+def varying_params(rows: Sequence[Row], exclude: Sequence[str] = (), given: Sequence[str] = ()) -> list[str]:
     """The parameters that, with ``given``, tell ``rows`` apart (``exclude`` left out).
 
     Those that vary, in :data:`PARAMS` order, less those the ones before determine (a
@@ -132,9 +130,7 @@ _MAP_KEYS = ("solver", "h", "status", "diverged", "max_error", "steady_residual"
 
 def format_slopes(entries: Sequence[Mapping[str, Any]]) -> str:
     """The slopes as a text table."""
-    lines = [
-        f"{'model':<34} {'points':>6} {'residual at tau_min':>20} {'at tau_max':>11} {'slope':>6}"
-    ]
+    lines = [f"{'model':<34} {'points':>6} {'residual at tau_min':>20} {'at tau_max':>11} {'slope':>6}"]
     for e in entries:
         lines.append(
             f"{_label(e, _SLOPE_KEYS):<34} {e['points']:>6} {e['residuals'][0]:>20.3e} "
@@ -172,10 +168,7 @@ def format_stability(entries: Sequence[Mapping[str, Any]], column: str = "max_er
     lines = [f"{'h':<{w}} " + " ".join(f"{h:>8g}" for h in hs)]
     for lab in labels:
         lines.append(
-            f"{lab:<{w}} "
-            + " ".join(
-                f"{_cell(cells[lab, h], column) if (lab, h) in cells else '':>8}" for h in hs
-            )
+            f"{lab:<{w}} " + " ".join(f"{_cell(cells[lab, h], column) if (lab, h) in cells else '':>8}" for h in hs)
         )
     return "\n".join(lines)
 
@@ -215,9 +208,7 @@ def plot_residual_vs_tau(
             label=f"{_label(e, _SLOPE_KEYS)}: slope {e['slope']:.2f}",
         )
         t = np.geomspace(min(e["taus"]), max(e["taus"]), 20)
-        ax.loglog(
-            t, 10 ** (e["slope"] * np.log10(t) + e["intercept"]), "-", color=line.get_color(), lw=1
-        )
+        ax.loglog(t, 10 ** (e["slope"] * np.log10(t) + e["intercept"]), "-", color=line.get_color(), lw=1)
     ax.set(xlabel="τ [s]", ylabel="max ‖J X − I‖ over t ≥ T/2", title=title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
@@ -237,9 +228,7 @@ def plot_stability_map(
     for (lab, h), e in cells.items():
         if e["status"] == "ok" and _finite(e[column]) and e[column] > 0:
             Z[labels.index(lab), hs.index(h)] = math.log10(e[column])
-    fig, ax = plt.subplots(
-        figsize=(1.2 + 0.7 * len(hs), 1.2 + 0.45 * len(labels)), constrained_layout=True
-    )
+    fig, ax = plt.subplots(figsize=(1.2 + 0.7 * len(hs), 1.2 + 0.45 * len(labels)), constrained_layout=True)
     ax.set_facecolor("0.8")
     im = ax.imshow(np.ma.masked_invalid(Z), aspect="auto", cmap="viridis")
     for (lab, h), e in cells.items():

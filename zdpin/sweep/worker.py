@@ -90,9 +90,7 @@ def _path(point: Mapping[str, Any], robot: Robot, q: np.ndarray) -> Any:
     kw = {"size": point["size"], "plane": point["plane"], "period": point["period"]}
     if robot.task == "pose":
         start = robot.placement(q)
-        return PosePath(
-            make_path(point["path"], start.translation, point["duration"], **kw), start.rotation
-        )
+        return PosePath(make_path(point["path"], start.translation, point["duration"], **kw), start.rotation)
     if robot.task == "planar":
         kw["plane"] = "xy"
     return make_path(point["path"], np.asarray(robot.fk(q)), point["duration"], **kw)
@@ -112,14 +110,10 @@ class _Figures(Sink):
 
     def on_block(self, block: StepBlock) -> None:
         for name in self.max_residual:
-            self.max_residual[name] = float(
-                np.fmax(self.max_residual[name], np.max(block.residuals[name]))
-            )
+            self.max_residual[name] = float(np.fmax(self.max_residual[name], np.max(block.residuals[name])))
         start = max(self.half - block.k0, 0)
         if start < len(block):
-            self.steady = float(
-                np.fmax(self.steady, np.max(block.residuals["right_inverse"][start:]))
-            )
+            self.steady = float(np.fmax(self.steady, np.max(block.residuals["right_inverse"][start:])))
         self.min_sigma = float(np.fmin(self.min_sigma, np.min(block.sigma_min)))
 
 
@@ -163,9 +157,7 @@ def _row(
         gamma_used=None if gamma is None or math.isnan(gamma) else float(gamma),
         recording=None,
         wall_time_s=wall,
-        time_per_step_us=1e6 * result.wall_time_s / max(result.steps_done, 1)
-        if result is not None
-        else math.nan,
+        time_per_step_us=1e6 * result.wall_time_s / max(result.steps_done, 1) if result is not None else math.nan,
     )
     return row
 
