@@ -413,10 +413,10 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     from zdpin.io import check_writable, check_writable_dir, write_json
     from zdpin.scenarios import SCENARIOS, results_table, run_scenario
 
-    if args.json:
-        check_writable(args.json, "--json")
     save_dir = check_writable_dir(args.save, "--save folder") if args.save else None
     plot_dir = check_writable_dir(args.plots, "--plots folder") if args.plots else None
+    if args.json:
+        check_writable(args.json, "--json")
     all_results = []
     for name in SCENARIOS:
         rec = None
