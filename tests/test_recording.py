@@ -54,6 +54,7 @@ SERIES = [
     "diagnostics/residuals",
     "diagnostics/conditioning",
     "diagnostics/command",
+    "joints/limit_margin",
 ]
 
 
@@ -182,6 +183,12 @@ def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult
     assert_f32(rrd.values(f"{P}/ee", positions)[:, 0], ee)
     assert_f32(rrd.values(f"{P}/trace", positions)[:, 0], ee)
     assert_f32(rrd.values(f"{P}/target", positions)[:, 0], target)
+    # the command: velocity scale, damped flag, null-space velocity norm; the joint-limit margins
+    command = np.column_stack([result.scale, result.damped.astype(float), np.zeros(result.scale.size)])
+    np.testing.assert_array_equal(scalars("diagnostics/command"), command)
+    from zdpin.nullspace import limit_margins
+
+    np.testing.assert_array_equal(scalars("joints/limit_margin"), limit_margins(planar5, result.q))
 
 
 def test_static_path_settings_and_planar_geometry(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
@@ -510,3 +517,44 @@ def test_log10_floor_keeps_the_plot_finite(planar_run: tuple[RunResult, Rrd]) ->
     log10 = rrd.values(f"{PREFIX}/error/log10_norm", "Scalars:scalars")[:, 0]
     assert np.all(np.isfinite(log10)) and log10.min() >= -16.0
     assert math.isclose(log10[-1], math.log10(result.error_norm[-1]))
+
+
+def test_serve_binds_loopback_by_default_and_warns_otherwise(monkeypatch: pytest.MonkeyPatch) -> None:
+    import zdpin.recording as recording
+
+    started: list[list[str]] = []
+
+    class FakeProc:
+        def poll(self) -> None:
+            return None
+
+        def kill(self) -> None:
+            pass
+
+    def fake_popen(cmd: list[str], **kwargs: object) -> FakeProc:
+        started.append(cmd)
+        return FakeProc()
+
+    class FakeConn:
+        def __enter__(self) -> FakeConn:
+            return self
+
+        def __exit__(self, *a: object) -> None:
+            pass
+
+    monkeypatch.setattr(recording.subprocess, "Popen", fake_popen)
+    monkeypatch.setattr(recording.socket, "create_connection", lambda *a, **k: FakeConn())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ZdpinWarning)  # loopback: no warning
+        recording._start_web_viewer("id-1", "127.0.0.1", 9090)
+    assert started[-1][started[-1].index("--bind") + 1] == "127.0.0.1"
+    with pytest.warns(ZdpinWarning, match="listen on 0.0.0.0: anyone who can reach this machine"):
+        recording._start_web_viewer("id-2", "0.0.0.0", 9090)
+    assert started[-1][started[-1].index("--bind") + 1] == "0.0.0.0"
+    assert main_bind_default() == "127.0.0.1"
+
+
+def main_bind_default() -> str:
+    from zdpin.cli import build_parser
+
+    return str(build_parser().parse_args(["run"]).bind)

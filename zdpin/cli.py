@@ -374,6 +374,10 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
             print("\n".join(_summary_lines(res)))
     else:
         print(_compare_table(results))
+    if rec is not None and args.serve:
+        from zdpin.recording import wait_for_viewers
+
+        wait_for_viewers(rec)
     return status
 
 

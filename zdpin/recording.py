@@ -34,6 +34,10 @@ import json
 import math
 import os
 import re
+import shutil
+import socket
+import subprocess
+import sys
 import time
 import uuid
 import warnings
@@ -49,6 +53,7 @@ import rerun.blueprint as rrb
 
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
+from zdpin.nullspace import limit_margins, limited_joints
 
 if TYPE_CHECKING:
     from rerun.notebook import Viewer
@@ -107,6 +112,8 @@ _SCALAR_SERIES = (
     "diagnostics/conditioning",
     "diagnostics/command",
 )
+#: Also recorded when the arm has joints with position limits: distance to the nearest limit [rad or m].
+_MARGINS = "joints/limit_margin"
 _PREFIX_PART = re.compile(r"^[A-Za-z0-9_.\-]+$")
 #: A 3-D view's camera: eye position and look target [m].
 View = tuple[tuple[float, float, float], tuple[float, float, float]]
@@ -371,6 +378,7 @@ class Recorder(Sink):
         self._robot = info.robot
         self._tau = info.options.tau
         self._coords = _task_positions(info.robot, info.q0)
+        self._limited = limited_joints(info.robot)
         self._label = run_label(self._P)
         # pinv_error is only computed on request (an SVD per step)
         self._residual_names = [r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error]
@@ -415,8 +423,10 @@ class Recorder(Sink):
             "joints/qdot": np.array(block.qdot, dtype=float),
             "diagnostics/residuals": self._residuals(block),
             "diagnostics/conditioning": np.column_stack([block.sigma_min, block.manipulability]),
-            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float)]),
+            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), _nullspace_norm(block)]),
         }
+        if self._limited:
+            part[_MARGINS] = limit_margins(self._robot, block.q)
         if self._pending and block.k0 != self._pending_k0 + self._pending_steps:
             self._send()  # not contiguous (should not happen): send what came before
         if not self._pending:
@@ -455,7 +465,7 @@ class Recorder(Sink):
         for name in ("ee", "trace", "target"):
             positions = data["target" if name == "target" else "ee"]
             rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
-        for name in _SCALAR_SERIES:
+        for name in (*_SCALAR_SERIES, _MARGINS) if self._limited else _SCALAR_SERIES:
             cols = rr.Scalars.columns(scalars=data[name])
             rec.send_columns(f"{P}/{name}", indexes=idx, columns=cols)
         events, self._pending_events = self._pending_events, []
@@ -575,8 +585,10 @@ class Recorder(Sink):
             "joints/qdot": [f"{j} (rate)" for j in joints],
             "diagnostics/residuals": [f"{r} {lab}" for r in self._residual_names],
             "diagnostics/conditioning": [f"σ_min(J) {lab}", f"manipulability {lab}"],
-            "diagnostics/command": [f"velocity scale {lab}", f"damped {lab}"],
+            "diagnostics/command": [f"velocity scale {lab}", f"damped {lab}", f"‖(I − XJ) z‖ {lab}"],
         }
+        if self._limited:
+            styles[_MARGINS] = [f"{j} margin" for j in self._limited]
         for name, names in styles.items():
             single = len(names) == 1
             rec.log(
@@ -730,6 +742,12 @@ def _jsonable(value: Any) -> Any:
 # -- recordings and blueprint ---------------------------------------------------------------------
 
 
+def _nullspace_norm(block: StepBlock) -> Array:
+    """‖(I − XJ) z‖ per step (zeros when the run has no secondary objective)."""
+    v = block.nullspace_norm
+    return np.asarray(v, dtype=float) if len(v) == len(block) else np.zeros(len(block))
+
+
 def open_recording(
     application_id: str = APPLICATION_ID,
     recording_id: str | None = None,
@@ -750,10 +768,11 @@ def open_recording(
         save: Write the recording to this ``.rrd`` file.
         spawn: Start the native viewer (``rerun``, shipped with rerun-sdk) and stream to it.
         connect: Stream to a running viewer: ``True`` for the default address, or its gRPC URL.
-        serve: Host a gRPC server and the web viewer (open in the browser); keep the process alive
-            while looking at it.
-        bind: Address the gRPC server listens on with ``serve`` (loopback by default).
-        web_port: Port of the web viewer with ``serve``.
+        serve: Host the web viewer and its gRPC proxy (a ``rerun --serve-web`` process that keeps the
+            data for late viewers); :func:`wait_for_viewers` keeps it up until Ctrl-C.
+        bind: Address the web viewer and the proxy listen on with ``serve``: loopback by default;
+            any other address warns, since it exposes the recording to the network.
+        web_port: Port of the web viewer with ``serve`` (9090 by default; the proxy uses 9876).
         recording_name: Name shown in the viewer.
 
     Without any output the data stays buffered in memory until a sink is attached.
@@ -768,17 +787,69 @@ def open_recording(
             connect = True
     if connect:
         sinks.append(rr.GrpcSink(_DEFAULT_GRPC if connect is True else str(connect)))
-    server = None
     if serve:
-        server = rr.GrpcServerSink(bind_ip=bind)
-        sinks.append(server)
+        sinks.append(rr.GrpcSink(_start_web_viewer(rec.get_recording_id(), bind, web_port or 9090)))
     if sinks:
         rec.set_sinks(*sinks)
-    if server is not None:
-        rr.serve_web_viewer(web_port=web_port, open_browser=True, connect_to=server.uri)
     if recording_name:
         rec.send_recording_name(recording_name)
     return rec
+
+
+_LOOPBACK = ("127.0.0.1", "localhost", "::1")
+_SERVERS: dict[str, tuple[subprocess.Popen[bytes], str]] = {}
+
+
+def _start_web_viewer(recording_id: str, bind: str, web_port: int, grpc_port: int = 9876) -> str:
+    """Start ``rerun --serve-web`` listening on ``bind``; return the proxy URL to stream to."""
+    if bind not in _LOOPBACK:
+        warnings.warn(
+            f"the web viewer and its gRPC proxy listen on {bind}: anyone who can reach this machine can "
+            "read the recording (the default is 127.0.0.1)",
+            ZdpinWarning,
+            stacklevel=3,
+        )
+    exe = shutil.which("rerun", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
+    if exe is None:
+        raise ConfigError("cannot serve the web viewer: the `rerun` executable of rerun-sdk is not on PATH")
+    cmd = [exe, "--serve-web", "--bind", bind, "--port", str(grpc_port), "--web-viewer-port", str(web_port)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
+    deadline = time.monotonic() + 15.0
+    while True:  # wait until the proxy accepts connections
+        try:
+            with socket.create_connection((host, grpc_port), timeout=0.5):
+                break
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()
+                raise ConfigError(
+                    f"cannot serve the web viewer on {bind}:{web_port} (proxy port {grpc_port}): "
+                    "is another viewer already using these ports?"
+                ) from None
+            time.sleep(0.1)
+    proxy = f"rerun+http://{host}:{grpc_port}/proxy"
+    url = f"http://{host}:{web_port}/?url={proxy}"
+    _SERVERS[recording_id] = (proc, url)
+    print(f"zdpin: web viewer at {url}", file=sys.stderr)
+    return proxy
+
+
+def wait_for_viewers(recording: rr.RecordingStream) -> None:
+    """Keep a served web viewer (``serve=True``) up until Ctrl-C, then stop it."""
+    entry = _SERVERS.pop(recording.get_recording_id(), None)
+    if entry is None:
+        return
+    proc, url = entry
+    print(f"zdpin: serving the recording at {url}; press Ctrl-C to stop", file=sys.stderr)
+    try:
+        proc.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        proc.terminate()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=5)
 
 
 def close_recording(recording: rr.RecordingStream) -> None:
@@ -853,6 +924,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
             for view in (
                 rrb.TimeSeriesView(name=f"q · {run_label(p)}", origin=f"/{p}/joints/q"),
                 rrb.TimeSeriesView(name=f"q̇ · {run_label(p)}", origin=f"/{p}/joints/qdot"),
+                rrb.TimeSeriesView(name=f"limit margins · {run_label(p)}", origin=f"/{p}/{_MARGINS}"),
             )
         ),
         name="joints",
@@ -860,7 +932,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
     diagnostics = rrb.Tabs(
         plot("solver residuals", "diagnostics/residuals"),
         plot("σ_min(J), manipulability", "diagnostics/conditioning"),
-        plot("velocity scale, damped", "diagnostics/command"),
+        plot("velocity scale, damped, null-space velocity", "diagnostics/command"),
         name="diagnostics",
     )
     text = rrb.Tabs(
