@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from zdpin.robot import Robot, load_robot
+
+# property and fuzz tests draw the same examples on every run (a red CI is a real, reproducible
+# failure); HYPOTHESIS_PROFILE=explore draws new ones each time
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(scope="session")

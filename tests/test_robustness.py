@@ -293,8 +293,12 @@ def test_random_planar_chains_never_produce_nan(
 _VALID = planar_urdf([1.0, 0.8, 0.6])
 
 
+# CI runs a fixed set of 60 mutations (derandomized in conftest.py); ZDPIN_FUZZ_EXAMPLES=5000 with
+# HYPOTHESIS_PROFILE=explore searches further
 @settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+    max_examples=int(os.environ.get("ZDPIN_FUZZ_EXAMPLES", "60")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 @given(data=st.data())
 def test_urdf_fuzz_raises_only_library_errors(tmp_path: Path, data: st.DataObject) -> None:

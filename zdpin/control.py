@@ -171,11 +171,12 @@ def mvn_step(
     f, J = robot.kinematics(q)
     eps = robot.task_error(r_d, f)
     X = X_of(J)
-    qdot = X @ (rdot_d + kappa * eps) if kappa else X @ rdot_d
+    # ndarray.dot, not @: on 3×7 operands matmul's ufunc dispatch costs ~0.7 µs more per call
+    qdot = X.dot(rdot_d + eps * kappa) if kappa else X.dot(rdot_d)
     null_norm = 0.0
     if nullspace is not None:
         z = nullspace(q, t, J)
-        qdot_null = z - X @ (J @ z)
+        qdot_null = z - X.dot(J.dot(z))
         qdot = qdot + qdot_null
         null_norm = float(np.linalg.norm(qdot_null))
     scale = 1.0
@@ -516,6 +517,9 @@ def run(
     try:
         _, J0 = robot.kinematics(q)
         solver.reset(J0)
+        estimate: Callable[[Array], Array] = solver.estimate
+        solver_step, integrate = solver.step, robot.integrate
+        bq, bqdot, bf, beps, bJ, bX = buf.q, buf.qdot, buf.f, buf.eps, buf.J, buf.X
         for k0 in range(0, n_total, B):
             count = min(B, n_total - k0)
             t_blk = tau * np.arange(k0, k0 + count)
@@ -524,13 +528,15 @@ def run(
                 bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
                 raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
             filled = 0
+            buf.scale[:count] = 1.0
+            buf.null_norm[:count] = 0.0
+            buf.damped[:count] = False
             for i in range(count):
                 k = k0 + i
-                estimate: Callable[[Array], Array] = _damped(opts.damping) if damping_active else solver.estimate
                 st = mvn_step(robot, estimate, q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
                 X, qdot = st.X, st.qdot
                 xx = float(np.vdot(X, X))
-                if not (xx < limit2 and float(qdot @ qdot) < limit2):
+                if not (xx < limit2 and qdot.dot(qdot) < limit2):
                     raise DivergenceError(
                         f"solver {solver.name!r} diverged at step {k} (t = {k * tau:g} s): "
                         f"||X||_F = {math.sqrt(xx) if math.isfinite(xx) else xx:.3g}, "
@@ -547,27 +553,32 @@ def run(
                             )
                         if not damping_active:
                             damping_active = True
+                            estimate = _damped(opts.damping)
                             # the damped step keeps the null-space term and the velocity limit
-                            st = mvn_step(robot, _damped(opts.damping), q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
+                            st = mvn_step(robot, estimate, q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
                             X, qdot = st.X, st.qdot
                     elif damping_active and sig > 2.0 * thr:  # hysteresis: leave well clear of the region
                         damping_active = False
+                        estimate = solver.estimate
                         solver.reset(st.J)
-                buf.q[i] = q
-                buf.qdot[i] = qdot
-                buf.f[i] = st.f
-                buf.eps[i] = st.eps
-                buf.J[i] = st.J
-                buf.X[i] = X
-                buf.scale[i] = st.scale
-                buf.null_norm[i] = st.null_norm
-                buf.damped[i] = damping_active
+                bq[i] = q
+                bqdot[i] = qdot
+                bf[i] = st.f
+                beps[i] = st.eps
+                bJ[i] = st.J
+                bX[i] = X
+                if st.scale != 1.0:  # the defaults were written once per block
+                    buf.scale[i] = st.scale
+                if st.null_norm:
+                    buf.null_norm[i] = st.null_norm
+                if damping_active:
+                    buf.damped[i] = True
                 filled = i + 1
                 if k == N:
                     break
                 if not damping_active:
-                    solver.step(st.J, robot.jacobian_dot(q, qdot) if needs_jdot else None)
-                q = robot.integrate(q, qdot, tau)
+                    solver_step(st.J, robot.jacobian_dot(q, qdot) if needs_jdot else None)
+                q = integrate(q, qdot, tau)
             in_sink = True
             state.flush(result, buf, k0, filled, t_blk, R, V, all_sinks)
             in_sink = False
@@ -660,7 +671,7 @@ class _FlushState:
             n = i
             J, X = J[:n], X[:n]
             residuals = {name: v[:n] for name, v in residuals.items()}
-        cond = diagnostics.conditioning(J)
+        cond = diagnostics.gram_conditioning(J)
         sig, manip = cond.sigma_min, cond.manipulability
         err = np.linalg.norm(buf.eps[:n], axis=1)
         events = self._events(k0, t[:n], buf.q[:n], sig, buf.scale[:n])

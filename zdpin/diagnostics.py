@@ -132,6 +132,35 @@ def manipulability(J: ArrayLike) -> FloatArray:
     return conditioning(J).manipulability
 
 
+def gram_conditioning(J: ArrayLike) -> Conditioning:
+    """:func:`conditioning` from the eigenvalues of the Gram matrix J Jᵀ (m×m), 2–20× cheaper.
+
+    σ_i = √λ_i(J Jᵀ) (closed form for m = 2, one batched ``eigvalsh`` otherwise) has a
+    relative error of about ε κ(J)²; steps with κ(J) > 1e4 are redone by SVD, so every value is
+    within ~1e-8 (relative) of :func:`conditioning`'s. Used by the MVN loop on every block.
+    """
+    Ja = _as_stack(J)
+    m, n = Ja.shape[-2:]
+    if m > n or Ja.ndim != 3:
+        return conditioning(Ja)
+    if m == 2:
+        r0, r1 = Ja[:, 0, :], Ja[:, 1, :]
+        a, b, c = (np.einsum("kj,kj->k", x, y) for x, y in ((r0, r0), (r0, r1), (r1, r1)))
+        half = 0.5 * (a + c)
+        d = np.hypot(0.5 * (a - c), b)
+        lo, hi = np.sqrt(np.maximum(half - d, 0.0)), np.sqrt(half + d)
+        manip = lo * hi
+    else:
+        lam = np.linalg.eigvalsh(Ja @ np.swapaxes(Ja, -1, -2))  # ascending
+        s = np.sqrt(np.maximum(lam, 0.0))
+        lo, hi, manip = s[:, 0], s[:, -1], np.prod(s, axis=-1)
+    ill = lo < 1e-4 * hi
+    if np.any(ill):  # ill-conditioned steps (rare): exact singular values
+        exact = conditioning(Ja[ill])
+        lo[ill], hi[ill], manip[ill] = exact
+    return Conditioning(sigma_min=lo, sigma_max=hi, manipulability=manip)
+
+
 def conditioning(J: ArrayLike) -> Conditioning:
     """σ_min, σ_max and manipulability of J from one batched SVD."""
     Ja = _as_stack(J)

@@ -203,7 +203,7 @@ def _check_urdf_text(path: Path) -> None:
         raise RobotFileError(f"URDF file is empty: {path}")
     try:
         root = ET.fromstring(text)
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: an unknown declared encoding
         raise RobotFileError(f"malformed URDF XML in {path}: {exc}") from exc
     if root.tag != "robot":
         raise RobotFileError(f"{path} is not a URDF: its root element is <{root.tag}>, expected <robot>")
@@ -313,9 +313,9 @@ class Robot:
             raise RobotModelError(
                 f"frame {self.frame!r} is attached to the base: no joint moves it, so J is identically zero"
             )
-        self.data = self.model.createData()
         self.rows = np.array(TASKS[self.task])
         self.m = len(self.rows)
+        self._bind_data()
         if self.q_reference is None:
             self.q_reference = self._default_reference()
         self.q_reference = self.check_q(self.q_reference, "q_reference")
@@ -324,6 +324,25 @@ class Robot:
             raise RobotModelError(
                 f"the {self.task} task of frame {self.frame!r} does not depend on any joint (J = 0 at q_reference)"
             )
+
+    def _bind_data(self) -> None:
+        """Create data and the cached views into it (the frame placements, the task position)."""
+        self.data = self.model.createData()
+        self._oMf = self.data.oMf  # the frame placements of data (one lookup, not one per step)
+        # A live view of the task frame's position in data (eigenpy maps the SE3 in place; the view
+        # neither owns nor keeps data alive): kinematics copies it, 1 numpy call instead of 4.
+        # Valid while self.data is this object: never assign self.data, call _bind_data.
+        self._position = self._oMf[self.frame_id].translation[: min(self.m, 3)]
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        for key in ("data", "_oMf", "_position"):  # views into data do not survive a copy
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._bind_data()
 
     # -- sizes, names, limits ------------------------------------------------------------------------
 
@@ -408,13 +427,17 @@ class Robot:
         velocity of the frame origin (and, for poses, its world angular velocity).
         """
         J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, _LWA)
-        return self._task_value(), J6[self.rows]
+        if self.m == 6:
+            return self._task_value(), J6
+        # the task rows are the first m (TASKS): a slice, not a fancy-indexed copy; f is a copy of
+        # the live position view (the next forward pass overwrites the view)
+        return self._position.copy(), J6[: self.m]
 
     def _task_value(self) -> np.ndarray:
-        M = self.data.oMf[self.frame_id]
+        M = self._oMf[self.frame_id]
         if self.task == "pose":
             return np.concatenate([M.translation, pin.log3(M.rotation)])
-        return np.array(M.translation[self.rows])
+        return M.translation[: self.m].copy()
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """Task value f(q): position (m = 2, 3) or ``[p, log3(R)]`` (m = 6)."""
@@ -447,7 +470,7 @@ class Robot:
 
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
         """Configuration step q ⊕ v·dt (Pinocchio's ``integrate``: continuous joints stay on the circle)."""
-        return np.asarray(pin.integrate(self.model, q, v * dt))
+        return pin.integrate(self.model, q, v * dt)
 
     def joint_angles(self, q: np.ndarray) -> np.ndarray:
         """One scalar per moving joint (nv) [rad or m]: continuous joints as atan2(sin, cos).

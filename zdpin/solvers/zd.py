@@ -156,7 +156,7 @@ class EDTZDKnown(Solver):
         H = self._H
         H[0] = J
         H[1] = Jdot
-        np.dot(self._coef, self._H2, out=self._g)  # G = h J_k + τ J̇_k
+        self._coef.dot(self._H2, out=self._g)  # G = h J_k + τ J̇_k
         X = X.dot(self._cI - self._G.dot(X))
         self._X = X
         self._k += 1
@@ -312,7 +312,7 @@ class TDTZDKnown(_Taylor):
         H = self._H
         H[0] = J
         H[1] = Jdot
-        np.dot(self._coef, self._H2, out=self._g)
+        self._coef.dot(self._H2, out=self._g)
         return self._taylor(X, self._G)
 
 
@@ -348,7 +348,7 @@ class TDTZDUnknown(_Taylor):
         i = k & 3
         self._H[i] = J
         if k >= 3:
-            np.dot(self._coef[i], self._H2, out=self._g)
+            self._coef[i].dot(self._H2, out=self._g)
             return self._taylor(X, self._G)
         if k == 2:
             G = J * (1.0 + self.h)
