@@ -133,6 +133,17 @@ def test_compare_writes_one_recording_with_every_solver(tmp_path: Path, capsys: 
         assert name in out
 
 
+def test_compare_on_an_example_robot_data_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rrd = tmp_path / "panda.rrd"
+    code, out, err = _run(
+        ["compare", "--robot", "panda", "--solvers", "tdtzd-u,zd-mp-u", "--radius", "0.05", "--save", str(rrd), *SHORT],
+        capsys,
+    )
+    assert code == 0, err
+    assert sorted(runs_in(rrd)) == ["runs/tdtzd-u", "runs/zd-mp-u"]
+    assert "zd-mp-u" in out and "panda" in out
+
+
 def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = _run(
         [

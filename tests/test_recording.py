@@ -26,9 +26,6 @@ from zdpin.recording import (
     STEP,
     TIME,
     Recorder,
-    _JointSet,
-    _runs_and_views,
-    _urdf_joints,
     close_recording,
     default_blueprint,
     open_recording,
@@ -38,6 +35,8 @@ from zdpin.recording import (
     runs_in,
     show_notebook,
 )
+from zdpin.recording._read import _runs_and_views
+from zdpin.recording._urdf import _JointSet, _urdf_joints
 from zdpin.robot import Robot
 
 PREFIX = "runs/tdtzd-u"
@@ -520,7 +519,7 @@ def test_log10_floor_keeps_the_plot_finite(planar_run: tuple[RunResult, Rrd]) ->
 
 
 def test_serve_binds_loopback_by_default_and_warns_otherwise(monkeypatch: pytest.MonkeyPatch) -> None:
-    import zdpin.recording as recording
+    import zdpin.recording._streams as streams  # where _start_web_viewer looks up subprocess, socket
 
     started: list[list[str]] = []
 
@@ -542,14 +541,14 @@ def test_serve_binds_loopback_by_default_and_warns_otherwise(monkeypatch: pytest
         def __exit__(self, *a: object) -> None:
             pass
 
-    monkeypatch.setattr(recording.subprocess, "Popen", fake_popen)
-    monkeypatch.setattr(recording.socket, "create_connection", lambda *a, **k: FakeConn())
+    monkeypatch.setattr(streams.subprocess, "Popen", fake_popen)
+    monkeypatch.setattr(streams.socket, "create_connection", lambda *a, **k: FakeConn())
     with warnings.catch_warnings():
         warnings.simplefilter("error", ZdpinWarning)  # loopback: no warning
-        recording._start_web_viewer("id-1", "127.0.0.1", 9090)
+        streams._start_web_viewer("id-1", "127.0.0.1", 9090)
     assert started[-1][started[-1].index("--bind") + 1] == "127.0.0.1"
     with pytest.warns(ZdpinWarning, match="listen on 0.0.0.0: anyone who can reach this machine"):
-        recording._start_web_viewer("id-2", "0.0.0.0", 9090)
+        streams._start_web_viewer("id-2", "0.0.0.0", 9090)
     assert started[-1][started[-1].index("--bind") + 1] == "0.0.0.0"
     assert main_bind_default() == "127.0.0.1"
 

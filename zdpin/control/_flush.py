@@ -1,0 +1,214 @@
+"""Block diagnostics and the end of a run: residuals, σ_min, events, running summary, result."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+
+from zdpin import diagnostics
+from zdpin.control.options import RunOptions
+from zdpin.control.records import _SERIES, Array, Event, RunResult, Sink, StepBlock, _Buffers, residual_names
+from zdpin.errors import DivergenceError, ZdpinWarning
+from zdpin.robot import Robot
+
+
+class _FlushState:
+    """What the loop carries from block to block: event state, running summary."""
+
+    def __init__(self, robot: Robot, opts: RunOptions, solver: str) -> None:
+        self.robot = robot
+        self.opts = opts
+        self.solver = solver
+        self.lower, self.upper = robot.lower, robot.upper
+        self.coord_names = _coordinate_names(robot)
+        self.outside = np.zeros(robot.nq, dtype=bool)
+        self.worst = np.zeros(robot.nq)
+        self.count = np.zeros(robot.nq, dtype=int)
+        self.singular = False
+        self.scaling = False
+        self.events: list[Event] = []
+        self.done = 0
+        self.max_error = -math.inf
+        self.final_error = math.nan
+        self.singular_steps = 0
+        self.damped_steps = 0
+        self.scaled_steps = 0
+        self.min_sigma = math.inf
+        self.names = residual_names(opts.pinv_error)
+        self.max_residual = dict.fromkeys(self.names, -math.inf)
+        self.warned_limits = False
+
+    def flush(
+        self,
+        result: RunResult,
+        buf: _Buffers,
+        k0: int,
+        n: int,
+        t: Array,
+        R: Array,
+        V: Array,
+        sinks: Sequence[Sink],
+    ) -> None:
+        if n == 0:
+            return
+        J, X = buf.J[:n], buf.X[:n]
+        res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
+        residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
+        lost = ~(residuals["right_inverse"] <= self.opts.residual_limit) & ~buf.damped[:n]
+        failure: DivergenceError | None = None
+        if np.any(lost):  # the estimate is no longer a right inverse: keep only the steps before
+            i = int(np.flatnonzero(lost)[0])
+            k = k0 + i
+            failure = DivergenceError(
+                f"solver {self.solver!r} diverged at step {k} (t = {t[i]:g} s): it lost the pseudoinverse, "
+                f"||J X - I||_F = {residuals['right_inverse'][i]:.3g} > {self.opts.residual_limit:g}",
+                step=k,
+                solver=self.solver,
+            )
+            if i == 0:
+                raise failure
+            n = i
+            J, X = J[:n], X[:n]
+            residuals = {name: v[:n] for name, v in residuals.items()}
+        cond = diagnostics.gram_conditioning(J)
+        sig, manip = cond.sigma_min, cond.manipulability
+        err = np.linalg.norm(buf.eps[:n], axis=1)
+        events = self._events(k0, t[:n], buf.q[:n], sig, buf.scale[:n])
+        block = StepBlock(
+            k0=k0,
+            t=t[:n],
+            q=buf.q[:n],
+            qdot=buf.qdot[:n],
+            f=buf.f[:n],
+            r_d=R[:n],
+            rdot_d=V[:n],
+            eps=buf.eps[:n],
+            error_norm=err,
+            residuals=residuals,
+            sigma_min=sig,
+            manipulability=manip,
+            scale=buf.scale[:n],
+            damped=buf.damped[:n],
+            events=events,
+            nullspace_norm=buf.null_norm[:n],
+        )
+        if self.opts.keep_arrays:
+            sl = slice(k0, k0 + n)
+            for name in _SERIES:
+                getattr(result, name)[sl] = getattr(block, name)
+            for name, values in residuals.items():
+                result.residuals[name][sl] = values
+        self.done = k0 + n
+        self.max_error = max(self.max_error, float(np.max(err)))
+        self.final_error = float(err[-1])
+        self.singular_steps += int(np.count_nonzero(sig < self.opts.singular_threshold))
+        self.damped_steps += int(np.count_nonzero(buf.damped[:n]))
+        self.scaled_steps += int(np.count_nonzero(buf.scale[:n] < 1.0))
+        self.min_sigma = min(self.min_sigma, float(np.min(sig)))
+        for name, values in residuals.items():
+            self.max_residual[name] = max(self.max_residual[name], float(np.max(values)))
+        for s in sinks:
+            s.on_block(block)
+        if failure is not None:
+            raise failure
+
+    def _events(self, k0: int, t: Array, Q: Array, sig: Array, scale: Array) -> list[Event]:
+        events: list[Event] = []
+        thr = self.opts.singular_threshold
+        # near-singularity entered / left
+        below = sig < thr
+        for i in _transitions(self.singular, below):
+            entering = bool(below[i])
+            events.append(
+                Event(
+                    k0 + i,
+                    float(t[i]),
+                    "singular-enter" if entering else "singular-exit",
+                    f"sigma_min(J) = {sig[i]:.3g} {'<' if entering else '>='} {thr:g}",
+                )
+            )
+        self.singular = bool(below[-1])
+        # velocity scaling started / stopped
+        scaled = scale < 1.0
+        for i in _transitions(self.scaling, scaled):
+            kind = "velocity-scaled" if scaled[i] else "velocity-unscaled"
+            events.append(Event(k0 + i, float(t[i]), kind, f"joint velocity command scaled by {scale[i]:.3g}"))
+        self.scaling = bool(scaled[-1])
+        # joint limits left / re-entered
+        excess = np.maximum(self.lower - Q, 0.0) + np.maximum(Q - self.upper, 0.0)
+        out = excess > 0
+        if np.any(out) or np.any(self.outside):
+            self.count += np.count_nonzero(out, axis=0)
+            self.worst = np.maximum(self.worst, excess.max(axis=0))
+            for j in np.flatnonzero(np.any(out, axis=0) | self.outside):
+                name = self.coord_names[j]
+                for i in _transitions(bool(self.outside[j]), out[:, j]):
+                    kind = "limit-exit" if out[i, j] else "limit-enter"
+                    verb = "left" if out[i, j] else "returned within"
+                    events.append(Event(k0 + i, float(t[i]), kind, f"joint {name} {verb} its limits"))
+                    if out[i, j] and not self.warned_limits:
+                        self.warned_limits = True
+                        warnings.warn(
+                            f"joint {name} left its URDF limits [{self.lower[j]:.4g}, {self.upper[j]:.4g}] "
+                            f"at t = {t[i]:g} s",
+                            ZdpinWarning,
+                            stacklevel=4,
+                        )
+            self.outside = out[-1].copy()
+        if any(e.kind == "singular-enter" for e in events) and not any(e.kind == "singular-enter" for e in self.events):
+            warnings.warn(
+                f"near singularity: sigma_min(J) fell below {thr:g} at t = "
+                f"{next(e.t for e in events if e.kind == 'singular-enter'):g} s ({self.opts.on_singular})",
+                ZdpinWarning,
+                stacklevel=4,
+            )
+        self.events.extend(events)
+        return events
+
+
+def _transitions(previous: bool, flags: Array) -> Array:
+    """Indices where a boolean series changes value, given its value before the series."""
+    padded = np.concatenate([[previous], flags])
+    return np.flatnonzero(padded[1:] != padded[:-1])
+
+
+def _coordinate_names(robot: Robot) -> list[str]:
+    names = [""] * robot.nq
+    for j in range(1, robot.model.njoints):
+        joint = robot.model.joints[j]
+        for c in range(joint.nq):
+            names[joint.idx_q + c] = robot.model.names[j] + (f"[{c}]" if joint.nq > 1 else "")
+    return names
+
+
+def _finish(result: RunResult, state: _FlushState, wall: float, sinks: Sequence[Sink]) -> None:
+    n = state.done
+    if result.t.size and n < result.t.size:  # a run that stopped: keep only the steps done
+        for name in _SERIES:
+            setattr(result, name, getattr(result, name)[:n])
+        result.residuals = {k: v[:n] for k, v in result.residuals.items()}
+    result.steps_done = n
+    result.events = state.events
+    result.max_error = state.max_error if n else math.nan
+    result.final_error = state.final_error
+    result.wall_time_s = wall
+    result.singular_steps = state.singular_steps
+    result.damped_steps = state.damped_steps
+    result.scaled_steps = state.scaled_steps
+    result.min_sigma = state.min_sigma if n else math.nan
+    result.max_residual = {k: (v if n else math.nan) for k, v in state.max_residual.items()}
+    result.limit_violations = {
+        state.coord_names[j]: {"count": int(state.count[j]), "worst_excess": float(state.worst[j])}
+        for j in np.flatnonzero(state.count)
+    }
+    first_error: BaseException | None = None
+    for s in sinks:
+        try:
+            s.on_end(result)
+        except Exception as exc:  # every sink gets to close; the first failure is raised after
+            first_error = first_error or exc
+    if first_error is not None and result.status == "ok":
+        raise first_error

@@ -1,0 +1,58 @@
+"""Stream runs into Rerun recordings: the animated robot, both paths, every signal.
+
+The only module of zdpin that imports rerun. A :class:`Recorder` is a sink of the MVN loop
+(:func:`zdpin.control.run`): it logs the robot's URDF, the desired path and the settings once
+(static), then sends each block of steps with ``send_columns`` (a few calls per block, not one
+``log`` per step) on a ``time`` timeline [s] and a ``step`` timeline, so a connected viewer fills
+in while the run goes.
+
+Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
+
+    P/robot/...               URDF visuals, fixed and locked joints (static)
+    P/robot/joints            each moving joint's Transform3D (URDF frames) at every step
+    P/path                    desired path (static line strip)
+    P/trace, P/ee, P/target   end-effector trace (shown up to the time cursor), current tip, target
+    P/error/norm, P/error/eps ‖ε‖ [m] and ε per axis
+    P/error/log10_norm        log10 ‖ε‖ (Rerun 0.41 plots have no log axis)
+    P/joints/q, P/joints/qdot one series per moving joint [rad, rad/s]
+    P/diagnostics/residuals   the solver residuals of zdpin.diagnostics
+    P/diagnostics/conditioning σ_min(J), manipulability
+    P/diagnostics/command     velocity-limit scale, damped-fallback flag
+    P/events                  text log: near-singularity entered/left, joint limits, divergence, end
+    P/settings, P/summary     text documents (also sent as recording properties)
+
+Several recorders can share one recording (different prefixes) to compare runs side by side.
+:func:`open_recording` makes a stream with its own recording id that saves, spawns the native
+viewer, connects to a running one or serves the web viewer; :func:`show_notebook` shows a saved
+recording in Jupyter, offline.
+"""
+
+from __future__ import annotations
+
+from zdpin.recording._common import APPLICATION_ID, STEP, TIME, View, run_label
+from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
+from zdpin.recording._recorder import Recorder
+from zdpin.recording._streams import (
+    close_recording,
+    default_blueprint,
+    open_recording,
+    open_recording_from_args,
+)
+from zdpin.recording._streams import wait_for_viewers as wait_for_viewers
+
+__all__ = [
+    "APPLICATION_ID",
+    "STEP",
+    "TIME",
+    "Recorder",
+    "View",
+    "close_recording",
+    "default_blueprint",
+    "open_recording",
+    "open_recording_from_args",
+    "read_scalar_rows",
+    "read_scalars",
+    "run_label",
+    "runs_in",
+    "show_notebook",
+]

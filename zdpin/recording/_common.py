@@ -1,0 +1,37 @@
+"""Names shared by the recording modules: timelines, application id, entity prefixes, cameras."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from zdpin.errors import ConfigError
+
+Array = np.ndarray
+
+#: Timelines every step is logged on.
+TIME = "time"  # duration [s]
+STEP = "step"  # sequence k = 0 … N
+
+APPLICATION_ID = "zdpin"
+#: Also recorded when the arm has joints with position limits: distance to the nearest limit [rad or m].
+_MARGINS = "joints/limit_margin"
+_PREFIX_PART = re.compile(r"^[A-Za-z0-9_.\-]+$")
+#: A 3-D view's camera: eye position and look target [m].
+View = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+def _check_prefix(prefix: str) -> str:
+    parts = [p for p in prefix.strip().strip("/").split("/") if p]
+    bad = [p for p in parts if not _PREFIX_PART.match(p)]
+    if not parts or bad:
+        raise ConfigError(
+            f"entity prefix {prefix!r} must be one or more '/'-separated names made of letters, digits, '_', '-', '.'"
+        )
+    return "/".join(parts)
+
+
+def run_label(prefix: str) -> str:
+    """The short name of a run in legends: the last part of its prefix."""
+    return prefix.rstrip("/").rsplit("/", 1)[-1]

@@ -1,0 +1,110 @@
+"""Reading saved recordings back: the runs of a file, scalar series, the notebook viewer."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import rerun as rr
+
+from zdpin.errors import ConfigError
+from zdpin.recording._common import STEP, Array, View
+from zdpin.recording._streams import default_blueprint
+
+if TYPE_CHECKING:
+    from rerun.notebook import Viewer
+
+
+def runs_in(rrd_path: str | os.PathLike[str]) -> list[str]:
+    """The entity prefixes of the runs recorded in an ``.rrd`` file, in recording order."""
+    return list(_runs_and_views(rrd_path))
+
+
+def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, Array]:
+    """A scalar series of a saved recording: the steps k (n,) and the values (n, series), by step.
+
+    Args:
+        rrd_path: An ``.rrd`` file.
+        entity: Entity path, e.g. ``runs/tdtzd-u/error/norm``.
+    """
+    target = "/" + entity.strip("/")
+    steps: list[int] = []
+    values: list[list[float]] = []
+    for chunk in rr.chunk.RrdReader(Path(rrd_path)).stream():
+        if chunk.entity_path != target or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" not in batch.schema.names or STEP not in batch.schema.names:
+            continue
+        steps.extend(batch.column(STEP).to_pylist())
+        values.extend(batch.column("Scalars:scalars").to_pylist())
+    if not steps:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 0))
+    order = np.argsort(steps, kind="stable")
+    return np.asarray(steps, dtype=np.int64)[order], np.array(values, dtype=float)[order]
+
+
+def read_scalar_rows(rrd_path: str | os.PathLike[str], entity: str) -> int:
+    """How many steps a scalar series of a saved recording holds (0 if it has none)."""
+    return int(read_scalars(rrd_path, entity)[0].size)
+
+
+def _runs_and_views(rrd_path: str | os.PathLike[str]) -> dict[str, View | None]:
+    """Prefix → camera of its 3-D view (as recorded), for each run of a file."""
+    settings, views = [], {}
+    for chunk in rr.chunk.RrdReader(Path(rrd_path)).stream():
+        path = chunk.entity_path
+        if path.endswith("/settings") and not path.startswith("/__properties"):
+            if "TextDocument:text" in chunk.to_record_batch().schema.names:
+                settings.append(path.strip("/")[: -len("/settings")])
+        elif path.startswith("/__properties/") and path.endswith(".view"):
+            row = chunk.to_record_batch().to_pylist()[-1]
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                pos, target = row["position"], row["look_target"]
+                views[path[len("/__properties/") : -len(".view")]] = (tuple(pos), tuple(target))
+    return {p: views.get(p.replace("/", ".")) for p in dict.fromkeys(settings)}
+
+
+def show_notebook(
+    rrd_path: str | os.PathLike[str],
+    width: int | None = None,
+    height: int | None = None,
+    *,
+    display: bool = True,
+) -> Viewer:
+    """Show a saved recording in a Jupyter notebook, offline (the viewer is inlined in the page).
+
+    The file is replayed into a fresh stream attached to the notebook viewer (a notebook viewer
+    replaces a stream's sinks, so record to a file first, show it after), with the default
+    blueprint of the runs it holds. Needs the ``rerun-sdk[notebook]`` extra.
+
+    Args:
+        rrd_path: A file written by a :class:`Recorder`.
+        width, height: Size of the viewer [px].
+        display: Display it now (else return it, to show as a cell's value).
+
+    Returns:
+        The ``rerun.notebook.Viewer``.
+    """
+    path = Path(rrd_path)
+    if not path.is_file():
+        raise ConfigError(f"no recording file {path}")
+    # the widget loads its code from the internet unless told to inline it; read at import
+    os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "inline")
+    from rerun.notebook import Viewer
+
+    reader = rr.chunk.RrdReader(path)
+    viewer = Viewer(width=width, height=height, use_global_recording=False)
+    runs = _runs_and_views(path)
+    blueprint = default_blueprint(list(runs), views=runs) if runs else None
+    for entry in reader.recordings():
+        rec = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
+        viewer.add_recording(rec, blueprint=blueprint)
+        rr.send_chunks(reader.stream(store=entry), recording=rec)
+        rec.flush()
+    if display:
+        viewer.display()
+    return viewer

@@ -1,0 +1,440 @@
+"""The :class:`Recorder` sink: one run streamed into a recording, block by block."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import time
+import warnings
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+
+from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock
+from zdpin.errors import ConfigError, StateError, ZdpinWarning
+from zdpin.nullspace import limit_margins, limited_joints
+from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, Array, _check_prefix, run_label
+from zdpin.recording._streams import _RUNS, close_recording, default_blueprint, open_recording
+from zdpin.recording._urdf import _JointSet, _package_path, _urdf_joints
+from zdpin.recording._values import _camera, _flat, _jsonable, _nullspace_norm, _task_positions
+
+if TYPE_CHECKING:
+    from zdpin.robot import Robot
+
+_LOG10_FLOOR = 1e-16  # ‖ε‖ below this is drawn at -16 on the log10 plot (ε_0 = 0 is common)
+_PALETTE = [
+    (31, 119, 180),
+    (214, 39, 40),
+    (44, 160, 44),
+    (148, 103, 189),
+    (255, 127, 14),
+    (23, 190, 207),
+    (227, 119, 194),
+    (140, 86, 75),
+]
+_EVENT_LEVEL = {
+    "singular-enter": rr.TextLogLevel.WARN,
+    "limit-exit": rr.TextLogLevel.WARN,
+    "velocity-scaled": rr.TextLogLevel.INFO,
+    "divergence": rr.TextLogLevel.ERROR,
+}
+_SCALAR_SERIES = (
+    "error/norm",
+    "error/log10_norm",
+    "error/eps",
+    "joints/q",
+    "joints/qdot",
+    "diagnostics/residuals",
+    "diagnostics/conditioning",
+    "diagnostics/command",
+)
+
+
+class Recorder(Sink):
+    """A sink that streams one run into a Rerun recording, block by block.
+
+    Args:
+        recording: The stream to log to (see :func:`open_recording`).
+        prefix: Entity prefix of the run, e.g. ``runs/tdtzd-u``; ``runs/<solver name>`` by default.
+            Recorders sharing a recording need distinct prefixes.
+        robot: Log the robot's URDF visuals and animate its joints.
+        blueprint: Send the default blueprint (covering every run of the recording) at the start.
+        close: Close the recording's sinks (file, connection) when the run ends; set by
+            :meth:`to_file`. Leave it ``False`` when several runs share the recording.
+        path_samples: Most points of the static desired-path line strip (one per step up to this).
+        flush_steps, flush_seconds: Blocks are gathered and sent once this many steps have come
+            or this long [s] after the last send, whichever first (fewer, larger ``send_columns``
+            calls; a connected viewer still fills in several times a second). The end of the
+            run, also a failed one, sends the rest.
+
+    Example:
+        >>> rec = Recorder.to_file("run.rrd")  # doctest: +SKIP
+        >>> run(robot, path, "tdtzd-u", sinks=[rec], h=0.3)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        recording: rr.RecordingStream,
+        prefix: str | None = None,
+        *,
+        robot: bool = True,
+        blueprint: bool = True,
+        close: bool = False,
+        path_samples: int = 100_000,
+        flush_steps: int = 5000,
+        flush_seconds: float = 0.2,
+    ) -> None:
+        if not isinstance(recording, rr.RecordingStream):
+            raise ConfigError(f"recording must be a rerun.RecordingStream, got {type(recording).__name__}")
+        if path_samples < 2:
+            raise ConfigError(f"path_samples must be >= 2, got {path_samples!r}")
+        if not (isinstance(flush_steps, int) and flush_steps >= 1):
+            raise ConfigError(f"flush_steps must be an integer >= 1, got {flush_steps!r}")
+        if not (math.isfinite(flush_seconds) and flush_seconds >= 0):
+            raise ConfigError(f"flush_seconds must be a finite value >= 0, got {flush_seconds!r}")
+        self.recording = recording
+        self.prefix = _check_prefix(prefix) if prefix is not None else None
+        self.log_robot = robot
+        self.send_blueprint = blueprint
+        self.close_at_end = close
+        self.path_samples = int(path_samples)
+        self.flush_steps = flush_steps
+        self.flush_seconds = float(flush_seconds)
+        self.steps_logged = 0  #: steps sent to the recording so far
+        self._pending: list[dict[str, Array]] = []
+        self._pending_k0 = 0
+        self._pending_steps = 0
+        self._pending_events: list[Event] = []
+        self._last_send = time.perf_counter()
+        self._started = False
+        self._closed = False
+        self._events_logged = 0
+        self._frames: dict[int, tuple[pa.Array, pa.Array]] = {}
+
+    @classmethod
+    def to_file(
+        cls,
+        path: str | os.PathLike[str],
+        prefix: str | None = None,
+        *,
+        application_id: str = APPLICATION_ID,
+        recording_id: str | None = None,
+        **options: Any,
+    ) -> Recorder:
+        """A recorder of a new recording (own id) saved to an ``.rrd`` file, closed at the end.
+
+        ``options`` are those of the constructor.
+        """
+        rec = open_recording(application_id, recording_id, save=path)
+        return cls(rec, prefix, close=True, **options)
+
+    # -- Sink -------------------------------------------------------------------------------------
+
+    def on_start(self, info: RunInfo) -> None:
+        """Log the static content: settings, robot, desired path, styles; send the blueprint."""
+        if self._started:
+            raise StateError("a Recorder records one run; make a new Recorder for the next run")
+        self._started = True
+        self.prefix = self.prefix or "runs/" + re.sub(r"[^A-Za-z0-9_.\-]", "_", info.solver.name)
+        runs = _RUNS.setdefault(self.recording.get_recording_id(), {})
+        if self.prefix in runs:
+            raise ConfigError(
+                f"entity prefix {self.prefix!r} is already used in this recording; give each run its own prefix"
+            )
+        runs[self.prefix] = None
+        self._P: str = self.prefix
+        self._color = _PALETTE[(len(runs) - 1) % len(_PALETTE)]
+        self._info = info
+        self._robot = info.robot
+        self._tau = info.options.tau
+        self._coords = _task_positions(info.robot, info.q0)
+        self._limited = limited_joints(info.robot)
+        self._label = run_label(self._P)
+        # pinv_error is only computed on request (an SVD per step)
+        self._residual_names = [r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error]
+        self._log_settings(info)
+        self._joints = _JointSet([])
+        self._joint_columns: list[int] = []  # column of each animated joint in joint_angles(q)
+        if self.log_robot:
+            try:
+                self._log_robot(info.robot)
+            except Exception as exc:  # a URDF Rerun cannot read must not stop the run
+                warnings.warn(
+                    f"the robot is not drawn: Rerun could not load {info.robot.urdf_path}: {exc}",
+                    ZdpinWarning,
+                    stacklevel=2,
+                )
+                self._joint_columns = []
+        path_points = self._log_path(info)
+        self._log_styles(info.robot)
+        runs[self._P] = view = _camera(info.robot, info.q0, path_points)
+        self.recording.send_property(self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1]))
+        self._last_send = time.perf_counter()
+        if self.send_blueprint:
+            self.recording.send_blueprint(
+                default_blueprint(list(runs), views=runs), make_active=True, make_default=True
+            )
+
+    def on_block(self, block: StepBlock) -> None:
+        """Take one block of steps; send what has gathered once it is ``flush_steps`` long or
+        ``flush_seconds`` old (a few ``send_columns`` calls)."""
+        if self._closed:
+            return
+        n = len(block)
+        err = np.array(block.error_norm, dtype=float)
+        part = {  # copies: the loop reuses its block buffers
+            "t": np.array(block.t, dtype=float),
+            "ee": self._coords(block.f),
+            "target": self._coords(block.r_d),
+            "error/norm": err,
+            "error/log10_norm": np.log10(np.maximum(err, _LOG10_FLOOR)),
+            "error/eps": np.array(block.eps, dtype=float),
+            "joints/q": self._robot.joint_angles(block.q),  # one angle per joint
+            "joints/qdot": np.array(block.qdot, dtype=float),
+            "diagnostics/residuals": self._residuals(block),
+            "diagnostics/conditioning": np.column_stack([block.sigma_min, block.manipulability]),
+            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), _nullspace_norm(block)]),
+        }
+        if self._limited:
+            part[_MARGINS] = limit_margins(self._robot, block.q)
+        if self._pending and block.k0 != self._pending_k0 + self._pending_steps:
+            self._send()  # not contiguous (should not happen): send what came before
+        if not self._pending:
+            self._pending_k0 = block.k0
+        self._pending.append(part)
+        self._pending_steps += n
+        self._pending_events.extend(block.events)
+        if self._pending_steps >= self.flush_steps or time.perf_counter() - self._last_send >= self.flush_seconds:
+            self._send()
+
+    def _send(self) -> None:
+        """Send the gathered steps: one ``send_columns`` call per entity."""
+        if not self._pending:
+            return
+        parts, k0, n = self._pending, self._pending_k0, self._pending_steps
+        self._pending, self._pending_steps = [], 0
+        data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        P, rec = self._P, self.recording
+        steps = np.arange(k0, k0 + n)
+        idx = [rr.TimeColumn(STEP, sequence=steps), rr.TimeColumn(TIME, duration=data["t"])]
+        if self._joint_columns:  # all moving joints in one entity: row k·J + j is joint j at step k
+            J = len(self._joint_columns)
+            t, q = self._joints.transforms(data["joints/q"][:, self._joint_columns])
+            parent, child = self._frame_columns(n)
+            cols = rr.Transform3D.columns(
+                translation=t.reshape(-1, 3).astype(np.float32),
+                quaternion=q.reshape(-1, 4).astype(np.float32),
+                parent_frame=parent,
+                child_frame=child,
+            )
+            rep = [
+                rr.TimeColumn(STEP, sequence=np.repeat(steps, J)),
+                rr.TimeColumn(TIME, duration=np.repeat(data["t"], J)),
+            ]
+            rec.send_columns(f"{P}/robot/joints", indexes=rep, columns=cols)
+        for name in ("ee", "trace", "target"):
+            positions = data["target" if name == "target" else "ee"]
+            rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
+        for name in (*_SCALAR_SERIES, _MARGINS) if self._limited else _SCALAR_SERIES:
+            cols = rr.Scalars.columns(scalars=data[name])
+            rec.send_columns(f"{P}/{name}", indexes=idx, columns=cols)
+        events, self._pending_events = self._pending_events, []
+        self._log_events(events)
+        self.steps_logged = k0 + n
+        self._last_send = time.perf_counter()
+
+    def on_end(self, result: RunResult) -> None:
+        """Log the remaining events, the end of the run and its summary; flush (and close)."""
+        if self._closed:
+            return
+        try:
+            if self._started:
+                self._send()
+                self._log_events(result.events[self._events_logged :])
+                self._log_end(result)
+        finally:
+            if self.close_at_end:
+                self.close()
+            else:
+                self.recording.flush()
+
+    def close(self) -> None:
+        """Flush the recording and close its sinks (the file is complete afterwards)."""
+        if self._closed:
+            return
+        self._closed = True
+        close_recording(self.recording)
+
+    # -- static content ---------------------------------------------------------------------------
+
+    def _log_settings(self, info: RunInfo) -> None:
+        settings = _jsonable(info.settings)
+        text = f"# Run `{self._P}`\n\n```json\n{json.dumps(settings, indent=2)}\n```\n"
+        self.recording.log(
+            f"{self._P}/settings",
+            rr.TextDocument(text, media_type="text/markdown"),
+            static=True,
+        )
+        flat = {"prefix": self._P, **_flat(info.settings)}
+        self.recording.send_property(self._property_name("settings"), rr.AnyValues(**flat))
+
+    def _property_name(self, what: str) -> str:
+        return f"{self._P.replace('/', '.')}.{what}"
+
+    def _log_robot(self, robot: Robot) -> None:
+        P, rec = self._P, self.recording
+        with _package_path(robot):
+            tree = rr.urdf.UrdfTree.from_file_path(robot.urdf_path, frame_prefix=f"{P}/")
+            visuals = (  # under the run's prefix; collision geometry is left out
+                c.with_entity_path(f"/{P}/robot{c.entity_path}")
+                for c in tree.stream(include_joint_transforms=False)
+                if "/collision_geometries" not in c.entity_path
+            )
+            rr.send_chunks(visuals, recording=rec)
+        root = f"{P}/{tree.root_link().name}"
+        # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
+        rec.log(
+            f"{P}/robot/root",
+            rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root),
+            static=True,
+        )
+        model = robot.model
+        animated = []
+        for j in _urdf_joints(tree, f"{P}/"):
+            if j.moves and j.name in robot.joint_names:
+                animated.append(j)
+                self._joint_columns.append(int(model.joints[model.getJointId(j.name)].idx_v))
+                continue
+            # fixed joints ignore the value; locked ones stay at theirs
+            value = float(robot.locked.get(j.name, 0.0))
+            t, q = j.transforms(np.array([value]))
+            rec.log(
+                f"{P}/robot/static/{j.name}",
+                rr.Transform3D(translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child),
+                static=True,
+            )
+        self._joints = _JointSet(animated)
+
+    def _log_path(self, info: RunInfo) -> Array:
+        duration = info.steps * info.options.tau
+        samples = min(info.steps + 1, self.path_samples) if info.steps >= 1 else 2
+        pts = np.asarray(info.path.polyline(duration, samples=samples), dtype=float).copy()
+        if info.robot.task == "planar":
+            pts[:, 2] = self._coords.z
+        self.recording.log(
+            f"{self._P}/path",
+            rr.LineStrips3D([pts], colors=[(120, 210, 120)], radii=rr.Radius.ui_points(3.0)),
+            static=True,
+        )
+        return pts
+
+    def _log_styles(self, robot: Robot) -> None:
+        P, rec, lab, color = self._P, self.recording, self._label, self._color
+        rec.log(
+            f"{P}/ee",
+            rr.Points3D.from_fields(radii=rr.Radius.ui_points(7.0), colors=[color]),
+            static=True,
+        )
+        rec.log(
+            f"{P}/target",
+            rr.Points3D.from_fields(radii=rr.Radius.ui_points(5.0), colors=[(60, 180, 60)]),
+            static=True,
+        )
+        rec.log(
+            f"{P}/trace",
+            rr.Points3D.from_fields(radii=rr.Radius.ui_points(1.5), colors=[color]),
+            static=True,
+        )
+        axes = ["x", "y", "z", "rx", "ry", "rz"][: robot.m] if robot.task != "planar" else ["x", "y"]
+        joints = robot.joint_names
+        styles = {
+            "error/norm": [f"‖ε‖ {lab}"],
+            "error/log10_norm": [f"log10 ‖ε‖ {lab}"],
+            "error/eps": [f"ε_{a} {lab}" for a in axes],
+            "joints/q": joints,
+            "joints/qdot": [f"{j} (rate)" for j in joints],
+            "diagnostics/residuals": [f"{r} {lab}" for r in self._residual_names],
+            "diagnostics/conditioning": [f"σ_min(J) {lab}", f"manipulability {lab}"],
+            "diagnostics/command": [f"velocity scale {lab}", f"damped {lab}", f"‖(I − XJ) z‖ {lab}"],
+        }
+        if self._limited:
+            styles[_MARGINS] = [f"{j} margin" for j in self._limited]
+        for name, names in styles.items():
+            single = len(names) == 1
+            rec.log(
+                f"{P}/{name}",
+                rr.SeriesLines(names=names, colors=[color] if single else None),
+                static=True,
+            )
+
+    # -- per block --------------------------------------------------------------------------------
+
+    def _frame_columns(self, n: int) -> tuple[pa.Array, pa.Array]:
+        """Parent and child frame names of the animated joints' rows, cached per block length."""
+        cached = self._frames.get(n)
+        if cached is None:  # blocks have one length, the last one another
+            joints = self._joints.joints
+            cached = (
+                pa.array([j.parent for j in joints] * n),
+                pa.array([j.child for j in joints] * n),
+            )
+            if len(self._frames) > 2:
+                self._frames.clear()
+            self._frames[n] = cached
+        return cached
+
+    def _residuals(self, block: StepBlock) -> Array:
+        out = np.full((len(block), len(self._residual_names)), np.nan)
+        for i, name in enumerate(self._residual_names):
+            values = block.residuals.get(name)
+            if values is not None and np.shape(values) == (len(block),):
+                out[:, i] = values
+        return out
+
+    def _log_events(self, events: Sequence[Event]) -> None:
+        if not events:
+            return
+        steps = np.array([e.step for e in events])
+        self.recording.send_columns(
+            f"{self._P}/events",
+            indexes=[
+                rr.TimeColumn(STEP, sequence=steps),
+                rr.TimeColumn(TIME, duration=self._tau * steps),
+            ],
+            columns=rr.TextLog.columns(
+                text=[f"{e.kind}: {e.message}" for e in events],
+                level=[_EVENT_LEVEL.get(e.kind, rr.TextLogLevel.INFO) for e in events],
+            ),
+        )
+        self._events_logged += len(events)
+
+    def _log_end(self, result: RunResult) -> None:
+        raw = result.summary()
+        raw.pop("events", None)  # logged one by one
+        raw["steps_recorded"] = self.steps_logged
+        summary = _jsonable(raw)
+        # at the last step recorded, or after a divergence at the step that failed
+        last = max([self.steps_logged - 1, 0, *(int(e.step) for e in result.events)])
+        level = rr.TextLogLevel.INFO if result.status == "ok" else rr.TextLogLevel.ERROR
+        text = (
+            f"run {result.status}: {self.steps_logged} steps recorded, "
+            f"max ‖ε‖ = {result.max_error:.3g} m, "
+            f"final ‖ε‖ = {result.final_error:.3g} m" + (f" ({result.error})" if result.error else "")
+        )
+        self.recording.send_columns(
+            f"{self._P}/events",
+            indexes=[
+                rr.TimeColumn(STEP, sequence=[last]),
+                rr.TimeColumn(TIME, duration=[self._tau * last]),
+            ],
+            columns=rr.TextLog.columns(text=[text], level=[level]),
+        )
+        body = json.dumps(summary, indent=2)
+        doc = f"# Run `{self._P}`: {result.status}\n\n```json\n{body}\n```\n"
+        self.recording.log(f"{self._P}/summary", rr.TextDocument(doc, media_type="text/markdown"), static=True)
+        self.recording.send_property(self._property_name("summary"), rr.AnyValues(**_flat(raw)))
