@@ -1,0 +1,128 @@
+"""The ``zdpin`` command line: run, compare, paper, robots, solvers, sweep.
+
+Heavy modules (Pinocchio, Rerun, matplotlib) are imported inside the commands, so
+``zdpin --help`` starts fast. Every error the library reports becomes one line on stderr and a
+non-zero exit code (2 for bad usage), never a traceback.
+
+The package, one module per part:
+
+- :mod:`~zdpin.cli.parser`: :func:`build_parser`, the argparse types and the exit codes;
+- :mod:`~zdpin.cli.runs`: ``zdpin run`` and ``zdpin compare``;
+- :mod:`~zdpin.cli.paper`: ``zdpin paper``;
+- this module: :func:`main`, the dispatch and the small commands (``robots``, ``solvers``, ``sweep``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+from zdpin.cli.paper import _cmd_paper as _cmd_paper
+from zdpin.cli.paper import _paper_plots as _paper_plots
+from zdpin.cli.parser import EXIT_FAILED as EXIT_FAILED
+from zdpin.cli.parser import EXIT_INTERRUPTED as EXIT_INTERRUPTED
+from zdpin.cli.parser import EXIT_USAGE as EXIT_USAGE
+from zdpin.cli.parser import _add_task_args as _add_task_args
+from zdpin.cli.parser import _add_viewer_args as _add_viewer_args
+from zdpin.cli.parser import _floats as _floats
+from zdpin.cli.parser import _nonneg_float as _nonneg_float
+from zdpin.cli.parser import _number as _number
+from zdpin.cli.parser import _Parser as _Parser
+from zdpin.cli.parser import _positive_float as _positive_float
+from zdpin.cli.parser import _UsageError as _UsageError
+from zdpin.cli.parser import build_parser as build_parser
+from zdpin.cli.runs import _check_outputs as _check_outputs
+from zdpin.cli.runs import _cmd_run as _cmd_run
+from zdpin.cli.runs import _compare_table as _compare_table
+from zdpin.cli.runs import _load_robot as _load_robot
+from zdpin.cli.runs import _make_path as _make_path
+from zdpin.cli.runs import _nullspace as _nullspace
+from zdpin.cli.runs import _open_viewer as _open_viewer
+from zdpin.cli.runs import _options as _options
+from zdpin.cli.runs import _solver_kw as _solver_kw
+from zdpin.cli.runs import _summary_lines as _summary_lines
+
+__all__ = ["EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_USAGE", "build_parser", "main"]
+
+
+def _cmd_robots() -> int:
+    from zdpin.robot import KNOWN_ROBOTS, load_robot
+
+    print(f"{'name':<16}{'DOF':>4}  {'task':<9}{'default frame':<26}source file")
+    for name, entry in KNOWN_ROBOTS.items():
+        try:
+            robot = load_robot(name)
+            dof, src = str(robot.nv), str(robot.urdf_path)
+        except Exception as exc:  # a missing optional package shows up in the list, not as a crash
+            dof, src = "?", f"unavailable: {exc}"
+        print(f"{name:<16}{dof:>4}  {entry.task:<9}{entry.frame:<26}{src}")
+    return 0
+
+
+def _cmd_solvers() -> int:
+    from zdpin.solvers import solver_descriptions
+
+    d = solver_descriptions()
+    w = max(map(len, d))
+    for name, text in d.items():
+        print(f"{name:<{w}}  {text}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from zdpin.sweep import cli_sweep
+
+    return int(cli_sweep(args))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``zdpin`` (and ``python -m zdpin``). Returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors: the exit code, also when called in process
+        return int(exc.code or 0)
+    from zdpin.errors import ZdpinWarning
+
+    with warnings.catch_warnings():  # warnings as one line each, restored when main returns
+        warnings.simplefilter("default", ZdpinWarning)
+        warnings.showwarning = _show_warning
+        return _dispatch(args)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+    print(f"zdpin: warning: {message}", file=sys.stderr)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from zdpin.errors import ConfigError, UnknownNameError, ZdpinError
+
+    try:
+        if args.command in ("run", "compare"):
+            solvers = [args.solver] if args.command == "run" else [s for s in args.solvers.split(",") if s]
+            return _cmd_run(args, solvers)
+        if args.command == "paper":
+            return _cmd_paper(args)
+        if args.command == "robots":
+            return _cmd_robots()
+        if args.command == "solvers":
+            return _cmd_solvers()
+        return _cmd_sweep(args)
+    except _UsageError as exc:
+        print(f"zdpin: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ConfigError, UnknownNameError) as exc:
+        print(f"zdpin: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ZdpinError as exc:
+        print(f"zdpin: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("zdpin: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as exc:
+        print(f"zdpin: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED

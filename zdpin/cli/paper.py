@@ -1,0 +1,85 @@
+"""``zdpin paper``: the chapter's scenarios S1 and S2, their table, recordings and figures."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from zdpin.io import check_writable, check_writable_dir, write_json
+    from zdpin.scenarios import SCENARIOS, results_table, run_scenario
+
+    save_dir = check_writable_dir(args.save, "--save folder") if args.save else None
+    plot_dir = check_writable_dir(args.plots, "--plots folder") if args.plots else None
+    if args.json:
+        check_writable(args.json, "--json")
+    all_results = []
+    for name in SCENARIOS:
+        rec = None
+        if save_dir is not None:
+            from zdpin.recording import Recorder, open_recording
+
+            rec = open_recording(
+                application_id="zdpin", recording_name=f"paper {name}", save=str(save_dir / f"{name}.rrd")
+            )
+
+            def sinks(spec: Any, rec: Any = rec) -> list[Any]:
+                return [Recorder(rec, prefix=f"{spec.solver}_tau{spec.tau:g}")]
+
+        try:
+            results = run_scenario(name, sinks=sinks if rec is not None else None, progress=not args.no_progress)
+        finally:
+            if rec is not None:
+                from zdpin.recording import close_recording
+
+                close_recording(rec)
+        all_results.extend(results)
+        if plot_dir is not None:
+            _paper_plots(name, results, plot_dir)
+    records = [r.record() for r in all_results]
+    print(results_table(records, markdown=args.markdown))
+    if args.explain:
+        from zdpin.scenarios import explain
+
+        studies = [r.record() for name in SCENARIOS for r in explain(name, progress=not args.no_progress)]
+        print("\nwhere the error comes from (studies with changed settings; no chapter figure applies):")
+        print(results_table(studies, markdown=args.markdown))
+        records = records + [{**r, "study": True} for r in studies]
+    if args.json:
+        write_json(args.json, records)
+    if save_dir is not None:
+        print(f"recordings: {', '.join(str(save_dir / f'{n}.rrd') for n in SCENARIOS)}")
+    if plot_dir is not None:
+        print(f"figures: {plot_dir}/")
+    return 0
+
+
+def _paper_plots(name: str, results: Sequence[Any], out: Path) -> None:
+    from zdpin import plots
+
+    if name == "S1":
+        main = next(r for r in results if r.spec.solver == "tdtzd-u")
+        plots.save(
+            plots.joint_figure(main.result, "S1, tdtzd-u: joint angles and velocities (Fig. 1.3)"),
+            out / "S1_fig1.3_joints.png",
+        )
+        plots.save(
+            plots.motion_figure(main.result, main.robot, title="S1, tdtzd-u: motion and error (Fig. 1.4)"),
+            out / "S1_fig1.4_motion.png",
+        )
+        runs = [(r.spec.solver, r.result) for r in results if r.spec.solver != "tdtzd-u"]
+        plots.save(
+            plots.error_figure(runs, "S1: Euler-type models and Newton iteration (Fig. 1.5)"),
+            out / "S1_fig1.5_errors.png",
+        )
+    else:
+        runs = [(f"{r.spec.solver}, tau={r.spec.tau:g} s", r.result) for r in results]
+        plots.save(plots.error_figure(runs, "S2: three-link arm, h = 1 (Fig. 1.6)"), out / "S2_fig1.6_errors.png")
+        main = results[-1]
+        plots.save(
+            plots.motion_figure(main.result, main.robot, title=f"S2, {main.spec.solver}: motion and error"),
+            out / "S2_motion.png",
+        )

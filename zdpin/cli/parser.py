@@ -1,0 +1,194 @@
+"""The argument parser of ``zdpin``: :func:`build_parser`, the argparse types and the exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+EXIT_USAGE = 2
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+
+
+class _UsageError(Exception):
+    """A bad command-line value (exit code 2)."""
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.replace(" ", "").split(",") if x]
+    except ValueError:
+        raise _UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise _UsageError(f"{what} is empty")
+    return values
+
+
+def _number(strict: bool) -> Any:
+    """An argparse type: a finite number > 0 (``strict``) or >= 0."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (math.isfinite(v) and (v > 0 if strict else v >= 0)):
+            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if strict else '>='} 0, got {text}")
+        return v
+
+    return parse
+
+
+_positive_float = _number(strict=True)
+_nonneg_float = _number(strict=False)
+
+
+# -- arguments ---------------------------------------------------------------------------------------
+
+
+def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun recording to FILE.rrd") -> None:
+    g = p.add_argument_group("Rerun output")
+    g.add_argument("--save", metavar="FILE", help=save_help)
+    g.add_argument("--spawn", action="store_true", help="spawn the native Rerun viewer")
+    g.add_argument(
+        "--connect",
+        nargs="?",
+        const="rerun+http://127.0.0.1:9876/proxy",
+        metavar="URL",
+        help="stream to a running viewer (default %(const)s)",
+    )
+    g.add_argument("--serve", action="store_true", help="serve the web viewer (on --bind, loopback by default)")
+    g.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address the web viewer and gRPC proxy listen on (default %(default)s; others warn)",
+    )
+
+
+def _add_task_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("robot and task")
+    src = g.add_mutually_exclusive_group()
+    src.add_argument("--robot", default="planar5", help="a named arm (see `zdpin robots`; default %(default)s)")
+    src.add_argument("--urdf", metavar="PATH", help="any URDF file")
+    g.add_argument("--frame", help="task frame (default: the robot's tool frame)")
+    g.add_argument("--task", choices=["planar", "position", "pose"], help="task kind (default per robot)")
+    g.add_argument("--lock", action="append", default=[], metavar="JOINT[=VALUE]", help="lock a joint (repeatable)")
+    g.add_argument("--q0", metavar="V1,V2,...", help="start configuration (default: the robot's reference)")
+    g = p.add_argument_group("path")
+    g.add_argument(
+        "--path",
+        default="circle",
+        choices=["square", "circle", "line", "lissajous", "figure8"],
+        help="desired path, placed at the start (default %(default)s)",
+    )
+    g.add_argument("--side", type=_positive_float, help="square side [m]")
+    g.add_argument("--radius", type=_positive_float, help="circle radius [m]")
+    g.add_argument("--size", type=_positive_float, help="line length or Lissajous amplitude [m]")
+    g.add_argument("--period", type=_positive_float, help="period of the path [s] (default: --duration)")
+    g.add_argument("--plane", default="xy", choices=["xy", "xz", "yz"], help="plane of the path (3-D tasks)")
+    g = p.add_argument_group("loop")
+    g.add_argument("--duration", type=_positive_float, default=10.0, help="T [s] (default %(default)s)")
+    g.add_argument("--tau", type=_positive_float, default=1e-3, help="sampling period τ [s] (default %(default)s)")
+    gg = g.add_mutually_exclusive_group()
+    gg.add_argument("--h", type=_positive_float, help="step size h = τγ (default: the solver's)")
+    gg.add_argument("--gamma", type=_positive_float, help="ZD gain γ [1/s]")
+    g.add_argument(
+        "--kappa",
+        type=_nonneg_float,
+        default=None,
+        help="position-feedback gain κ [1/s] (default 10 for `run`/`compare`)",
+    )
+    g.add_argument(
+        "--on-singular",
+        choices=["damp", "continue", "stop"],
+        default="damp",
+        help="near a singularity: damped fallback, only report, or stop (default %(default)s)",
+    )
+    g.add_argument(
+        "--nullspace",
+        action="append",
+        default=[],
+        metavar="OBJECTIVE[:WEIGHT]",
+        help="secondary objective in the null space: centring, limits, manipulability, posture (repeatable)",
+    )
+    g.add_argument(
+        "--velocity-limits",
+        choices=["on", "off"],
+        default="off",
+        help="scale commands to the URDF joint velocity limits (default %(default)s)",
+    )
+    g = p.add_argument_group("outputs")
+    g.add_argument("--json", metavar="FILE", help="write the run record as JSON")
+    g.add_argument("--export", metavar="FILE", help="write the per-step time series (.npz, .csv or .mat)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_viewer_args(p)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``zdpin run: error: ... (see zdpin run --help)``, exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``zdpin``."""
+    parser = _Parser(
+        prog="zdpin",
+        description="Redundancy resolution of robot arms with zeroing-dynamics pseudoinverse solvers.",
+    )
+    parser.add_argument("--version", action="version", version="zdpin 0.1.0")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser("run", help="one MVN run on any arm", description="One MVN run on any arm.")
+    p.add_argument("--solver", default="tdtzd-u", help="pseudoinverse model (see `zdpin solvers`)")
+    _add_task_args(p)
+
+    p = sub.add_parser("compare", help="the same task under several solvers, side by side")
+    p.add_argument("--solvers", default="tdtzd-u,edtzd-u,newton,pinv", help="comma-separated solver names")
+    _add_task_args(p)
+
+    p = sub.add_parser("paper", help="reproduce the chapter's scenarios S1 and S2")
+    p.add_argument("--json", metavar="FILE", help="write the records as JSON")
+    p.add_argument("--save", metavar="DIR", help="write one .rrd per scenario into DIR")
+    p.add_argument("--plots", metavar="DIR", help="write the chapter-style PNG figures into DIR")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    p.add_argument(
+        "--explain",
+        action="store_true",
+        help="also run the studies that show where the errors come from (pinv, tau/10, kappa > 0)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    sub.add_parser("robots", help="the named arms")
+    sub.add_parser("solvers", help="the pseudoinverse models")
+
+    p = sub.add_parser("sweep", help="a parameter sweep over a grid (see `zdpin sweep --help`)")
+    p.add_argument("grid", nargs="?", help="grid file (TOML or JSON)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,...", help="a grid axis (repeatable)")
+    p.add_argument(
+        "--backend",
+        default="process",
+        help="where points run: inline (this process, for debugging), process (default: a local pool "
+        "on all cores) or dask (a Dask cluster; pip install 'zdpin[cluster]')",
+    )
+    p.add_argument(
+        "--address",
+        metavar="tcp://HOST:8786",
+        help="Dask scheduler to connect to (with --backend dask; default: a local cluster on 127.0.0.1)",
+    )
+    p.add_argument(
+        "--record",
+        action="append",
+        default=[],
+        metavar="all|NAME=V1,V2,...",
+        help="save a Rerun recording (OUT/recordings/KEY.rrd) of every point (all) or of the points "
+        "matching (repeatable: all must match)",
+    )
+    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument("--out", metavar="DIR", default="sweep-out", help="output folder (default %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
