@@ -38,6 +38,25 @@ RK4_REAL_STABILITY = 2.785
 """RK4 is stable for real λΔt in (−2.785, 0); a substep covers h/substeps of it here."""
 
 
+class _KnownGain:
+    """G = h J_k + τ J̇_k of the J̇-known rules, in one product over preallocated buffers."""
+
+    def __init__(self, shape: tuple[int, int], h: float, tau: float) -> None:
+        m, n = shape
+        self._H = np.zeros((2, m, n))  # [J_k, J̇_k]
+        self._H2 = self._H.reshape(2, m * n)
+        self._g = np.empty(m * n)
+        self._G = self._g.reshape(m, n)
+        self._coef = np.array([h, tau])
+
+    def __call__(self, J: FloatArray, Jdot: FloatArray) -> FloatArray:
+        """G for this step; the returned array is overwritten by the next call."""
+        self._H[0] = J
+        self._H[1] = Jdot
+        self._coef.dot(self._H2, out=self._g)
+        return self._G
+
+
 @register
 class CTZD(Solver):
     """Getz–Marsden continuous ZD, integrated by RK4 between samples.
@@ -138,13 +157,8 @@ class EDTZDKnown(Solver):
     stable_h = (0.0, 2.0)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
-        m, n = J0.shape
-        self._cI = np.eye(m) * (1.0 + self.h)
-        self._H = np.zeros((2, m, n))  # [J_k, J̇_k]
-        self._H2 = self._H.reshape(2, m * n)
-        self._g = np.empty(m * n)
-        self._G = self._g.reshape(m, n)
-        self._coef = np.array([self.h, self.tau])
+        self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
+        self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
     def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − (τ J̇_k + h J_k) X_k)."""
@@ -153,11 +167,7 @@ class EDTZDKnown(Solver):
             raise self._not_reset()
         if Jdot is None:
             raise self._no_jdot()
-        H = self._H
-        H[0] = J
-        H[1] = Jdot
-        self._coef.dot(self._H2, out=self._g)  # G = h J_k + τ J̇_k
-        X = X.dot(self._cI - self._G.dot(X))
+        X = X.dot(self._cI - self._gain(J, Jdot).dot(X))
         self._X = X
         self._k += 1
         return X
@@ -293,12 +303,7 @@ class TDTZDKnown(_Taylor):
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
-        m, n = J0.shape
-        self._H = np.zeros((2, m, n))  # [J_k, J̇_k]
-        self._H2 = self._H.reshape(2, m * n)
-        self._g = np.empty(m * n)
-        self._G = self._g.reshape(m, n)
-        self._coef = np.array([self.h, self.tau])
+        self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
     def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
         """X_{k+1} by the Taylor rule with τJ̇_k from ``Jdot`` (Newton for k < 2)."""
@@ -309,11 +314,7 @@ class TDTZDKnown(_Taylor):
             return self._newton_start(X, J)
         if Jdot is None:
             raise self._no_jdot()
-        H = self._H
-        H[0] = J
-        H[1] = Jdot
-        self._coef.dot(self._H2, out=self._g)
-        return self._taylor(X, self._G)
+        return self._taylor(X, self._gain(J, Jdot))
 
 
 @register
