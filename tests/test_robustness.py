@@ -233,7 +233,7 @@ def test_json_is_written_atomically(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
-    out_json = tmp_path / "r.json"
+    out_json, out_rrd = tmp_path / "r.json", tmp_path / "r.rrd"
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -247,17 +247,25 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
             "--no-progress",
             "--json",
             str(out_json),
+            "--save",
+            str(out_rrd),
         ],
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)
+    deadline = time.monotonic() + 60
+    while not out_rrd.exists() and time.monotonic() < deadline:  # the recording opens just before the run
+        time.sleep(0.1)
+    time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     record = json.loads(out_json.read_text())
     assert record["status"] == "interrupted" and 0 < record["steps"] < 2_000_000
+    from zdpin.recording import read_scalar_rows
+
+    assert read_scalar_rows(out_rrd, "run/error/norm") == record["steps"] + 1  # the partial recording
 
 
 # -- properties -----------------------------------------------------------------------------------------
