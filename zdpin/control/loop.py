@@ -143,13 +143,6 @@ def _warn_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOpt
         warnings.warn(f"q0 lies outside the joint limits at coordinates {idx.tolist()}", ZdpinWarning, stacklevel=3)
 
 
-def _dls(J: Array, lam: float) -> Array:
-    """Damped least-squares inverse Jᵀ(JJᵀ + λ²I)⁻¹."""
-    A = J @ J.T
-    A.flat[:: A.shape[0] + 1] += lam * lam
-    return np.linalg.solve(A, J).T
-
-
 def run(
     robot: Robot,
     path: DesiredPath,
@@ -220,6 +213,8 @@ def run(
     try:
         _, J0 = robot.kinematics(q)
         solver.reset(J0)
+        damped = make_solver("dls", tau=tau, damping=opts.damping)  # the fallback near singularities
+        damped.reset(J0)
         estimate: Callable[[Array], Array] = solver.estimate
         solver_step, integrate = solver.step, robot.integrate
         bq, bqdot, bf, beps, bJ, bX = buf.q, buf.qdot, buf.f, buf.eps, buf.J, buf.X
@@ -256,7 +251,7 @@ def run(
                             )
                         if not damping_active:
                             damping_active = True
-                            estimate = _damped(opts.damping)
+                            estimate = damped.estimate
                             # the damped step keeps the null-space term and the velocity limit
                             st = mvn_step(robot, estimate, q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
                             X, qdot = st.X, st.qdot
@@ -310,7 +305,3 @@ def run(
         raise exc from first
     _finish(result, state, time.perf_counter() - t_start, all_sinks)
     return result
-
-
-def _damped(lam: float) -> Callable[[Array], Array]:
-    return lambda J: _dls(J, lam)
