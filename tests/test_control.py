@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from zdpin.control import RunOptions, RunResult, Sink, StepBlock, mvn_step, run
-from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.paths import Circle, PosePath, Square
+from zdpin.control import Command, Controller, RunOptions, RunResult, Sink, StepBlock, mvn_step, run
+from zdpin.errors import ConfigError, SingularityError, StateError, ZdpinWarning
+from zdpin.paths import Circle, Line, PosePath, Square
 from zdpin.robot import Robot, load_robot
 from zdpin.scenarios import SCENARIOS, run_scenario
 from zdpin.solvers import make_solver, solver_names
@@ -162,3 +164,229 @@ def test_every_solver_runs_the_loop(planar5: Robot, solver: str) -> None:
     res = run(planar5, path, solver, options=RunOptions(tau=1e-3, duration=0.5, kappa=5.0))
     assert res.status == "ok" and res.max_error < 1e-2
     assert math.isfinite(res.summary()["max_residual"]["right_inverse"])
+
+
+# -- the controller ---------------------------------------------------------------------------------
+
+#: The README's "Your own control loop" example, run as written (the test below asserts what it reaches).
+OWN_LOOP_EXAMPLE = """
+import numpy as np
+
+from zdpin import Controller, load_robot
+from zdpin.paths import Circle
+
+robot = load_robot("panda")
+tau = 1e-3  # the control period [s]
+start = robot.fk(robot.q_reference)
+path = Circle(start, radius=0.1, period=10.0, plane="xz")
+ctrl = Controller(robot, "tdtzd-u", tau=tau, kappa=10.0)
+
+rng = np.random.default_rng(0)
+q_arm = robot.q_reference.copy()  # the arm (here simulated; on a robot: its driver)
+qdot_arm = np.zeros(robot.nv)  # the velocity it executes: the command of the tick before
+ctrl.reset(q_arm)
+errors = []
+for k in range(10_000):
+    t = k * tau
+    q_measured = q_arm + rng.normal(0.0, 1e-5, robot.nq)  # encoder noise, 1e-5 rad
+    r_d, rdot_d = path(t)
+    cmd = ctrl.step(q_measured, r_d, rdot_d, t)  # one tick: kinematics, X, J-dot, guard, advance
+    q_arm = robot.integrate(q_arm, qdot_arm, tau)  # one tick of latency
+    qdot_arm = cmd.qdot
+    errors.append(np.linalg.norm(path(t + tau)[0] - robot.fk(q_arm)))
+print(f"max error {max(errors):.2e} m, final {errors[-1]:.2e} m")
+"""
+
+
+def test_own_control_loop_example_tracks_from_noisy_late_measurements() -> None:
+    scope: dict[str, object] = {}
+    exec(compile(OWN_LOOP_EXAMPLE, "own_loop_example", "exec"), scope)
+    errors = np.asarray(scope["errors"])
+    # one tick of latency costs about the path's advance per tick at the start (0.063 m/s × 1 ms);
+    # feedback then holds the error well below it despite the noise
+    assert errors.size == 10_000 and np.all(np.isfinite(errors))
+    assert errors.max() < 1e-4, errors.max()
+    assert np.max(errors[5000:]) < 2e-5, np.max(errors[5000:])
+
+
+def test_readme_example_is_the_tested_one() -> None:
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    text = readme.read_text(encoding="utf-8")
+    if "## Your own control loop" not in text:
+        pytest.skip("the README has no 'Your own control loop' section yet")
+    section = text.split("## Your own control loop", 1)[1].split("\n## ", 1)[0]
+    block = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert block.strip() == OWN_LOOP_EXAMPLE.strip()
+
+
+def test_controller_gives_the_loops_commands(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    opts = RunOptions(tau=1e-3, duration=0.5, kappa=5.0, progress=False)
+    res = run(planar5, path, "tdtzd-u", options=opts, h=0.3)
+    ctrl = Controller(planar5, "tdtzd-u", tau=1e-3, kappa=5.0, h=0.3)
+    ctrl.reset(res.q[0])
+    R, V = path.evaluate(res.t)
+    for k in range(res.t.size):
+        cmd = ctrl.step(res.q[k], R[k], V[k], res.t[k])
+        np.testing.assert_array_equal(cmd.qdot, res.qdot[k])
+    assert isinstance(cmd, Command) and cmd.damped is False and math.isnan(cmd.sigma_min)
+    assert ctrl.ticks == res.t.size
+
+
+def test_controller_settings_are_checked(planar5: Robot) -> None:
+    with pytest.raises(ConfigError, match="kappa must be a finite value >= 0"):
+        Controller(planar5, "pinv", kappa=-1.0)
+    with pytest.raises(ConfigError, match="joint_update must be one of euler, second-order"):
+        Controller(planar5, "pinv", joint_update="rk4")
+    solver = make_solver("pinv", tau=1e-3)
+    with pytest.raises(ConfigError, match="solver options"):
+        Controller(planar5, solver, h=0.3)
+    with pytest.raises(StateError):
+        Controller(planar5, "tdtzd-u").step(planar5.q_reference, np.zeros(2), np.zeros(2))
+
+
+def test_controller_measured_q_off_the_commanded_one(panda: Robot, rng: np.random.Generator) -> None:
+    # the measured configuration jumps away from where the commands led: the next ticks use J there
+    path = Circle(panda.fk(panda.q_reference), 0.05, 4.0)
+    ctrl = Controller(panda, "edtzd-u", tau=1e-3, kappa=20.0)
+    q = panda.q_reference.copy()
+    ctrl.reset(q)
+    errors, residuals = [], []
+    for k in range(3000):
+        t = k * 1e-3
+        if k == 1000:
+            q = q + rng.normal(0.0, 2e-3, panda.nq)  # a disturbance the controller never commanded
+        r_d, v = path(t)
+        cmd = ctrl.step(q, r_d, v, t)
+        q = panda.integrate(q, cmd.qdot, 1e-3)
+        errors.append(np.linalg.norm(cmd.eps))
+        residuals.append(np.linalg.norm(cmd.J @ cmd.X - np.eye(3)))
+    # the estimate is one tick behind the jump, then follows J at the measured q again
+    before = max(residuals[500:1000])  # the model's own lag along the motion
+    assert before < 1e-5 and residuals[1000] > 100 * before and max(residuals[1100:]) < 2 * before
+    assert errors[1000] > 1e-4 and errors[-1] < 1e-5
+
+
+def test_singular_start_is_damped_or_stops_never_diverges(planar3: Robot) -> None:
+    straight = np.zeros(3)  # outstretched: J has rank 1
+    path = Circle(planar3.fk(straight) - np.array([0.3, 0.0]), 0.1, 2.0)
+    with pytest.warns(ZdpinWarning):
+        res = run(planar3, path, "tdtzd-u", q0=straight, options=RunOptions(duration=1.0, kappa=5.0, progress=False))
+    assert res.status in ("ok", "tracking-lost") and res.event_count("singular-start") == 1
+    assert res.damped[0] and res.damped_steps > 0 and res.event_count("divergence") == 0
+    with pytest.raises(SingularityError, match=r"singular start: sigma_min\(J\) = .* < 0.05") as info:
+        run(planar3, path, "pinv", q0=straight, options=RunOptions(duration=1.0, on_singular="stop", progress=False))
+    assert info.value.result.status == "singular"  # type: ignore[attr-defined]
+    ctrl = Controller(planar3, "tdtzd-u", on_singular="stop")
+    with pytest.raises(SingularityError, match="sigma_min"):
+        ctrl.reset(straight)
+
+
+def test_dls_is_never_diverged_for_being_damped(planar3: Robot) -> None:
+    start = planar3.fk(planar3.q_reference)
+    far = Line(start, 2.0 * start / np.linalg.norm(start), 2.0)  # out of reach, through the singularity
+    opts = RunOptions(duration=2.0, kappa=5.0, progress=False, on_singular="continue")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        res = run(planar3, far, "dls", options=opts, damping=0.2)
+    assert res.status == "tracking-lost" and res.event_count("divergence") == 0
+    assert res.max_residual["right_inverse"] > 0.5  # damped far from a right inverse, and still not "diverged"
+
+
+def test_reanchoring_brings_a_drifted_estimate_back_to_the_pseudoinverse(panda: Robot) -> None:
+    # started at q_a and moved (by someone else) to a far q_b, a ZD model follows J_aᵀ(J_k J_aᵀ)⁻¹,
+    # a right inverse that is not J_k⁺
+    q_a = panda.q_reference.copy()
+    q_b = q_a + np.array([0.6, -0.5, 0.7, 0.4, -0.6, 0.5, 0.3])
+    for every in (0, 50):
+        ctrl = Controller(panda, "edtzd-u", tau=1e-3, h=0.5, reanchor_every=every)
+        ctrl.reset(q_a)
+        events = []
+        for k in range(1000):
+            q = q_a + min(k / 600, 1.0) * (q_b - q_a)
+            events += ctrl.step(q, panda.fk(q), np.zeros(3), k * 1e-3).events
+        J = panda.jacobian(q_b)
+        drift = np.linalg.norm(ctrl.solver.X @ J @ J.T - J.T) / np.linalg.norm(J)
+        if every == 0:
+            assert drift > 0.5 and not events
+        else:
+            assert [e.kind for e in events][:1] == ["reanchor"] and drift < 0.01
+            assert np.linalg.norm(ctrl.solver.X - np.linalg.pinv(J)) < 0.01 * np.linalg.norm(np.linalg.pinv(J))
+
+
+def test_chapter_scenarios_never_reanchor() -> None:
+    for r in run_scenario("S1") + run_scenario("S2"):
+        assert r.result.event_count("reanchor") == 0, r.spec.solver
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_default_solver_completes_a_circle(name: str) -> None:
+    robot = load_robot(name)
+    path = Circle(robot.fk(robot.q_reference), 0.1, 2.0, plane="xz")
+    res = run(robot, path, "tdtzd-u", options=RunOptions(duration=2.0, kappa=10.0, progress=False))
+    assert res.status == "ok" and res.max_error < 1e-3
+
+
+# -- joint update and feed-forward ------------------------------------------------------------------
+
+
+def _one_step_error(robot: Robot, update: str, tau: float) -> float:
+    q = np.array([0.5, 0.6, 0.7])
+    v = np.array([0.3, -0.4])
+    ctrl = Controller(robot, "pinv", tau=tau, joint_update=update)  # X = J⁺: only the update's error
+    ctrl.reset(q)
+    f = robot.fk(q)
+    cmd = ctrl.step(q, f, v)
+    return float(np.linalg.norm(robot.fk(robot.integrate(q, cmd.qdot, tau)) - f - tau * v))
+
+
+@pytest.mark.parametrize(("update", "order"), [("euler", 2.0), ("second-order", 3.0)])
+def test_joint_update_per_step_error_order(planar3: Robot, update: str, order: float) -> None:
+    taus = np.array([1e-2, 5e-3, 2.5e-3, 1.25e-3])
+    errors = [_one_step_error(planar3, update, tau) for tau in taus]
+    slope = np.polyfit(np.log(taus), np.log(errors), 1)[0]
+    assert abs(slope - order) < 0.2, slope
+
+
+def test_displacement_feedforward_removes_the_rate_error(planar3: Robot) -> None:
+    q0 = np.array([0.5, 0.6, 0.7])
+    radius, period, tau, kappa = 0.2, 4.0, 1e-3, 10.0
+    path = Circle(planar3.fk(q0), radius, period)
+    steady = {}
+    for ff in ("rate", "displacement"):
+        opts = RunOptions(
+            tau=tau, duration=2 * period, kappa=kappa, joint_update="second-order", feedforward=ff, progress=False
+        )
+        res = run(planar3, path, "pinv", q0=q0, options=opts)
+        steady[ff] = float(np.max(res.error_norm[res.t.size // 2 :]))
+    rate_error = tau * radius * (2 * np.pi / period) ** 2 / (2 * kappa)  # τ r̈_d / (2κ)
+    assert steady["rate"] == pytest.approx(rate_error, rel=0.05)
+    assert steady["displacement"] < 1e-3 * steady["rate"]
+
+
+def test_pose_task_displacement_feedforward() -> None:
+    robot = load_robot("panda", task="pose")
+    start = robot.placement(robot.q_reference)
+    path = PosePath(Circle(start.translation, 0.05, 2.0), start.rotation)
+    errs = {}
+    for ff in ("rate", "displacement"):
+        opts = RunOptions(duration=2.0, kappa=10.0, joint_update="second-order", feedforward=ff, progress=False)
+        errs[ff] = run(robot, path, "pinv", options=opts).max_error
+    assert errs["displacement"] < 0.1 * errs["rate"]
+
+
+def test_options_accept_numpy_scalars(planar3: Robot) -> None:
+    opts = RunOptions(duration=np.float32(0.1), tau=np.float64(1e-3), block=np.int64(40), kappa=np.int32(2))
+    assert opts.block == 40 and type(opts.block) is int and type(opts.duration) is float
+    res = run(planar3, Circle(planar3.fk(planar3.q_reference), 0.1, 1.0), "pinv", options=opts)
+    assert res.steps == 100
+    with pytest.raises(ConfigError, match=r"block must be an integer >= 1, got 2\.5"):
+        RunOptions(block=2.5)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="duration must be a finite value > 0, got True"):
+        RunOptions(duration=True)
+
+
+def test_a_result_too_large_for_memory_is_refused_before_allocating(planar3: Robot) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    with pytest.raises(ConfigError, match=r"needs .* GiB.*stream it"):
+        run(planar3, path, "pinv", options=RunOptions(tau=1e-3, duration=1e9))

@@ -134,7 +134,9 @@ def _outward(planar3: Robot) -> Line:
 def test_unreachable_path_default_never_returns_nan(planar3: Robot) -> None:
     with pytest.warns(ZdpinWarning, match="near singularity"):
         res = run(planar3, _outward(planar3), "tdtzd-u", options=RunOptions(duration=2.0, kappa=5.0))
-    assert res.status == "ok"
+    # it runs to the end without NaN, and says honestly that it could not follow the path
+    assert res.status == "tracking-lost" and res.steps == 2000
+    assert res.max_error > res.tolerance and f"{res.max_error:.3g}" in (res.error or "")
     assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.qdot))
     assert res.event_count("singular-enter") >= 1 and res.singular_steps > 0 and res.damped_steps > 0
 

@@ -36,6 +36,8 @@ _EXPORTS = {
     "Sink": "zdpin.control",
     "run": "zdpin.control",
     "mvn_step": "zdpin.control",
+    "Controller": "zdpin.control",
+    "Command": "zdpin.control",
     "Square": "zdpin.paths",
     "Circle": "zdpin.paths",
     "Line": "zdpin.paths",
@@ -51,7 +53,7 @@ _EXPORTS = {
 __all__ = [*sorted(_EXPORTS), "__version__"]
 
 if TYPE_CHECKING:
-    from zdpin.control import RunOptions, RunResult, Sink, mvn_step, run
+    from zdpin.control import Command, Controller, RunOptions, RunResult, Sink, mvn_step, run
     from zdpin.errors import (
         ConfigError,
         DivergenceError,

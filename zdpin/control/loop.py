@@ -1,8 +1,10 @@
-"""The pure MVN step :func:`mvn_step` and the loop :func:`run` over it."""
+"""The loop along a known path: :class:`Run` (and :func:`run`) over a :class:`Controller`; the pure
+step :func:`mvn_step`."""
 
 from __future__ import annotations
 
 import math
+import os
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -10,27 +12,27 @@ from typing import Any
 
 import numpy as np
 
-from zdpin.control._flush import _finish, _FlushState
-from zdpin.control.options import RunOptions
+from zdpin.control.blocks import BlockDiagnostics, finish
+from zdpin.control.controller import Command, Controller, NullspaceFunction
+from zdpin.control.interrupts import Interrupted, deferred_signals
+from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions
 from zdpin.control.records import (
+    SERIES,
     Array,
     Event,
     RunInfo,
     RunResult,
+    RunStatus,
     Sink,
     Step,
     StepBlock,
-    _Buffers,
-    _empty_result,
+    empty_result,
     residual_names,
 )
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
 from zdpin.paths import DesiredPath
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
-
-#: A secondary objective z(q, t, J) projected into the null space of the task.
-NullspaceFunction = Callable[[Array, float, Array], Array]
 
 
 def mvn_step(
@@ -111,6 +113,8 @@ def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions,
         "path": path.describe(),
         "on_singular": opts.on_singular,
         "singular_threshold": opts.singular_threshold,
+        "joint_update": opts.joint_update,
+        "feedforward": opts.feedforward,
     }
 
 
@@ -133,7 +137,7 @@ def _warn_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOpt
     if opts.kappa > 0 and gamma is not None and gamma < 10 * opts.kappa:
         warnings.warn(
             f"gamma = h/tau = {gamma:g} 1/s is not much larger than kappa = {opts.kappa:g} 1/s: the cascade "
-            "of SPEC §1 needs the inner (pseudoinverse) loop much faster than the outer one (gamma >= 10 kappa)",
+            "of the MVN loop needs the inner (pseudoinverse) loop much faster than the outer one (gamma >= 10 kappa)",
             ZdpinWarning,
             stacklevel=3,
         )
@@ -141,6 +145,204 @@ def _warn_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOpt
     if np.any(outside):
         idx = np.flatnonzero(outside)
         warnings.warn(f"q0 lies outside the joint limits at coordinates {idx.tolist()}", ZdpinWarning, stacklevel=3)
+
+
+def _tolerance(path: DesiredPath, opts: RunOptions) -> float:
+    """The tracking tolerance: the given one, or a share of the path's size (at least 1 mm)."""
+    if opts.tolerance is not None:
+        return opts.tolerance
+    pts = np.asarray(path.polyline(opts.steps * opts.tau, samples=200), dtype=float)[:, :3]
+    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if pts.size else 0.0
+    return max(TOLERANCE_SHARE * size, 1e-3)
+
+
+def _check_memory(opts: RunOptions, nq: int, nv: int, m: int, residuals: int) -> None:
+    """ConfigError when the result's arrays would not fit in memory (streaming needs none)."""
+    if not opts.keep_arrays:
+        return
+    per_step = 8 * (nq + nv + 4 * m + 6 + residuals) + 1
+    need = (opts.steps + 1) * per_step
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on Linux: only refuse the absurd
+        free = 1 << 40
+    if need > MEMORY_SHARE * free:
+        raise ConfigError(
+            f"a run of {opts.steps} steps keeping its arrays needs {need / 2**30:.3g} GiB, more than "
+            f"{MEMORY_SHARE:.0%} of the {free / 2**30:.3g} GiB free: shorten it, raise tau, or stream it "
+            "(keep_arrays=False; the CLI streams unless --export or --plots need the arrays)"
+        )
+
+
+_STATUS_OF: dict[type[BaseException], RunStatus] = {
+    DivergenceError: "diverged",
+    SingularityError: "singular",
+    KeyboardInterrupt: "interrupted",
+    Interrupted: "interrupted",
+}
+
+
+class Run:
+    """One MVN run along a path, as an object whose :attr:`result` exists before anything can fail.
+
+    Build it (bad input raises :class:`~zdpin.errors.ConfigError` here, before anything starts),
+    then call :meth:`execute`. Whatever stops it from then on — a divergence, a singularity, a sink's
+    exception, Ctrl-C, or a signal turned into :class:`~zdpin.control.interrupts.Interrupted` — leaves
+    :attr:`result` with the steps done and a status other than ``running``, and the exception
+    carries it as ``exc.result``.
+
+    Args: as :func:`run`.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: DesiredPath,
+        solver: Solver | str,
+        q0: Sequence[float] | Array | None = None,
+        options: RunOptions | None = None,
+        sinks: Sequence[Sink] = (),
+        nullspace: NullspaceFunction | None = None,
+        **solver_options: Any,
+    ) -> None:
+        opts = options or RunOptions()
+        if isinstance(solver, str):
+            solver = make_solver(solver, tau=opts.tau, **solver_options)
+        elif solver_options:
+            raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
+        elif not math.isclose(solver.tau, opts.tau):
+            raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
+        q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
+        _warn_settings(robot, path, solver, opts, q)
+        self.controller = Controller(robot, solver, opts.control(check_residual=False), nullspace=nullspace)
+        names = residual_names(opts.pinv_error)
+        _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
+        self.robot, self.path, self.solver, self.options, self.q0 = robot, path, solver, opts, q
+        self.sinks = [*sinks] + ([_Progress()] if opts.progress is not False else [])
+        settings = _settings(robot, path, solver, opts, q)
+        self.tolerance = _tolerance(path, opts)
+        settings["tolerance"] = self.tolerance
+        self.info = RunInfo(robot, path, solver, opts, q.copy(), opts.steps, settings)
+        #: The run's result: status ``running`` until it ends; arrays (when kept) allocated on start.
+        self.result: RunResult = empty_result(settings, 0, robot.nq, robot.nv, robot.m, names)
+        self.result.tolerance = self.tolerance
+        self._diag = BlockDiagnostics(robot, opts, solver.name)
+        self._diag.damped_solver = getattr(solver, "damping", None) is not None  # e.g. dls
+        self._started: list[Sink] = []
+        self._qs: list[Array] = []
+        self._cmds: list[Command] = []
+        self._block: tuple[int, Array, Array, Array] | None = None
+
+    def execute(self) -> RunResult:
+        """Run it to the end and return :attr:`result`.
+
+        Raises:
+            DivergenceError, SingularityError, KeyboardInterrupt, Interrupted, or a sink's exception,
+            each with ``exc.result`` (the partial result, also :attr:`result`).
+        """
+        if self.result.status != "running" or self._started:
+            raise ConfigError("a Run executes once; make a new Run (or call run()) for the next one")
+        t_start = time.perf_counter()
+        with deferred_signals() as pending:
+            try:
+                self._steps(pending)
+                self._end_status()
+            except BaseException as first:
+                exc = self._fail(first)
+                self._end(time.perf_counter() - t_start)
+                exc.result = first.result = self.result  # type: ignore[attr-defined]
+                if exc is first:
+                    raise
+                raise exc from first
+            self._end(time.perf_counter() - t_start)
+        return self.result
+
+    # -- the phases ------------------------------------------------------------------------------
+
+    def _steps(self, pending: Any) -> None:
+        opts, robot, path = self.options, self.robot, self.path
+        N, tau, B = opts.steps, opts.tau, opts.block
+        n_total = N + 1
+        if opts.keep_arrays:  # inside the run: an interrupt here leaves an (empty) result too
+            names = tuple(self.result.residuals)
+            full = empty_result(self.result.settings, n_total, robot.nq, robot.nv, robot.m, names)
+            for series in SERIES:
+                setattr(self.result, series.name, getattr(full, series.name))
+            self.result.residuals = full.residuals
+        for s in self.sinks:
+            self._started.append(s)
+            s.on_start(self.info)
+        pending.check()
+        ctrl = self.controller
+        self._diag.events.extend(ctrl.reset(self.q0))
+        step, integrate = ctrl.step, robot.integrate
+        displacement = opts.feedforward == "displacement"
+        q = self.q0
+        for k0 in range(0, n_total, B):
+            count = min(B, n_total - k0)
+            t_blk = tau * np.arange(k0, k0 + count + displacement)
+            R, V = path.evaluate(t_blk)
+            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(V))):
+                bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
+                raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
+            F = self._displacement(R) if displacement else V
+            t_blk, R, V = t_blk[:count], R[:count], V[:count]
+            qs, cmds = self._qs, self._cmds = [], []
+            self._block = (k0, t_blk, R, V)
+            for i in range(count):
+                cmd = step(q, R[i], F[i], t_blk[i])
+                qs.append(q)
+                cmds.append(cmd)
+                if k0 + i == N:
+                    break
+                q = integrate(q, cmd.qdot, tau)
+            self._flush()
+            pending.check()
+
+    def _displacement(self, R: Array) -> Array:
+        """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row: the path's own difference (rotations by log3)."""
+        tau = self.options.tau
+        if self.robot.task != "pose":
+            return np.diff(R, axis=0) / tau
+        error = self.robot.task_error
+        return np.array([error(R[i + 1], R[i]) for i in range(R.shape[0] - 1)]) / tau
+
+    def _flush(self) -> None:
+        if self._block is None:
+            return
+        k0, t_blk, R, V = self._block
+        qs, cmds = self._qs, self._cmds
+        self._block, self._qs, self._cmds = None, [], []  # handed on once, even if a sink fails
+        self._diag.flush(self.result, qs, cmds, k0, t_blk, R, V, self._started)
+
+    def _end_status(self) -> None:
+        d = self._diag
+        if d.done and d.max_error > self.tolerance:
+            self.result.status = "tracking-lost"
+            self.result.error = (
+                f"tracking lost: max ||e|| = {d.max_error:.3g} at t = {d.max_error_t:g} s exceeds the "
+                f"tolerance {self.tolerance:.3g}"
+            )
+        else:
+            self.result.status = "ok"
+
+    def _fail(self, first: BaseException) -> BaseException:
+        """The exception to report (an earlier loss of the estimate wins), with the status set."""
+        exc = first
+        try:
+            self._flush()  # the ticks of the unfinished block
+        except DivergenceError as earlier:  # the estimate was lost before this failure
+            exc = earlier
+        except BaseException:  # a sink failing on the partial block must not hide the first error
+            pass
+        self.result.status = _STATUS_OF.get(type(exc), "failed")
+        self.result.error = str(exc) or type(exc).__name__
+        if isinstance(exc, DivergenceError):
+            self._diag.events.append(Event(exc.step, exc.step * self.options.tau, "divergence", str(exc)))
+        return exc
+
+    def _end(self, wall: float) -> None:
+        finish(self.result, self._diag, wall, self._started)
 
 
 def run(
@@ -153,7 +355,7 @@ def run(
     nullspace: NullspaceFunction | None = None,
     **solver_options: Any,
 ) -> RunResult:
-    """Run the MVN scheme of SPEC §1 along ``path``.
+    """Run the MVN loop along ``path`` (see ``docs/theory.md#the-loop``): a :class:`Run`, executed.
 
     Args:
         robot: The arm (its task sets m).
@@ -161,147 +363,17 @@ def run(
         solver: A solver object, or a solver name (made with ``tau`` and ``solver_options``, e.g.
             ``h=0.3``).
         q0: Start configuration (nq); the robot's reference configuration by default.
-        options: :class:`RunOptions` (τ, T, κ, singularity policy, ...).
+        options: :class:`RunOptions` (τ, T, κ, singularity policy, joint update, ...).
         sinks: Receivers of the run's blocks (recording, custom logging, early stopping).
         nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
         **solver_options: Passed to :func:`zdpin.solvers.make_solver` when ``solver`` is a name.
 
     Returns:
-        The :class:`RunResult`.
+        The :class:`RunResult` (status ``ok``, or ``tracking-lost`` when ‖ε‖ exceeded the tolerance).
 
     Raises:
         DivergenceError: the estimate or the command blew up; ``exc.result`` holds the steps before.
-        SingularityError: with ``on_singular="stop"``; ``exc.result`` likewise.
+        SingularityError: with ``on_singular="stop"`` (also at a singular start); ``exc.result`` likewise.
         Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
     """
-    opts = options or RunOptions()
-    if isinstance(solver, str):
-        solver = make_solver(solver, tau=opts.tau, **solver_options)
-    elif solver_options:
-        raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
-    elif not math.isclose(solver.tau, opts.tau):
-        raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
-    q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
-    _warn_settings(robot, path, solver, opts, q)
-    vlim = None if opts.velocity_limit is None else np.asarray(opts.velocity_limit, dtype=float)
-    if vlim is not None and vlim.shape != (robot.nv,):  # +inf allowed: a joint without a limit
-        raise ConfigError(f"velocity_limit must have nv = {robot.nv} values, got {vlim.size}")
-
-    N, tau, kappa, B = opts.steps, opts.tau, opts.kappa, opts.block
-    n_total = N + 1
-    nq, nv, m = robot.nq, robot.nv, robot.m
-    settings = _settings(robot, path, solver, opts, q)
-    result = _empty_result(settings, n_total if opts.keep_arrays else 0, nq, nv, m, residual_names(opts.pinv_error))
-    info = RunInfo(robot, path, solver, opts, q.copy(), N, settings)
-    all_sinks = [*sinks]
-    if opts.progress is not False:
-        all_sinks.append(_Progress())
-    buf = _Buffers(B, nq, nv, m)
-    state = _FlushState(robot, opts, solver.name)
-    needs_jdot = solver.needs_jdot
-    thr = opts.singular_threshold
-    screen = (1.0 / thr) ** 2 if thr > 0 and opts.on_singular != "continue" else math.inf
-    limit2 = opts.divergence_limit**2
-
-    for s in all_sinks:
-        s.on_start(info)
-    t_start = time.perf_counter()
-    k = 0
-    filled = 0
-    in_sink = False
-    damping_active = False
-    try:
-        _, J0 = robot.kinematics(q)
-        solver.reset(J0)
-        damped = make_solver("dls", tau=tau, damping=opts.damping)  # the fallback near singularities
-        damped.reset(J0)
-        estimate: Callable[[Array], Array] = solver.estimate
-        solver_step, integrate = solver.step, robot.integrate
-        bq, bqdot, bf, beps, bJ, bX = buf.q, buf.qdot, buf.f, buf.eps, buf.J, buf.X
-        for k0 in range(0, n_total, B):
-            count = min(B, n_total - k0)
-            t_blk = tau * np.arange(k0, k0 + count)
-            R, V = path.evaluate(t_blk)
-            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(V))):
-                bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
-                raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
-            filled = 0
-            buf.scale[:count] = 1.0
-            buf.null_norm[:count] = 0.0
-            buf.damped[:count] = False
-            for i in range(count):
-                k = k0 + i
-                st = mvn_step(robot, estimate, q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
-                X, qdot = st.X, st.qdot
-                xx = float(np.vdot(X, X))
-                if not (xx < limit2 and qdot.dot(qdot) < limit2):
-                    raise DivergenceError(
-                        f"solver {solver.name!r} diverged at step {k} (t = {k * tau:g} s): "
-                        f"||X||_F = {math.sqrt(xx) if math.isfinite(xx) else xx:.3g}, "
-                        f"||qdot|| = {float(np.linalg.norm(qdot)):.3g}",
-                        step=k,
-                        solver=solver.name,
-                    )
-                if xx > screen or damping_active:  # ‖X‖_F ≥ 1/σ_min: check σ_min exactly only here
-                    sig = float(np.linalg.svd(st.J, compute_uv=False)[-1])
-                    if sig < thr:
-                        if opts.on_singular == "stop":
-                            raise SingularityError(
-                                f"sigma_min(J) = {sig:.3g} < {thr:g} at step {k} (t = {k * tau:g} s)", step=k
-                            )
-                        if not damping_active:
-                            damping_active = True
-                            estimate = damped.estimate
-                            # the damped step keeps the null-space term and the velocity limit
-                            st = mvn_step(robot, estimate, q, R[i], V[i], kappa, nullspace, t_blk[i], vlim)
-                            X, qdot = st.X, st.qdot
-                    elif damping_active and sig > 2.0 * thr:  # hysteresis: leave well clear of the region
-                        damping_active = False
-                        estimate = solver.estimate
-                        solver.reset(st.J)
-                bq[i] = q
-                bqdot[i] = qdot
-                bf[i] = st.f
-                beps[i] = st.eps
-                bJ[i] = st.J
-                bX[i] = X
-                if st.scale != 1.0:  # the defaults were written once per block
-                    buf.scale[i] = st.scale
-                if st.null_norm:
-                    buf.null_norm[i] = st.null_norm
-                if damping_active:
-                    buf.damped[i] = True
-                filled = i + 1
-                if k == N:
-                    break
-                if not damping_active:
-                    solver_step(st.J, robot.jacobian_dot(q, qdot) if needs_jdot else None)
-                q = integrate(q, qdot, tau)
-            in_sink = True
-            state.flush(result, buf, k0, filled, t_blk, R, V, all_sinks)
-            in_sink = False
-            filled = 0
-    except BaseException as first:
-        exc = first
-        if not in_sink and filled:
-            try:
-                state.flush(result, buf, k0, filled, t_blk, R, V, all_sinks)
-            except DivergenceError as earlier:  # the estimate was lost before this failure
-                exc = earlier
-            except Exception:  # a sink failing on the partial block must not hide the first error
-                pass
-        result.status = {
-            DivergenceError: "diverged",
-            SingularityError: "singular",
-            KeyboardInterrupt: "interrupted",
-        }.get(type(exc), "failed")
-        result.error = str(exc) or type(exc).__name__
-        if isinstance(exc, DivergenceError):
-            state.events.append(Event(exc.step, exc.step * tau, "divergence", str(exc)))
-        _finish(result, state, time.perf_counter() - t_start, all_sinks)
-        exc.result = result  # type: ignore[attr-defined]
-        if exc is first:
-            raise
-        raise exc from first
-    _finish(result, state, time.perf_counter() - t_start, all_sinks)
-    return result
+    return Run(robot, path, solver, q0, options, sinks, nullspace, **solver_options).execute()

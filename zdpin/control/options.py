@@ -1,22 +1,64 @@
-"""The settings of one MVN run: :class:`RunOptions` and the singularity policies."""
+"""The settings of one MVN run: :class:`RunOptions`, the singularity policies, the checks they share."""
 
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from zdpin.errors import ConfigError
 
+if TYPE_CHECKING:
+    from zdpin.control.controller import ControlSettings
+
 SingularPolicy = Literal["damp", "continue", "stop"]
 _POLICIES = ("damp", "continue", "stop")
+Feedforward = Literal["rate", "displacement"]
+FEEDFORWARDS: tuple[str, ...] = ("rate", "displacement")
+#: The default tracking tolerance as a share of the path's size (the diagonal of its bounding box).
+TOLERANCE_SHARE = 0.1
+#: A run keeping its arrays refuses to start when they would need more than this share of the free memory.
+MEMORY_SHARE = 0.5
+
+
+def _real(name: str, value: object, rule: str) -> float:
+    """``value`` as a float (Python or numpy number, not bool), else ConfigError naming ``rule``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be a finite value {rule}, got {value!r}")
+    return float(value)
+
+
+def check_positive(name: str, value: object) -> float:
+    """``value`` as a float if it is a finite number > 0, else ConfigError."""
+    x = _real(name, value, "> 0")
+    if not (math.isfinite(x) and x > 0):
+        raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
+    return x
+
+
+def check_nonneg(name: str, value: object) -> float:
+    """``value`` as a float if it is a finite number >= 0, else ConfigError."""
+    x = _real(name, value, ">= 0")
+    if not (math.isfinite(x) and x >= 0):
+        raise ConfigError(f"{name} must be a finite value >= 0, got {value!r}")
+    return x
+
+
+def check_choice(name: str, value: object, choices: Sequence[str]) -> None:
+    """ConfigError unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
 
 
 @dataclass(frozen=True)
 class RunOptions:
-    """Settings of one MVN run.
+    """Settings of one MVN run along a path.
+
+    Numbers may be Python or numpy scalars; they are stored as Python numbers.
 
     Attributes:
         tau: Sampling period τ [s], > 0.
@@ -28,9 +70,9 @@ class RunOptions:
             change per step is comparable to J⁺ itself (about σ_min² ≲ τ‖ṙ_d + κε‖), so a threshold
             much below that lets a damped fallback start too late.
         on_singular: ``damp`` (default: command a damped least-squares solution until σ_min(J) is back
-            above twice the threshold, then restart the solver from J⁺), ``continue`` (only report),
-            ``stop`` (raise
-            :class:`~zdpin.errors.SingularityError`).
+            above twice the threshold, then restart the solver from J⁺; a singular start starts
+            damped), ``continue`` (only report), ``stop`` (raise
+            :class:`~zdpin.errors.SingularityError`, also at a singular start).
         damping: λ of the damped fallback Jᵀ(JJᵀ + λ²I)⁻¹.
         divergence_limit: A run stops with :class:`~zdpin.errors.DivergenceError` when ‖X‖_F or ‖θ̇‖
             exceeds this (or is not finite).
@@ -40,6 +82,16 @@ class RunOptions:
             wrong fixed point of X J X = X instead of blowing up).
         velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
             uniformly (``None``: no scaling).
+        joint_update: ``euler`` (the chapter's θ_{k+1} = θ_k ⊕ τθ̇_k with θ̇_k = X(ṙ_d + κε)) or
+            ``second-order`` (θ̇_k = X(ṙ_d + κε − ½τJ̇θ̇⁰), per-step error O(τ³); see
+            ``docs/theory.md#joint-updates``).
+        feedforward: ``rate`` (ṙ_d(t_k), the chapter's) or ``displacement`` ((r_d(t_{k+1}) ⊖ r_d(t_k))/τ,
+            which removes the ½τ²r̈_d per step of the rate).
+        tolerance: Tracking tolerance [task units]: a run whose ‖ε‖ exceeds it ends with status
+            ``tracking-lost``. ``None``: :data:`TOLERANCE_SHARE` of the path's size (the diagonal of
+            the bounding box of its positions), at least 1 mm.
+        reanchor: Re-anchor a ZD estimate on J⁺ when it drifts off the minimum-norm solutions (the
+            chapter's scenarios never trigger it).
         block: Steps per block (diagnostics, sinks).
         keep_arrays: Keep every step's arrays in the result; ``False`` is the streaming mode for long
             runs (sinks still see every block, the result keeps the summary and the events).
@@ -57,30 +109,55 @@ class RunOptions:
     divergence_limit: float = 1e8
     residual_limit: float = 0.5
     velocity_limit: tuple[float, ...] | None = None
+    joint_update: Literal["euler", "second-order"] = "euler"
+    feedforward: Feedforward = "rate"
+    tolerance: float | None = None
+    reanchor: bool = True
     block: int = 1000
     keep_arrays: bool = True
     pinv_error: bool = False
     progress: bool | None = True
 
     def __post_init__(self) -> None:
+        def store(name: str, value: object) -> None:
+            object.__setattr__(self, name, value)
+
         for name in ("tau", "duration", "damping", "divergence_limit", "residual_limit"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be a finite value > 0, got {v!r}")
-        if not (math.isfinite(self.kappa) and self.kappa >= 0):
-            raise ConfigError(f"kappa must be a finite value >= 0, got {self.kappa!r}")
-        if not (math.isfinite(self.singular_threshold) and self.singular_threshold >= 0):
-            raise ConfigError(f"singular_threshold must be finite and >= 0, got {self.singular_threshold!r}")
-        if self.on_singular not in _POLICIES:
-            raise ConfigError(f"on_singular must be one of {', '.join(_POLICIES)}, got {self.on_singular!r}")
-        if not (isinstance(self.block, int) and self.block >= 1):
+            store(name, check_positive(name, getattr(self, name)))
+        store("kappa", check_nonneg("kappa", self.kappa))
+        store("singular_threshold", check_nonneg("singular_threshold", self.singular_threshold))
+        if self.tolerance is not None:
+            store("tolerance", check_positive("tolerance", self.tolerance))
+        check_choice("on_singular", self.on_singular, _POLICIES)
+        check_choice("joint_update", self.joint_update, ("euler", "second-order"))
+        check_choice("feedforward", self.feedforward, FEEDFORWARDS)
+        if isinstance(self.block, (bool, np.bool_)) or not isinstance(self.block, numbers.Integral) or self.block < 1:
             raise ConfigError(f"block must be an integer >= 1, got {self.block!r}")
+        store("block", int(self.block))
         if self.velocity_limit is not None:
             v = np.asarray(self.velocity_limit, dtype=float)
             if v.ndim != 1 or not np.all(v > 0):
                 raise ConfigError(f"velocity_limit must be a list of values > 0, got {self.velocity_limit!r}")
+            store("velocity_limit", tuple(float(x) for x in v))
 
     @property
     def steps(self) -> int:
         """N, the number of steps; the run holds N + 1 samples t_0 … t_N."""
         return max(1, round(self.duration / self.tau))
+
+    def control(self, check_residual: bool = False) -> ControlSettings:
+        """The settings of the controller the run drives (the residual is checked per block)."""
+        from zdpin.control.controller import ControlSettings
+
+        return ControlSettings(
+            kappa=self.kappa,
+            singular_threshold=self.singular_threshold,
+            on_singular=self.on_singular,
+            damping=self.damping,
+            divergence_limit=self.divergence_limit,
+            residual_limit=self.residual_limit,
+            check_residual=check_residual,
+            velocity_limit=self.velocity_limit,
+            joint_update=self.joint_update,
+            reanchor_every=50 if self.reanchor else 0,
+        )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -15,25 +15,49 @@ from zdpin.robot import Robot
 from zdpin.solvers import Solver
 
 Array = np.ndarray
+#: What a run's status can be: ``running`` until it ends; ``tracking-lost`` when it ran to the end but
+#: its error exceeded the tracking tolerance.
+RunStatus = Literal["running", "ok", "tracking-lost", "diverged", "singular", "interrupted", "failed"]
+STATUSES: tuple[str, ...] = ("running", "ok", "tracking-lost", "diverged", "singular", "interrupted", "failed")
 RESIDUAL_NAMES = diagnostics.Residuals._fields
 
 
-#: The per-step series a StepBlock and a RunResult share (besides the residuals).
-_SERIES = (
-    "t",
-    "q",
-    "qdot",
-    "f",
-    "r_d",
-    "rdot_d",
-    "eps",
-    "error_norm",
-    "sigma_min",
-    "manipulability",
-    "scale",
-    "damped",
-    "nullspace_norm",
+class Series(NamedTuple):
+    """One per-step series of a run: how wide a row is, where it comes from, what fills an empty row."""
+
+    name: str  #: attribute of StepBlock and RunResult, column group of exports and recordings
+    width: str  #: "" (one number per step), "nq", "nv" or "m"
+    source: str  #: the Command field it is taken from, "q" (the measured θ_k) or "" (computed per block)
+    fill: float | bool = math.nan  #: value of rows not (yet) filled
+    dtype: type = float
+
+
+#: THE declaration of the per-step series (besides the residuals): blocks, results, buffers, the
+#: recorder and the exports take their fields from it. A new signal is one entry here (and a field of
+#: :class:`~zdpin.control.controller.Command` if the tick computes it).
+SERIES: tuple[Series, ...] = (
+    Series("t", "", ""),
+    Series("q", "nq", "q"),
+    Series("qdot", "nv", "qdot"),
+    Series("f", "m", "f"),
+    Series("r_d", "m", ""),
+    Series("rdot_d", "m", ""),
+    Series("eps", "m", "eps"),
+    Series("error_norm", "", ""),
+    Series("sigma_min", "", ""),
+    Series("manipulability", "", ""),
+    Series("scale", "", "scale", 1.0),
+    Series("damped", "", "damped", False, bool),
+    Series("nullspace_norm", "", "null_norm", 0.0),
 )
+SERIES_NAMES = tuple(s.name for s in SERIES)
+_SERIES = SERIES_NAMES  # the name this list had before
+
+
+def empty_series(n: int, nq: int, nv: int, m: int) -> dict[str, Array]:
+    """Arrays of n rows for every series, filled with each one's empty value."""
+    widths = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,)}
+    return {s.name: np.full((n, *widths[s.width]), s.fill, dtype=s.dtype) for s in SERIES}
 
 
 def residual_names(pinv_error: bool = False) -> tuple[str, ...]:
@@ -148,7 +172,7 @@ class RunResult:
     max_error: float = math.nan
     final_error: float = math.nan
     wall_time_s: float = 0.0
-    status: str = "ok"  #: ok, diverged, singular, interrupted, failed
+    status: RunStatus = "ok"  #: one of :data:`STATUSES`
     error: str | None = None
     limit_violations: dict[str, dict[str, float]] = field(default_factory=dict)
     singular_steps: int = 0
@@ -156,6 +180,8 @@ class RunResult:
     scaled_steps: int = 0
     max_residual: dict[str, float] = field(default_factory=dict)
     min_sigma: float = math.nan
+    max_error_t: float = math.nan  #: t [s] of the largest ‖ε‖
+    tolerance: float = math.nan  #: the tracking tolerance the run was held to
     nullspace_norm: Array = field(default_factory=lambda: np.zeros(0))  #: ‖(I − XJ) z‖ per step
 
     @property
@@ -176,7 +202,9 @@ class RunResult:
             "max_error": self.max_error,
             "final_error": self.final_error,
             "wall_time_s": self.wall_time_s,
-            "time_per_step_us": 1e6 * self.wall_time_s / max(self.steps_done, 1),
+            "max_error_t": self.max_error_t,
+            "tolerance": self.tolerance,
+            "time_per_step_us": 1e6 * self.wall_time_s / self.steps_done if self.steps_done else None,
             "max_residual": dict(self.max_residual),
             "min_sigma": self.min_sigma,
             "singular_steps": self.singular_steps,
@@ -201,39 +229,7 @@ class RunResult:
         }
 
 
-class _Buffers:
-    """Preallocated block buffers."""
-
-    def __init__(self, B: int, nq: int, nv: int, m: int) -> None:
-        self.q = np.empty((B, nq))
-        self.qdot = np.empty((B, nv))
-        self.f = np.empty((B, m))
-        self.eps = np.empty((B, m))
-        self.J = np.empty((B, m, nv))
-        self.X = np.empty((B, nv, m))
-        self.scale = np.ones(B)
-        self.damped = np.zeros(B, dtype=bool)
-        self.null_norm = np.zeros(B)
-
-
-def _empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
-    def z(*shape: int) -> Array:
-        return np.full(shape, np.nan)
-
-    return RunResult(
-        settings=settings,
-        t=z(n),
-        q=z(n, nq),
-        qdot=z(n, nv),
-        f=z(n, m),
-        r_d=z(n, m),
-        rdot_d=z(n, m),
-        eps=z(n, m),
-        error_norm=z(n),
-        residuals={k: z(n) for k in names},
-        sigma_min=z(n),
-        manipulability=z(n),
-        scale=np.ones(n),
-        damped=np.zeros(n, dtype=bool),
-        nullspace_norm=np.zeros(n),
-    )
+def empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
+    """A result with n empty rows of every series (n = 0: a streamed run), status ``running``."""
+    series: dict[str, Any] = empty_series(n, nq, nv, m)
+    return RunResult(settings=settings, residuals={k: np.full(n, np.nan) for k in names}, status="running", **series)

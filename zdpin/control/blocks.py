@@ -1,4 +1,9 @@
-"""Block diagnostics and the end of a run: residuals, σ_min, events, running summary, result."""
+"""Block diagnostics and the end of a run: residuals, σ_min, events, running summary, result.
+
+:class:`BlockDiagnostics` turns the commands of a block of ticks into a :class:`StepBlock` (batched
+residuals, σ_min, manipulability, events), keeps the running summary, fills the result when it keeps
+arrays, and hands the block to the sinks; :meth:`BlockDiagnostics.finish` ends a run.
+"""
 
 from __future__ import annotations
 
@@ -9,13 +14,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from zdpin import diagnostics
+from zdpin.control.controller import Command
 from zdpin.control.options import RunOptions
-from zdpin.control.records import _SERIES, Array, Event, RunResult, Sink, StepBlock, _Buffers, residual_names
+from zdpin.control.records import SERIES, SERIES_NAMES, Array, Event, RunResult, Sink, StepBlock, residual_names
 from zdpin.errors import DivergenceError, ZdpinWarning
 from zdpin.robot import Robot
 
 
-class _FlushState:
+class BlockDiagnostics:
     """What the loop carries from block to block: event state, running summary."""
 
     def __init__(self, robot: Robot, opts: RunOptions, solver: str) -> None:
@@ -32,6 +38,7 @@ class _FlushState:
         self.events: list[Event] = []
         self.done = 0
         self.max_error = -math.inf
+        self.max_error_t = math.nan
         self.final_error = math.nan
         self.singular_steps = 0
         self.damped_steps = 0
@@ -40,24 +47,40 @@ class _FlushState:
         self.names = residual_names(opts.pinv_error)
         self.max_residual = dict.fromkeys(self.names, -math.inf)
         self.warned_limits = False
+        self.damped_solver = False
 
     def flush(
         self,
         result: RunResult,
-        buf: _Buffers,
+        qs: list[Array],
+        cmds: list[Command],
         k0: int,
-        n: int,
         t: Array,
         R: Array,
         V: Array,
         sinks: Sequence[Sink],
     ) -> None:
+        """Diagnose the ticks k0 … k0 + len(cmds) − 1, keep them in the result, hand them to the sinks.
+
+        Raises:
+            DivergenceError: A step (not damped) whose estimate is no longer a right inverse; the
+                block is kept up to the step before.
+        """
+        n = len(cmds)
         if n == 0:
             return
-        J, X = buf.J[:n], buf.X[:n]
+        cols: dict[str, Array] = {"q": np.array(qs[:n])}
+        for series in SERIES:
+            if series.source and series.source != "q":
+                cols[series.name] = np.array([getattr(c, series.source) for c in cmds], dtype=series.dtype)
+        J = np.array([c.J for c in cmds])
+        X = np.array([c.X for c in cmds])
+        damped = cols["damped"]
         res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
         residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
-        lost = ~(residuals["right_inverse"] <= self.opts.residual_limit) & ~buf.damped[:n]
+        lost = ~(residuals["right_inverse"] <= self.opts.residual_limit) & ~damped
+        if self.damped_solver:
+            lost[:] = False  # a damped solver is no right inverse near a singularity, by design
         failure: DivergenceError | None = None
         if np.any(lost):  # the estimate is no longer a right inverse: keep only the steps before
             i = int(np.flatnonzero(lost)[0])
@@ -73,40 +96,33 @@ class _FlushState:
             n = i
             J, X = J[:n], X[:n]
             residuals = {name: v[:n] for name, v in residuals.items()}
+            cols = {name: v[:n] for name, v in cols.items()}
+            cmds = cmds[:n]
         cond = diagnostics.gram_conditioning(J)
         sig, manip = cond.sigma_min, cond.manipulability
-        err = np.linalg.norm(buf.eps[:n], axis=1)
-        events = self._events(k0, t[:n], buf.q[:n], sig, buf.scale[:n])
-        block = StepBlock(
-            k0=k0,
-            t=t[:n],
-            q=buf.q[:n],
-            qdot=buf.qdot[:n],
-            f=buf.f[:n],
-            r_d=R[:n],
-            rdot_d=V[:n],
-            eps=buf.eps[:n],
-            error_norm=err,
-            residuals=residuals,
-            sigma_min=sig,
-            manipulability=manip,
-            scale=buf.scale[:n],
-            damped=buf.damped[:n],
-            events=events,
-            nullspace_norm=buf.null_norm[:n],
-        )
+        err = np.linalg.norm(cols["eps"], axis=1)
+        cols.update(t=t[:n], r_d=R[:n], rdot_d=V[:n], error_norm=err, sigma_min=sig, manipulability=manip)
+        events = self._events(k0, t[:n], cols["q"], sig, cols["scale"])
+        ticked = [e for c in cmds if c.events for e in c.events]
+        if ticked:  # the controller's own events (damped start/stop, re-anchoring), in step order
+            events = sorted(events + ticked, key=lambda e: e.step)
+            self.events.extend(ticked)
+            self.events.sort(key=lambda e: e.step)
+        block = StepBlock(k0=k0, residuals=residuals, events=events, **cols)
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
-            for name in _SERIES:
-                getattr(result, name)[sl] = getattr(block, name)
+            for name in SERIES_NAMES:
+                getattr(result, name)[sl] = cols[name]
             for name, values in residuals.items():
                 result.residuals[name][sl] = values
         self.done = k0 + n
-        self.max_error = max(self.max_error, float(np.max(err)))
+        worst = int(np.argmax(err))
+        if err[worst] > self.max_error:
+            self.max_error, self.max_error_t = float(err[worst]), float(t[worst])
         self.final_error = float(err[-1])
         self.singular_steps += int(np.count_nonzero(sig < self.opts.singular_threshold))
-        self.damped_steps += int(np.count_nonzero(buf.damped[:n]))
-        self.scaled_steps += int(np.count_nonzero(buf.scale[:n] < 1.0))
+        self.damped_steps += int(np.count_nonzero(cols["damped"]))
+        self.scaled_steps += int(np.count_nonzero(cols["scale"] < 1.0))
         self.min_sigma = min(self.min_sigma, float(np.min(sig)))
         for name, values in residuals.items():
             self.max_residual[name] = max(self.max_residual[name], float(np.max(values)))
@@ -184,15 +200,21 @@ def _coordinate_names(robot: Robot) -> list[str]:
     return names
 
 
-def _finish(result: RunResult, state: _FlushState, wall: float, sinks: Sequence[Sink]) -> None:
+def finish(result: RunResult, state: BlockDiagnostics, wall: float, sinks: Sequence[Sink]) -> None:
+    """Fill the result's summary from the running state and end every sink (each gets to close).
+
+    Raises:
+        The first exception a sink raised in ``on_end``, when the run was otherwise ``ok``.
+    """
     n = state.done
     if result.t.size and n < result.t.size:  # a run that stopped: keep only the steps done
-        for name in _SERIES:
+        for name in SERIES_NAMES:
             setattr(result, name, getattr(result, name)[:n])
         result.residuals = {k: v[:n] for k, v in result.residuals.items()}
     result.steps_done = n
     result.events = state.events
     result.max_error = state.max_error if n else math.nan
+    result.max_error_t = state.max_error_t if n else math.nan
     result.final_error = state.final_error
     result.wall_time_s = wall
     result.singular_steps = state.singular_steps
@@ -210,5 +232,5 @@ def _finish(result: RunResult, state: _FlushState, wall: float, sinks: Sequence[
             s.on_end(result)
         except Exception as exc:  # every sink gets to close; the first failure is raised after
             first_error = first_error or exc
-    if first_error is not None and result.status == "ok":
+    if first_error is not None and result.status in ("ok", "tracking-lost"):
         raise first_error

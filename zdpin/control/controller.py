@@ -1,0 +1,346 @@
+"""The controller: one MVN tick at a measured configuration, for your own control loop.
+
+    θ̇ = X (ṙ_d + κ (r_d ⊖ f(θ))) + (I − X J) z,     X ≈ J⁺(θ)
+
+:class:`Controller` is what Pink's and mink's ``solve_ik`` are to their users: call
+:meth:`Controller.step` once per control tick with the configuration you *measured* (a simulator,
+a driver, a state estimate) and send the returned :attr:`Command.qdot` to the arm. It does the
+kinematics, the command, J̇ when the solver needs it, the solver's advance to the next tick, the
+singularity guard (a damped fallback with hysteresis) and the divergence check. The measured q need
+not be the one the previous command would have reached: the estimate is advanced with the Jacobian
+at the q it is given (see ``docs/theory.md#the-loop``).
+
+:func:`zdpin.control.run` is a loop over a controller along a known path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+
+from zdpin.control.options import SingularPolicy, check_choice, check_nonneg, check_positive
+from zdpin.control.records import Array, Event
+from zdpin.errors import ConfigError, DivergenceError, SingularityError
+from zdpin.robot import Robot
+from zdpin.solvers import Solver, make_solver
+
+#: A secondary objective z(q, t, J) projected into the null space of the task.
+NullspaceFunction = Callable[[Array, float, Array], Array]
+
+JointUpdate = Literal["euler", "second-order"]
+JOINT_UPDATES: tuple[str, ...] = ("euler", "second-order")
+
+
+class Command(NamedTuple):
+    """What one controller tick computes at the measured θ_k.
+
+    Arrays are the solver's or Pinocchio's; do not write to them.
+    """
+
+    qdot: Array  #: joint velocity command θ̇_k (nv) [rad/s or m/s]
+    f: Array  #: task value f(θ_k)
+    J: Array  #: task Jacobian J_k (m × nv)
+    X: Array  #: the pseudoinverse estimate used (nv × m): the damped one while damped
+    eps: Array  #: task error ε_k = r_d ⊖ f(θ_k)
+    scale: float = 1.0  #: velocity-limit scaling applied (1: none)
+    null_norm: float = 0.0  #: ‖(I − XJ) z‖ after scaling (0: no secondary objective)
+    damped: bool = False  #: the damped fallback made this command
+    sigma_min: float = math.nan  #: σ_min(J_k) when the guard computed it this tick (else NaN)
+    events: tuple[Event, ...] = ()  #: what happened at this tick (damped start/stop, re-anchor)
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The settings of the loop around the solver (not the solver's own, nor the run's length).
+
+    Attributes:
+        kappa: Position-feedback gain κ [1/s], ≥ 0.
+        singular_threshold: σ_min(J) below this is a near-singularity [m/rad for position tasks].
+        on_singular: ``damp`` (a damped least-squares command until σ_min(J) is back above twice the
+            threshold, then restart the solver from J⁺), ``continue`` (nothing), ``stop`` (raise
+            :class:`~zdpin.errors.SingularityError`).
+        damping: λ of the damped fallback Jᵀ(JJᵀ + λ²I)⁻¹.
+        divergence_limit: A tick raises :class:`~zdpin.errors.DivergenceError` when ‖X‖_F or ‖θ̇‖
+            exceeds this (or is not finite).
+        residual_limit: ‖J X − I‖_F above this means the estimate is no longer a right inverse.
+        check_residual: Check ``residual_limit`` at every tick (one m×m product); :func:`run`
+            checks it per block instead.
+        velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
+            uniformly (``None``: no scaling).
+        joint_update: ``euler`` (the chapter's: θ̇ = X(ṙ_d + κε)) or ``second-order``
+            (θ̇ = X(ṙ_d + κε − ½τJ̇(θ, θ̇⁰)θ̇⁰) with θ̇⁰ the Euler command: with q ⊕ τθ̇ the task
+            moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#joint-updates``).
+        reanchor_every: Check every this many ticks whether a ZD estimate has drifted off J⁺
+            (0: never).
+        reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when the min-norm residual
+            ‖X J Jᵀ − Jᵀ‖_F/‖J‖_F exceeds this (see ``docs/theory.md#drift``).
+    """
+
+    kappa: float = 0.0
+    singular_threshold: float = 0.05
+    on_singular: SingularPolicy = "damp"
+    damping: float = 0.05
+    divergence_limit: float = 1e8
+    residual_limit: float = 0.5
+    check_residual: bool = True
+    velocity_limit: tuple[float, ...] | None = None
+    joint_update: JointUpdate = "euler"
+    reanchor_every: int = 50
+    reanchor_limit: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_nonneg("kappa", self.kappa)
+        check_nonneg("singular_threshold", self.singular_threshold)
+        check_choice("on_singular", self.on_singular, ("damp", "continue", "stop"))
+        for name in ("damping", "divergence_limit", "residual_limit", "reanchor_limit"):
+            check_positive(name, getattr(self, name))
+        check_choice("joint_update", self.joint_update, JOINT_UPDATES)
+        if not (isinstance(self.reanchor_every, (int, np.integer)) and self.reanchor_every >= 0):
+            raise ConfigError(f"reanchor_every must be an integer >= 0, got {self.reanchor_every!r}")
+        if self.velocity_limit is not None:
+            v = np.asarray(self.velocity_limit, dtype=float)
+            if v.ndim != 1 or not np.all(v > 0):
+                raise ConfigError(f"velocity_limit must be a list of values > 0, got {self.velocity_limit!r}")
+
+
+class Controller:
+    """The MVN loop's tick at a measured configuration: one call per control period.
+
+    Args:
+        robot: The arm (its task sets m).
+        solver: A solver object, or a solver name made with ``tau`` and ``solver_options``.
+        settings: :class:`ControlSettings` (κ, singularity policy, limits, joint update); keyword
+            arguments of it may be given instead, e.g. ``kappa=10``.
+        nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
+        tau: Sampling period τ [s] when ``solver`` is a name (a solver object brings its own).
+        **options: Fields of :class:`ControlSettings`, then solver options (e.g. ``h=0.3``).
+
+    Example:
+        >>> ctrl = Controller(robot, "tdtzd-u", tau=1e-3, kappa=10.0)  # doctest: +SKIP
+        >>> ctrl.reset(q_measured)  # doctest: +SKIP
+        >>> cmd = ctrl.step(q_measured, r_d, rdot_d, t)  # doctest: +SKIP
+        >>> driver.send_velocity(cmd.qdot)  # doctest: +SKIP
+
+    Raises:
+        ConfigError: A setting outside its range, solver options with a solver object.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        solver: Solver | str = "tdtzd-u",
+        settings: ControlSettings | None = None,
+        *,
+        nullspace: NullspaceFunction | None = None,
+        tau: float | None = None,
+        **options: Any,
+    ) -> None:
+        fields = set(ControlSettings.__dataclass_fields__)
+        mine = {k: options.pop(k) for k in list(options) if k in fields}
+        if settings is None:
+            settings = ControlSettings(**mine)
+        elif mine:
+            raise ConfigError(f"settings {sorted(mine)} given with a ControlSettings object")
+        if isinstance(solver, str):
+            solver = make_solver(solver, tau=1e-3 if tau is None else tau, **options)
+        elif options:
+            raise ConfigError(f"solver options {sorted(options)} given with a solver object")
+        elif tau is not None and not math.isclose(solver.tau, tau):
+            raise ConfigError(f"the solver was made with tau = {solver.tau} but tau = {tau} was given")
+        vlim = None if settings.velocity_limit is None else np.asarray(settings.velocity_limit, dtype=float)
+        if vlim is not None and vlim.shape != (robot.nv,):  # +inf allowed: a joint without a limit
+            raise ConfigError(f"velocity_limit must have nv = {robot.nv} values, got {vlim.size}")
+        self.robot = robot
+        self.solver = solver
+        self.settings = settings
+        self.nullspace = nullspace
+        self._vlim = vlim
+        self._damped_solver = make_solver("dls", tau=solver.tau, damping=settings.damping)
+        # a solver that is damped by design is never "lost" for not being an exact right inverse
+        self._solver_is_damped = getattr(solver, "damping", None) is not None
+        thr = settings.singular_threshold
+        # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
+        self._screen = (1.0 / thr) ** 2 if thr > 0 and settings.on_singular != "continue" else math.inf
+        self._limit2 = settings.divergence_limit**2
+        self._second_order = settings.joint_update == "second-order"
+        self._half_tau = 0.5 * solver.tau
+        self._k = -1
+        self._damping = False
+        self._estimate: Callable[[Array], Array] = solver.estimate
+
+    # -- state -----------------------------------------------------------------------------------
+
+    @property
+    def tau(self) -> float:
+        """Sampling period τ [s] (the solver's)."""
+        return self.solver.tau
+
+    @property
+    def ticks(self) -> int:
+        """Ticks since the last :meth:`reset`."""
+        return self._k + 1
+
+    @property
+    def damping_active(self) -> bool:
+        """Whether the damped fallback is commanding (until σ_min(J) recovers)."""
+        return self._damping
+
+    def reset(self, q: Sequence[float] | Array) -> tuple[Event, ...]:
+        """Start (again) at the measured configuration q: the solver restarts from J(q)⁺.
+
+        A singular or near-singular start is handled by the singularity policy from the first
+        tick: ``damp`` starts damped, ``stop`` raises, ``continue`` starts from J⁺ regardless.
+
+        Returns:
+            The events of the start (``singular-start`` when it starts damped).
+
+        Raises:
+            SingularityError: ``on_singular="stop"`` and σ_min(J(q)) below the threshold.
+        """
+        q = self.robot.check_q(q, "q")
+        _, J = self.robot.kinematics(q)
+        self._k = -1
+        self._damping = False
+        self._estimate = self.solver.estimate
+        self._damped_solver.reset(J)
+        s = self.settings
+        sig = float(np.linalg.svd(J, compute_uv=False)[-1]) if s.singular_threshold > 0 else math.inf
+        if sig < s.singular_threshold and s.on_singular != "continue":
+            if s.on_singular == "stop":
+                raise SingularityError(
+                    f"singular start: sigma_min(J) = {sig:.3g} < {s.singular_threshold:g} at q0", step=0
+                )
+            self._damping = True
+            self._estimate = self._damped_solver.estimate
+            return (Event(0, 0.0, "singular-start", f"sigma_min(J) = {sig:.3g}: starting damped"),)
+        self.solver.reset(J)
+        return ()
+
+    # -- the tick --------------------------------------------------------------------------------
+
+    def step(self, q: Array, r_d: Array, rdot_d: Array, t: float = 0.0) -> Command:
+        """One tick at the measured θ_k: the command θ̇_k, and the solver advanced to t_{k+1}.
+
+        Args:
+            q: The measured configuration θ_k (nq), e.g. from a driver; need not be the one the
+                last command aimed for.
+            r_d, rdot_d: Desired task value r_d(t_k) and its rate (m) [m, m/s].
+            t: t_k [s], for the secondary objective and the events.
+
+        Raises:
+            DivergenceError: ‖X‖_F or ‖θ̇‖ above the divergence limit or not finite, or (with
+                ``check_residual``) ‖J X − I‖_F above the residual limit.
+            SingularityError: ``on_singular="stop"`` and σ_min(J) below the threshold.
+            StateError: Before :meth:`reset`.
+        """
+        self._k += 1
+        cmd = self._command(q, r_d, rdot_d, t, self._estimate)
+        X, qdot = cmd.X, cmd.qdot
+        xx = float(np.vdot(X, X))
+        if not (xx < self._limit2 and qdot.dot(qdot) < self._limit2):
+            raise self._diverged(xx, qdot, t)
+        if xx > self._screen or self._damping:  # rare: near a singularity, or damped
+            cmd = self._guard(cmd, q, r_d, rdot_d, t)
+        elif self.settings.check_residual and not self._solver_is_damped:
+            self._check_right_inverse(cmd)
+        if not self._damping:
+            self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
+            every = self.settings.reanchor_every
+            if every and self._k % every == every - 1:
+                event = self._reanchor_if_drifted(cmd.J, t)
+                if event is not None:
+                    cmd = cmd._replace(events=(*cmd.events, event))
+        return cmd
+
+    def _command(self, q: Array, r_d: Array, rdot_d: Array, t: float, estimate: Callable[[Array], Array]) -> Command:
+        robot = self.robot
+        f, J = robot.kinematics(q)
+        eps = robot.task_error(r_d, f)
+        X = estimate(J)
+        kappa = self.settings.kappa
+        v = rdot_d + eps * kappa if kappa else rdot_d
+        # ndarray.dot, not @: on 3×7 operands matmul's ufunc dispatch costs ~0.7 µs more per call
+        qdot = X.dot(v)
+        if self._second_order:  # one correction pass: (J + ½τJ̇(θ, θ̇)) θ̇ = v to second order
+            qdot = X.dot(v - self._half_tau * robot.jacobian_dot(q, qdot).dot(qdot))
+        null_norm = 0.0
+        if self.nullspace is not None:
+            z = self.nullspace(q, t, J)
+            qdot_null = z - X.dot(J.dot(z))
+            qdot = qdot + qdot_null
+            null_norm = float(np.linalg.norm(qdot_null))
+        scale = 1.0
+        if self._vlim is not None:
+            ratio = float(np.max(np.abs(qdot) / self._vlim))
+            if ratio > 1.0:
+                scale = 1.0 / ratio
+                qdot = qdot * scale
+                null_norm *= scale
+        return Command(qdot, f, J, X, eps, scale, null_norm, self._damping)
+
+    def _guard(self, cmd: Command, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
+        """The singularity guard: σ_min(J) exactly, the damped fallback in and out (hysteresis)."""
+        s = self.settings
+        sig = float(np.linalg.svd(cmd.J, compute_uv=False)[-1])
+        events: tuple[Event, ...] = ()
+        if sig < s.singular_threshold:
+            if s.on_singular == "stop":
+                raise SingularityError(
+                    f"sigma_min(J) = {sig:.3g} < {s.singular_threshold:g} at step {self._k} (t = {t:g} s)",
+                    step=self._k,
+                )
+            if not self._damping:
+                self._damping = True
+                self._estimate = self._damped_solver.estimate
+                # the damped command keeps the null-space term and the velocity limit
+                cmd = self._command(q, r_d, rdot_d, t, self._estimate)
+                events = (Event(self._k, t, "damped-start", f"sigma_min(J) = {sig:.3g}: damped fallback"),)
+        elif self._damping and sig > 2.0 * s.singular_threshold:  # leave well clear of the region
+            self._damping = False
+            self._estimate = self.solver.estimate
+            self.solver.reset(cmd.J)
+            events = (Event(self._k, t, "damped-stop", f"sigma_min(J) = {sig:.3g}: solver restarted from J+"),)
+        elif s.check_residual and not self._damping and not self._solver_is_damped:
+            self._check_right_inverse(cmd)
+        return cmd._replace(sigma_min=sig, events=events)
+
+    def _check_right_inverse(self, cmd: Command) -> None:
+        R = cmd.J.dot(cmd.X)
+        R.flat[:: R.shape[0] + 1] -= 1.0
+        r = math.sqrt(float(np.vdot(R, R)))
+        if not r <= self.settings.residual_limit:
+            raise DivergenceError(
+                f"solver {self.solver.name!r} diverged at step {self._k}: it lost the pseudoinverse, "
+                f"||J X - I||_F = {r:.3g} > {self.settings.residual_limit:g}",
+                step=self._k,
+                solver=self.solver.name,
+            )
+
+    def _reanchor_if_drifted(self, J: Array, t: float) -> Event | None:
+        """Restart the estimate from J⁺ when it has left the minimum-norm solutions."""
+        X = self.solver.X  # the stored estimate X_{k+1}: nothing is computed for direct solvers
+        D = X.dot(J).dot(J.T) - J.T
+        drift = math.sqrt(float(np.vdot(D, D)) / float(np.vdot(J, J)))
+        if not drift > self.settings.reanchor_limit:
+            return None
+        self.solver.reset(J)
+        return Event(
+            self._k + 1,
+            t + self.tau,
+            "reanchor",
+            f"||X J J' - J'||/||J|| = {drift:.3g} > {self.settings.reanchor_limit:g}: estimate restarted from J+",
+        )
+
+    def _diverged(self, xx: float, qdot: Array, t: float) -> DivergenceError:
+        k = self._k
+        return DivergenceError(
+            f"solver {self.solver.name!r} diverged at step {k} (t = {t:g} s): "
+            f"||X||_F = {math.sqrt(xx) if math.isfinite(xx) else xx:.3g}, "
+            f"||qdot|| = {float(np.linalg.norm(qdot)):.3g}",
+            step=k,
+            solver=self.solver.name,
+        )
