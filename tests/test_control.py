@@ -297,7 +297,7 @@ def test_reanchoring_brings_a_drifted_estimate_back_to_the_pseudoinverse(panda: 
     # started at q_a and moved (by someone else) to a far q_b, a ZD model follows J_aᵀ(J_k J_aᵀ)⁻¹,
     # a right inverse that is not J_k⁺
     q_a = panda.q_reference.copy()
-    q_b = q_a + np.array([0.6, -0.5, 0.7, 0.4, -0.6, 0.5, 0.3])
+    q_b = q_a + np.array([0.1, -0.9, 0.9, 0.9, 0.4, 0.8, 0.7])  # σ_min(J_b) = 0.23: well-conditioned
     for every in (0, 50):
         ctrl = Controller(panda, "edtzd-u", tau=1e-3, h=0.5, reanchor_every=every)
         ctrl.reset(q_a)
@@ -306,11 +306,15 @@ def test_reanchoring_brings_a_drifted_estimate_back_to_the_pseudoinverse(panda: 
             q = q_a + min(k / 600, 1.0) * (q_b - q_a)
             events += ctrl.step(q, panda.fk(q), np.zeros(3), k * 1e-3).events
         J = panda.jacobian(q_b)
-        drift = np.linalg.norm(ctrl.solver.X @ J @ J.T - J.T) / np.linalg.norm(J)
+        X = ctrl.solver.X
+        drift = np.linalg.norm(X @ J @ J.T - J.T) / np.linalg.norm(J)
+        ratio = np.linalg.svd(J, compute_uv=False)[-1] * np.linalg.norm(X) / np.sqrt(3)  # ≤ 1 for J⁺
         if every == 0:
-            assert drift > 0.5 and not events
+            oblique = panda.jacobian(q_a).T @ np.linalg.inv(J @ panda.jacobian(q_a).T)
+            assert np.linalg.norm(X - oblique) < 1e-3 * np.linalg.norm(oblique)  # the drift, as explained
+            assert ratio > 5 and drift > 0.5 and not events
         else:
-            assert [e.kind for e in events][:1] == ["reanchor"] and drift < 0.01
+            assert [e.kind for e in events][:1] == ["reanchor"] and drift < 0.05 and ratio < 1.0
             assert np.linalg.norm(ctrl.solver.X - np.linalg.pinv(J)) < 0.01 * np.linalg.norm(np.linalg.pinv(J))
 
 

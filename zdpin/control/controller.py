@@ -76,8 +76,9 @@ class ControlSettings:
             moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#joint-updates``).
         reanchor_every: Check every this many ticks whether a ZD estimate has drifted off J⁺
             (0: never).
-        reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when the min-norm residual
-            ‖X J Jᵀ − Jᵀ‖_F/‖J‖_F exceeds this (see ``docs/theory.md#drift``).
+        reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when σ_min(J)‖X‖_F/√m exceeds this
+            (it is at most 1 for any pseudoinverse; the chapter's scenarios stay below 0.9, see
+            ``docs/theory.md#drift``).
     """
 
     kappa: float = 0.0
@@ -90,7 +91,7 @@ class ControlSettings:
     velocity_limit: tuple[float, ...] | None = None
     joint_update: JointUpdate = "euler"
     reanchor_every: int = 50
-    reanchor_limit: float = 0.5
+    reanchor_limit: float = 2.0
 
     def __post_init__(self) -> None:
         check_nonneg("kappa", self.kappa)
@@ -321,18 +322,26 @@ class Controller:
             )
 
     def _reanchor_if_drifted(self, J: Array, t: float) -> Event | None:
-        """Restart the estimate from J⁺ when it has left the minimum-norm solutions."""
+        """Restart the estimate from J⁺ when it has drifted to a much larger right inverse.
+
+        A ZD estimate started at J_0⁺ stays in the row space of J_0 and follows J_0ᵀ(J_k J_0ᵀ)⁻¹,
+        which grows without bound as J_k turns away from J_0. Every pseudoinverse has
+        σ_min(J)‖J⁺‖_F ≤ √m; the estimate is re-anchored when σ_min(J)‖X‖_F exceeds
+        ``reanchor_limit``·√m (σ_min from the m×m Gram matrix).
+        """
         X = self.solver.X  # the stored estimate X_{k+1}: nothing is computed for direct solvers
-        D = X.dot(J).dot(J.T) - J.T
-        drift = math.sqrt(float(np.vdot(D, D)) / float(np.vdot(J, J)))
-        if not drift > self.settings.reanchor_limit:
+        m = J.shape[0]
+        sig2 = float(np.linalg.eigvalsh(J.dot(J.T))[0])
+        ratio = math.sqrt(max(sig2, 0.0) * float(np.vdot(X, X)) / m)
+        if not ratio > self.settings.reanchor_limit:
             return None
         self.solver.reset(J)
         return Event(
             self._k + 1,
             t + self.tau,
             "reanchor",
-            f"||X J J' - J'||/||J|| = {drift:.3g} > {self.settings.reanchor_limit:g}: estimate restarted from J+",
+            f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {self.settings.reanchor_limit:g}: "
+            "estimate restarted from J+",
         )
 
     def _diverged(self, xx: float, qdot: Array, t: float) -> DivergenceError:
