@@ -18,8 +18,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from zdpin.cli import main
-from zdpin.control import RunOptions, run
-from zdpin.errors import ConfigError, DivergenceError, RobotFileError, SingularityError, ZdpinError, ZdpinWarning
+from zdpin.control import Run, RunInfo, RunOptions, RunResult, Sink, StepBlock, run
+from zdpin.errors import (
+    ConfigError,
+    DivergenceError,
+    RobotFileError,
+    SingularityError,
+    StateError,
+    ZdpinError,
+    ZdpinWarning,
+)
 from zdpin.io import write_json
 from zdpin.paths import CallablePath, Circle, Line
 from zdpin.planar import planar_urdf
@@ -256,9 +264,10 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
         text=True,
     )
     deadline = time.monotonic() + 60
-    while not out_rrd.exists() and time.monotonic() < deadline:  # the recording opens just before the run
+    # the recording is written under a temporary name beside r.rrd until the command ends
+    while not list(tmp_path.glob(".r.rrd.*.partial.rrd")) and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(1.5)  # when exactly does not matter: the run stops at the next block, whatever it was doing
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -268,6 +277,135 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
     from zdpin.recording import read_scalar_rows
 
     assert read_scalar_rows(out_rrd, "run/error/norm") == record["steps"] + 1  # the partial recording
+    assert not list(tmp_path.glob(".*partial*"))  # moved to its name
+
+
+# -- signals at every phase, deterministically: a sink sends the signal to its own process ------------------
+
+_SIGNAL_SCRIPT = """
+import os, signal, sys
+from zdpin.recording import Recorder
+from zdpin.cli import main
+
+phase, signum, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+method = {"start": "on_start", "block": "on_block", "send": "_send", "end": "on_end"}[phase]
+original = getattr(Recorder, method)
+calls = []
+
+def signalling(self, *args):
+    calls.append(1)
+    if phase in ("start", "end") or len(calls) == (1 if phase == "send" else 3):  # set-up, 3rd block, 1st send
+        if phase == "send":  # inside the send: after part of the entities got the block
+            self.recording.send_columns = _interrupting(self.recording.send_columns, signum)
+        else:
+            os.kill(os.getpid(), signum)
+    return original(self, *args)
+
+def _interrupting(send, signum):
+    count = []
+    def wrapped(*a, **k):
+        count.append(1)
+        if len(count) == 4:
+            os.kill(os.getpid(), signum)
+        return send(*a, **k)
+    return wrapped
+
+setattr(Recorder, method, signalling)
+sys.exit(main(["run", "--robot", "planar3", "--duration", "5", "--no-progress", "--json", out + ".json",
+               "--save", out + ".rrd", "--export", out + ".npz"]))
+"""
+
+
+@pytest.mark.parametrize("phase", ["start", "block", "send", "end"])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_every_signal_at_every_phase_leaves_agreeing_outputs(tmp_path: Path, phase: str, signum: int) -> None:
+    out = tmp_path / "r"
+    (tmp_path / "r.json").write_text('{"old": true}')  # an older record is replaced, never left beside
+    proc = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_SCRIPT, phase, str(int(signum)), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 128 + signum, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("zdpin:") and "warning" not in ln]
+    assert len(lines) == 1 and signal.Signals(signum).name in lines[0] and "Traceback" not in proc.stderr
+    record = json.loads((tmp_path / "r.json").read_text())
+    from zdpin.recording import read_scalar_rows
+
+    rows = read_scalar_rows(tmp_path / "r.rrd", "run/error/norm")
+    assert rows == record["steps_done"]  # the JSON and the recording hold the same steps
+    assert np.load(tmp_path / "r.npz")["t"].size == record["steps_done"]
+    if phase == "end":  # the run had finished: it is complete, the command was interrupted after
+        assert record["status"] == "ok" and record["steps_done"] == 5001
+    else:
+        assert record["status"] == "interrupted" and record["steps_done"] < 5001
+        if phase == "start":
+            assert record["steps_done"] == 0
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+class _FailAt(Sink):
+    def __init__(self, phase: str) -> None:
+        self.phase = phase
+
+    def on_start(self, info: RunInfo) -> None:
+        if self.phase == "start":
+            raise RuntimeError("sink failed at start")
+
+    def on_block(self, block: StepBlock) -> None:
+        if self.phase == "block":
+            raise RuntimeError("sink failed at a block")
+
+    def on_end(self, result: RunResult) -> None:
+        if self.phase == "end":
+            raise RuntimeError("sink failed at the end")
+
+
+@pytest.mark.parametrize("phase", ["start", "block", "end"])
+def test_a_sink_failing_at_any_phase_leaves_a_result(planar3: Robot, phase: str) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    job = Run(
+        planar3, path, "pinv", options=RunOptions(duration=0.5, block=100, progress=False), sinks=[_FailAt(phase)]
+    )
+    assert job.result.status == "running"
+    with pytest.raises(RuntimeError, match="sink failed at") as info:
+        job.execute()
+    assert info.value.result is job.result  # type: ignore[attr-defined]
+    assert job.result.status == "failed"
+    assert job.result.steps_done == {"start": 0, "block": 100, "end": 501}[phase]
+
+
+def test_a_recorder_on_a_closed_recording_is_an_error(tmp_path: Path) -> None:
+    from zdpin.recording import Recorder, close_recording, open_recording
+
+    rec = open_recording(save=tmp_path / "r.rrd")
+    close_recording(rec)
+    with pytest.raises(StateError, match="recording was closed"):
+        Recorder(rec)
+
+
+def test_a_failing_recorder_send_loses_no_step(planar3: Robot, tmp_path: Path) -> None:
+    from zdpin.recording import Recorder, read_scalar_rows
+
+    rec = Recorder.to_file(tmp_path / "r.rrd", flush_steps=100, flush_seconds=1e9)
+    send = rec.recording.send_columns
+    calls = []
+
+    def flaky(*args: object, **kwargs: object) -> None:
+        calls.append(1)
+        if len(calls) == 20:  # in the middle of the second send
+            raise KeyboardInterrupt
+        send(*args, **kwargs)  # type: ignore[arg-type]
+
+    rec.recording.send_columns = flaky  # type: ignore[method-assign]
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(planar3, path, "pinv", options=RunOptions(duration=1.0, block=100, progress=False), sinks=[rec])
+    result = info.value.result  # type: ignore[attr-defined]
+    assert result.status == "interrupted"
+    for entity in ("error/norm", "error/eps", "joints/q"):  # before, at and after the interrupted send
+        assert read_scalar_rows(tmp_path / "r.rrd", f"runs/pinv/{entity}") == result.steps_done == 200
 
 
 # -- properties -----------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from zdpin.cli.paper import _cmd_paper as _cmd_paper
 from zdpin.cli.paper import _paper_plots as _paper_plots
 from zdpin.cli.parser import EXIT_FAILED as EXIT_FAILED
 from zdpin.cli.parser import EXIT_INTERRUPTED as EXIT_INTERRUPTED
+from zdpin.cli.parser import EXIT_TRACKING_LOST as EXIT_TRACKING_LOST
 from zdpin.cli.parser import EXIT_USAGE as EXIT_USAGE
 from zdpin.cli.parser import _add_task_args as _add_task_args
 from zdpin.cli.parser import _add_viewer_args as _add_viewer_args
@@ -45,7 +46,7 @@ from zdpin.cli.runs import _options as _options
 from zdpin.cli.runs import _solver_kw as _solver_kw
 from zdpin.cli.runs import _summary_lines as _summary_lines
 
-__all__ = ["EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_USAGE", "build_parser", "main"]
+__all__ = ["EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_TRACKING_LOST", "EXIT_USAGE", "build_parser", "main"]
 
 
 def _cmd_robots() -> int:
@@ -120,9 +121,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     except ZdpinError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        print("zdpin: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        print(f"zdpin: {exc or 'interrupted'}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", EXIT_INTERRUPTED))
     except OSError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_FAILED

@@ -8,7 +8,18 @@ from typing import Any
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
+EXIT_TRACKING_LOST = 3
 EXIT_INTERRUPTED = 130
+
+#: The exit codes of ``zdpin run`` and ``zdpin compare``, as ``--help`` shows them.
+EXIT_CODES = """exit codes:
+  0    ok: every run tracked its path within the tolerance
+  1    a run failed: diverged, singular (--on-singular stop), a sink or output failed
+  2    bad input: an option, a file, a robot model, a path
+  3    tracking lost: a run ended with an error above --tolerance
+  130  interrupted by Ctrl-C (SIGINT); 143 by SIGTERM, 129 by SIGHUP (128 + signal):
+       the runs stop between two blocks and every output is written with status "interrupted"
+"""
 
 
 class _UsageError(Exception):
@@ -114,6 +125,26 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         help="secondary objective in the null space: centring, limits, manipulability, posture (repeatable)",
     )
     g.add_argument(
+        "--joint-update",
+        choices=["euler", "second-order"],
+        default="euler",
+        help="joint update: the chapter's forward Euler, or the second-order one (per-step error O(tau^3); "
+        "default %(default)s)",
+    )
+    g.add_argument(
+        "--feedforward",
+        choices=["rate", "displacement"],
+        default="rate",
+        help="feed-forward: the path's rate at t_k, or its displacement to t_k+1 over tau (default %(default)s)",
+    )
+    g.add_argument(
+        "--tolerance",
+        type=_positive_float,
+        metavar="E",
+        help="tracking tolerance [m]: a larger error ends the run with status tracking-lost (exit 3); "
+        "default 10%% of the path's size, at least 1 mm",
+    )
+    g.add_argument(
         "--velocity-limits",
         choices=["on", "off"],
         default="off",
@@ -143,11 +174,22 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
-    p = sub.add_parser("run", help="one MVN run on any arm", description="One MVN run on any arm.")
+    p = sub.add_parser(
+        "run",
+        help="one MVN run on any arm",
+        description="One MVN run on any arm.",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--solver", default="tdtzd-u", help="pseudoinverse model (see `zdpin solvers`)")
     _add_task_args(p)
 
-    p = sub.add_parser("compare", help="the same task under several solvers, side by side")
+    p = sub.add_parser(
+        "compare",
+        help="the same task under several solvers, side by side",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--solvers", default="tdtzd-u,edtzd-u,newton,pinv", help="comma-separated solver names")
     _add_task_args(p)
 

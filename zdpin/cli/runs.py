@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, _floats, _UsageError
+from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, _floats, _UsageError
 
 # -- helpers -------------------------------------------------------------------------------------------
 
@@ -44,6 +45,7 @@ def _make_path(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
 
 
 def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) -> Any:
+    """The run's options; it streams (no per-step arrays) unless ``--export`` needs them."""
     from zdpin.control import RunOptions
 
     vlim = None
@@ -57,6 +59,10 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         kappa=default_kappa if args.kappa is None else args.kappa,
         on_singular=args.on_singular,
         velocity_limit=vlim,
+        joint_update=getattr(args, "joint_update", "euler"),
+        feedforward=getattr(args, "feedforward", "rate"),
+        tolerance=getattr(args, "tolerance", None),
+        keep_arrays=bool(getattr(args, "export", None)) and args.command == "run",
         progress=not args.no_progress,
     )
 
@@ -86,8 +92,18 @@ def _check_outputs(args: argparse.Namespace) -> None:
         raise _UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
 
 
+def _partial_name(save: str) -> Path:
+    """Where a recording is written until the command ends: beside ``save``, hidden, this process's."""
+    target = Path(save)
+    return target.with_name(f".{target.name}.{os.getpid()}.partial.rrd")
+
+
 def _open_viewer(args: argparse.Namespace, name: str) -> Any:
-    """A Rerun recording for the requested outputs, or None when none is requested."""
+    """A Rerun recording for the requested outputs, or None when none is requested.
+
+    A saved recording is written under a temporary name (:func:`_partial_name`) and moved over
+    ``--save`` when the command ends, so an older recording stays whole until then.
+    """
     if not (args.save or args.spawn or args.connect or args.serve):
         return None
     from zdpin.recording import open_recording
@@ -95,7 +111,7 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     return open_recording(
         application_id="zdpin",
         recording_name=name,
-        save=args.save,
+        save=_partial_name(args.save) if args.save else None,
         spawn=args.spawn,
         connect=args.connect,
         serve=args.serve,
@@ -105,9 +121,11 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
 
 def _summary_lines(result: Any) -> list[str]:
     s = result.summary()
+    if not result.steps_done:
+        return [f"  status {s['status']}, no steps" + (f" ({s['error']})" if s["error"] else "")]
     lines = [
-        f"  status {s['status']}, {s['steps']} steps, max ||e|| = {s['max_error']:.3e} m, "
-        f"final ||e|| = {s['final_error']:.3e} m, {s['time_per_step_us']:.1f} us/step",
+        f"  status {s['status']}, {s['steps']} steps, max ||e|| = {s['max_error']:.3e} m "
+        f"(t = {s['max_error_t']:g} s), final ||e|| = {s['final_error']:.3e} m, {s['time_per_step_us']:.1f} us/step",
         f"  max ||JX - I|| = {s['max_residual'].get('right_inverse', math.nan):.3e}, "
         f"min sigma(J) = {s['min_sigma']:.3g}",
     ]
@@ -124,20 +142,30 @@ def _summary_lines(result: Any) -> list[str]:
 
 
 def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
-    from zdpin.control import run
-    from zdpin.io import export_timeseries, write_json
-    from zdpin.solvers import make_solver
+    """``zdpin run`` / ``zdpin compare``: signals (SIGINT, SIGTERM, SIGHUP) stop the runs between two
+    blocks; the outputs are written whatever stopped them."""
+    from zdpin.control.interrupts import TERMINATING, deferred_signals
+
+    with deferred_signals(TERMINATING) as pending:
+        return _run_all(args, solvers, pending)
+
+
+def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> int:
+    from zdpin.control import Interrupted, Run
+    from zdpin.errors import ZdpinError
+    from zdpin.solvers import make_solver, solver_class
 
     _check_outputs(args)
     robot, q0 = _load_robot(args)
     path, q = _make_path(args, robot, q0)
     opts = _options(args, robot)
     kw = _solver_kw(args)
-    made = [make_solver(name, tau=opts.tau, **({} if name in ("newton", "pinv", "dls") else kw)) for name in solvers]
+    made = [make_solver(name, tau=opts.tau, **(kw if _has_gain(solver_class(name)) else {})) for name in solvers]
     nullspace = _nullspace(args, robot)
     rec = _open_viewer(args, f"{args.command} {robot.name}")
     results: list[tuple[str, Any]] = []
     status = 0
+    stopped: BaseException | None = None
     try:
         for solver in made:
             sinks = []
@@ -145,35 +173,45 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
                 from zdpin.recording import Recorder
 
                 sinks.append(Recorder(rec, prefix=f"runs/{solver.name}" if len(made) > 1 else "run"))
+            job = Run(robot, path, solver, q0=q, options=opts, sinks=sinks, nullspace=nullspace)
+            results.append((solver.name, job.result))  # before it can fail: it holds whatever happens
             try:
-                res = run(robot, path, solver, q0=q, options=opts, sinks=sinks, nullspace=nullspace)
-            except KeyboardInterrupt as exc:
-                results.append((solver.name, exc.result))  # type: ignore[attr-defined]
-                print(f"zdpin: interrupted during {solver.name}; partial outputs saved", file=sys.stderr)
-                status = EXIT_INTERRUPTED
+                job.execute()
+            except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (Interrupted)
+                stopped = exc
                 break
             except Exception as exc:
-                from zdpin.errors import ZdpinError
-
-                if not isinstance(exc, ZdpinError) or not hasattr(exc, "result"):
-                    raise
-                results.append((solver.name, exc.result))
+                if not isinstance(exc, ZdpinError):
+                    stopped = exc  # a sink failed (e.g. the disk is full): no more runs
+                    break
                 print(f"zdpin: error: {exc}", file=sys.stderr)
                 status = EXIT_FAILED
                 if len(made) == 1:
                     break
                 continue
-            results.append((solver.name, res))
+            if job.result.status == "tracking-lost":
+                print(f"zdpin: {solver.name}: {job.result.error}", file=sys.stderr)
+                status = status or EXIT_TRACKING_LOST
+    except KeyboardInterrupt as exc:  # between runs, or while a recorder started
+        stopped = exc
     finally:
-        if rec is not None:
-            from zdpin.recording import close_recording
-
-            close_recording(rec)
-        records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
-        if args.json and records:
-            write_json(args.json, records[0] if args.command == "run" else records)
-        if args.export and results and args.command == "run":
-            export_timeseries(results[0][1], args.export)
+        pending.insist = False  # the outputs are written even if the user presses Ctrl-C again
+        unwritten = _write_outputs(args, robot, path, rec, results)
+    if unwritten:
+        status = status or EXIT_FAILED
+    if stopped is None:
+        try:
+            pending.check()  # a signal that came while the last outputs were written
+        except KeyboardInterrupt as exc:
+            stopped = exc
+    if isinstance(stopped, KeyboardInterrupt):
+        name = results[-1][0] if results else "set-up"
+        how = str(stopped) if isinstance(stopped, Interrupted) else "interrupted"
+        print(f"zdpin: {how} during {name}; partial outputs saved", file=sys.stderr)
+        status = stopped.exit_code if isinstance(stopped, Interrupted) else EXIT_INTERRUPTED
+    elif stopped is not None:
+        print(f"zdpin: error: {type(stopped).__name__}: {stopped}; partial outputs saved", file=sys.stderr)
+        status = EXIT_FAILED
     print(robot.describe())
     if args.command == "run":
         for name, res in results:
@@ -181,11 +219,56 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
             print("\n".join(_summary_lines(res)))
     else:
         print(_compare_table(results))
-    if rec is not None and args.serve:
+    if rec is not None and args.serve and stopped is None:
         from zdpin.recording import wait_for_viewers
 
         wait_for_viewers(rec)
     return status
+
+
+def _has_gain(cls: type) -> bool:
+    """Whether a solver class takes h/γ: its ``has_gain`` trait, else whether its default h is a number."""
+    trait = getattr(cls, "has_gain", None)
+    if isinstance(trait, bool):
+        return trait
+    return not math.isnan(getattr(cls, "default_h", math.nan)) and getattr(cls, "name", "") != "newton"
+
+
+def _write_outputs(args: argparse.Namespace, robot: Any, path: Any, rec: Any, results: list[tuple[str, Any]]) -> int:
+    """Close the recording and move it to ``--save``; write the JSON and the export (each attempted).
+
+    Returns:
+        The number of outputs that could not be written (each said on stderr).
+    """
+    from zdpin.io import export_timeseries, write_json
+
+    for _, res in results:
+        if res.status == "running":  # stopped before it began
+            res.status, res.error = "interrupted", res.error or "stopped before the first step"
+    errors: list[str] = []
+    if rec is not None:
+        from zdpin.recording import close_recording
+
+        try:
+            close_recording(rec)
+            if args.save:
+                os.replace(_partial_name(args.save), args.save)
+        except OSError as exc:
+            errors.append(f"cannot write the recording {args.save}: {exc.strerror or exc}")
+    records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
+    try:
+        if args.json and records:
+            write_json(args.json, records[0] if args.command == "run" else records)
+    except OSError as exc:
+        errors.append(f"cannot write {args.json}: {exc.strerror or exc}")
+    try:
+        if args.export and results and args.command == "run":
+            export_timeseries(results[0][1], args.export)
+    except OSError as exc:
+        errors.append(f"cannot write {args.export}: {exc.strerror or exc}")
+    for e in errors:
+        print(f"zdpin: error: {e}", file=sys.stderr)
+    return len(errors)
 
 
 def _compare_table(results: Sequence[tuple[str, Any]]) -> str:
@@ -212,7 +295,7 @@ def _compare_table(results: Sequence[tuple[str, Any]]) -> str:
                 f"{mr.get('right_inverse', math.nan):.2e}",
                 f"{mr.get('zd', math.nan):.2e}",
                 f"{mr.get('min_norm', math.nan):.2e}",
-                f"{s['time_per_step_us']:.1f}",
+                "-" if s["time_per_step_us"] is None else f"{s['time_per_step_us']:.1f}",
             ]
         )
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]

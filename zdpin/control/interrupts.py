@@ -54,9 +54,11 @@ class PendingSignal:
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        #: Whether a second signal raises at once (``False`` while outputs are being written).
+        self.insist = True
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
-        if self.signum is not None:
+        if self.signum is not None and self.insist:
             raise Interrupted(signum)
         self.signum = signum
 

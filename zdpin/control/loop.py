@@ -232,6 +232,7 @@ class Run:
         self._qs: list[Array] = []
         self._cmds: list[Command] = []
         self._block: tuple[int, Array, Array, Array] | None = None
+        self._start_events: tuple[Event, ...] = ()
 
     def execute(self) -> RunResult:
         """Run it to the end and return :attr:`result`.
@@ -254,7 +255,13 @@ class Run:
                 if exc is first:
                     raise
                 raise exc from first
-            self._end(time.perf_counter() - t_start)
+            try:
+                self._end(time.perf_counter() - t_start)
+            except BaseException as exc:  # a sink failed to end: the steps are all there, an output is not
+                self.result.status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+                self.result.error = f"a sink failed at the end of the run: {exc or type(exc).__name__}"
+                exc.result = self.result  # type: ignore[attr-defined]
+                raise
         return self.result
 
     # -- the phases ------------------------------------------------------------------------------
@@ -274,7 +281,7 @@ class Run:
             s.on_start(self.info)
         pending.check()
         ctrl = self.controller
-        self._diag.events.extend(ctrl.reset(self.q0))
+        self._start_events = ctrl.reset(self.q0)  # handed on with the first block
         step, integrate = ctrl.step, robot.integrate
         displacement = opts.feedforward == "displacement"
         q = self.q0
@@ -313,6 +320,9 @@ class Run:
         k0, t_blk, R, V = self._block
         qs, cmds = self._qs, self._cmds
         self._block, self._qs, self._cmds = None, [], []  # handed on once, even if a sink fails
+        if self._start_events and cmds:
+            cmds[0] = cmds[0]._replace(events=(*self._start_events, *cmds[0].events))
+            self._start_events = ()
         self._diag.flush(self.result, qs, cmds, k0, t_blk, R, V, self._started)
 
     def _end_status(self) -> None:

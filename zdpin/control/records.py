@@ -199,6 +199,7 @@ class RunResult:
             "status": self.status,
             "error": self.error,
             "steps": self.steps,
+            "steps_done": self.steps_done,
             "max_error": self.max_error,
             "final_error": self.final_error,
             "wall_time_s": self.wall_time_s,

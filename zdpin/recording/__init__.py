@@ -32,8 +32,9 @@ from __future__ import annotations
 from zdpin.recording._common import APPLICATION_ID, STEP, TIME, View, run_label
 from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
 from zdpin.recording._recorder import Recorder
+from zdpin.recording._runs import close as close_recording
+from zdpin.recording._runs import is_closed, recorded_runs
 from zdpin.recording._streams import (
-    close_recording,
     default_blueprint,
     open_recording,
     open_recording_from_args,
@@ -48,10 +49,12 @@ __all__ = [
     "View",
     "close_recording",
     "default_blueprint",
+    "is_closed",
     "open_recording",
     "open_recording_from_args",
     "read_scalar_rows",
     "read_scalars",
+    "recorded_runs",
     "run_label",
     "runs_in",
     "show_notebook",

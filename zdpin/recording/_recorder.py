@@ -19,7 +19,8 @@ from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepB
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
 from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, Array, _check_prefix, run_label
-from zdpin.recording._streams import _RUNS, close_recording, default_blueprint, open_recording
+from zdpin.recording._runs import close, is_closed, recorded_runs
+from zdpin.recording._streams import default_blueprint, open_recording
 from zdpin.recording._urdf import _JointSet, _package_path, _urdf_joints
 from zdpin.recording._values import _camera, _flat, _jsonable, _nullspace_norm, _task_positions
 
@@ -91,6 +92,10 @@ class Recorder(Sink):
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
             raise ConfigError(f"recording must be a rerun.RecordingStream, got {type(recording).__name__}")
+        if is_closed(recording):
+            raise StateError(
+                "the recording was closed (close_recording): nothing more can be written to it; open a new one"
+            )
         if path_samples < 2:
             raise ConfigError(f"path_samples must be >= 2, got {path_samples!r}")
         if not (isinstance(flush_steps, int) and flush_steps >= 1):
@@ -115,6 +120,7 @@ class Recorder(Sink):
         self._closed = False
         self._events_logged = 0
         self._frames: dict[int, tuple[pa.Array, pa.Array]] = {}
+        self._batch: tuple[dict[str, Array], set[str]] | None = None  # the send under way
 
     @classmethod
     def to_file(
@@ -141,7 +147,11 @@ class Recorder(Sink):
             raise StateError("a Recorder records one run; make a new Recorder for the next run")
         self._started = True
         self.prefix = self.prefix or "runs/" + re.sub(r"[^A-Za-z0-9_.\-]", "_", info.solver.name)
-        runs = _RUNS.setdefault(self.recording.get_recording_id(), {})
+        if is_closed(self.recording):
+            raise StateError(
+                "the recording was closed (close_recording): nothing more can be written to it; open a new one"
+            )
+        runs = recorded_runs(self.recording)
         if self.prefix in runs:
             raise ConfigError(
                 f"entity prefix {self.prefix!r} is already used in this recording; give each run its own prefix"
@@ -213,17 +223,24 @@ class Recorder(Sink):
             self._send()
 
     def _send(self) -> None:
-        """Send the gathered steps: one ``send_columns`` call per entity."""
+        """Send the gathered steps: one ``send_columns`` call per entity.
+
+        The gathered block is cleared only once every entity has it: a send that fails or is
+        interrupted part-way resumes at the first entity that has not got it, so the recording never
+        loses (nor doubles) a step the run handed on.
+        """
         if not self._pending:
             return
         parts, k0, n = self._pending, self._pending_k0, self._pending_steps
-        self._pending, self._pending_steps = [], 0
-        data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        if self._batch is None:
+            data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+            self._batch = (data, set())
+        data, sent = self._batch
         P, rec = self._P, self.recording
         steps = np.arange(k0, k0 + n)
         idx = [rr.TimeColumn(STEP, sequence=steps), rr.TimeColumn(TIME, duration=data["t"])]
-        if self._joint_columns:  # all moving joints in one entity: row k·J + j is joint j at step k
-            J = len(self._joint_columns)
+        if self._joint_columns and "robot/joints" not in sent:  # all moving joints in one entity
+            J = len(self._joint_columns)  # row k·J + j is joint j at step k
             t, q = self._joints.transforms(data["joints/q"][:, self._joint_columns])
             parent, child = self._frame_columns(n)
             cols = rr.Transform3D.columns(
@@ -237,14 +254,20 @@ class Recorder(Sink):
                 rr.TimeColumn(TIME, duration=np.repeat(data["t"], J)),
             ]
             rec.send_columns(f"{P}/robot/joints", indexes=rep, columns=cols)
+            sent.add("robot/joints")
         for name in ("ee", "trace", "target"):
-            positions = data["target" if name == "target" else "ee"]
-            rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
+            if name not in sent:
+                positions = data["target" if name == "target" else "ee"]
+                rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
+                sent.add(name)
         for name in (*_SCALAR_SERIES, _MARGINS) if self._limited else _SCALAR_SERIES:
-            cols = rr.Scalars.columns(scalars=data[name])
-            rec.send_columns(f"{P}/{name}", indexes=idx, columns=cols)
-        events, self._pending_events = self._pending_events, []
-        self._log_events(events)
+            if name not in sent:
+                rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Scalars.columns(scalars=data[name]))
+                sent.add(name)
+        if "events" not in sent:
+            self._log_events(self._pending_events)
+            sent.add("events")
+        self._pending, self._pending_steps, self._pending_events, self._batch = [], 0, [], None
         self.steps_logged = k0 + n
         self._last_send = time.perf_counter()
 
@@ -268,7 +291,7 @@ class Recorder(Sink):
         if self._closed:
             return
         self._closed = True
-        close_recording(self.recording)
+        close(self.recording)
 
     # -- static content ---------------------------------------------------------------------------
 
