@@ -557,3 +557,25 @@ def main_bind_default() -> str:
     from zdpin.cli import build_parser
 
     return str(build_parser().parse_args(["run"]).bind)
+
+
+def test_a_new_signal_is_one_declaration(planar3: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """One entry in SERIES (here: the guard's σ_min of each tick, a Command field) reaches the blocks,
+    the result, its export columns and the recording, with no other edit."""
+    from zdpin.control import records
+    from zdpin.recording import Recorder, read_scalar_rows
+
+    monkeypatch.setattr(records, "SERIES", (*records.SERIES, records.Series("guard_sigma", "", "sigma_min")))
+    seen: list[int] = []
+
+    class Probe(Sink):
+        def on_block(self, block: StepBlock) -> None:
+            seen.append(len(block.guard_sigma))  # type: ignore[attr-defined]
+
+    rec = Recorder.to_file(tmp_path / "r.rrd", prefix="run")
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    res = run(planar3, path, "pinv", options=RunOptions(duration=0.5, block=100, progress=False), sinks=[rec, Probe()])
+    assert sum(seen) == res.steps_done == 501
+    assert res.guard_sigma.shape == (501,)  # type: ignore[attr-defined]
+    assert res.columns()["guard_sigma"].shape == (501,)
+    assert read_scalar_rows(tmp_path / "r.rrd", "run/signals/guard_sigma") == 501

@@ -24,6 +24,7 @@ The package, one module per kind of thing:
 
 from __future__ import annotations
 
+from zdpin.control import records
 from zdpin.control.controller import Command, Controller, ControlSettings, NullspaceFunction
 from zdpin.control.interrupts import Interrupted, deferred_signals
 from zdpin.control.loop import Run, mvn_step, run
@@ -67,6 +68,7 @@ __all__ = [
     "StepBlock",
     "deferred_signals",
     "mvn_step",
+    "records",
     "residual_names",
     "run",
 ]

@@ -14,9 +14,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from zdpin import diagnostics
+from zdpin.control import records
 from zdpin.control.controller import Command
 from zdpin.control.options import RunOptions
-from zdpin.control.records import SERIES, SERIES_NAMES, Array, Event, RunResult, Sink, StepBlock, residual_names
+from zdpin.control.records import Array, Event, RunResult, Sink, make_block, residual_names
 from zdpin.errors import DivergenceError, ZdpinWarning
 from zdpin.robot import Robot
 
@@ -70,7 +71,7 @@ class BlockDiagnostics:
         if n == 0:
             return
         cols: dict[str, Array] = {"q": np.array(qs[:n])}
-        for series in SERIES:
+        for series in records.SERIES:
             if series.source and series.source != "q":
                 cols[series.name] = np.array([getattr(c, series.source) for c in cmds], dtype=series.dtype)
         J = np.array([c.J for c in cmds])
@@ -108,10 +109,10 @@ class BlockDiagnostics:
             events = sorted(events + ticked, key=lambda e: e.step)
             self.events.extend(ticked)
             self.events.sort(key=lambda e: e.step)
-        block = StepBlock(k0=k0, residuals=residuals, events=events, **cols)
+        block = make_block(k0, residuals, events, cols)
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
-            for name in SERIES_NAMES:
+            for name in (series.name for series in records.SERIES):
                 getattr(result, name)[sl] = cols[name]
             for name, values in residuals.items():
                 result.residuals[name][sl] = values
@@ -208,7 +209,7 @@ def finish(result: RunResult, state: BlockDiagnostics, wall: float, sinks: Seque
     """
     n = state.done
     if result.t.size and n < result.t.size:  # a run that stopped: keep only the steps done
-        for name in SERIES_NAMES:
+        for name in (series.name for series in records.SERIES):
             setattr(result, name, getattr(result, name)[:n])
         result.residuals = {k: v[:n] for k, v in result.residuals.items()}
     result.steps_done = n

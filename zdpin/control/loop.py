@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
+from zdpin.control import records
 from zdpin.control.blocks import BlockDiagnostics, finish
 from zdpin.control.controller import Command, Controller, NullspaceFunction
 from zdpin.control.interrupts import Interrupted, deferred_signals
 from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions
 from zdpin.control.records import (
-    SERIES,
     Array,
     Event,
     RunInfo,
@@ -273,7 +273,7 @@ class Run:
         if opts.keep_arrays:  # inside the run: an interrupt here leaves an (empty) result too
             names = tuple(self.result.residuals)
             full = empty_result(self.result.settings, n_total, robot.nq, robot.nv, robot.m, names)
-            for series in SERIES:
+            for series in records.SERIES:
                 setattr(self.result, series.name, getattr(full, series.name))
             self.result.residuals = full.residuals
         for s in self.sinks:

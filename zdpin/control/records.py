@@ -30,6 +30,7 @@ class Series(NamedTuple):
     source: str  #: the Command field it is taken from, "q" (the measured θ_k) or "" (computed per block)
     fill: float | bool = math.nan  #: value of rows not (yet) filled
     dtype: type = float
+    export: str = ""  #: column name in exports (default: ``name``)
 
 
 #: THE declaration of the per-step series (besides the residuals): blocks, results, buffers, the
@@ -46,7 +47,7 @@ SERIES: tuple[Series, ...] = (
     Series("error_norm", "", ""),
     Series("sigma_min", "", ""),
     Series("manipulability", "", ""),
-    Series("scale", "", "scale", 1.0),
+    Series("scale", "", "scale", 1.0, export="velocity_scale"),
     Series("damped", "", "damped", False, bool),
     Series("nullspace_norm", "", "null_norm", 0.0),
 )
@@ -189,6 +190,18 @@ class RunResult:
         """N: the number of steps taken (samples − 1)."""
         return max(self.steps_done - 1, 0)
 
+    def columns(self) -> dict[str, Array]:
+        """Every per-step array as export columns, in :data:`SERIES` order, then ``residual_<name>``.
+
+        Booleans become 0/1 floats; a streamed run has columns of length 0.
+        """
+        cols: dict[str, Array] = {}
+        for s in SERIES:  # this module's global: a series added to it shows here
+            values = getattr(self, s.name)
+            cols[s.export or s.name] = values.astype(float) if s.dtype is bool else values
+        cols.update({f"residual_{k}": v for k, v in self.residuals.items()})
+        return cols
+
     def event_count(self, kind: str) -> int:
         """How many events of one kind happened."""
         return sum(e.kind == kind for e in self.events)
@@ -233,4 +246,17 @@ class RunResult:
 def empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
     """A result with n empty rows of every series (n = 0: a streamed run), status ``running``."""
     series: dict[str, Any] = empty_series(n, nq, nv, m)
-    return RunResult(settings=settings, residuals={k: np.full(n, np.nan) for k in names}, status="running", **series)
+    known = {k: v for k, v in series.items() if k in RunResult.__dataclass_fields__}
+    result = RunResult(settings=settings, residuals={k: np.full(n, np.nan) for k in names}, status="running", **known)
+    for name in series.keys() - known.keys():  # a series declared only in SERIES (no typed field yet)
+        setattr(result, name, series[name])
+    return result
+
+
+def make_block(k0: int, residuals: dict[str, Array], events: list[Event], columns: dict[str, Array]) -> StepBlock:
+    """A :class:`StepBlock` of the series in ``columns`` (those without a typed field become attributes)."""
+    known = {k: v for k, v in columns.items() if k in StepBlock.__dataclass_fields__}
+    block = StepBlock(k0=k0, residuals=residuals, events=events, **known)
+    for name in columns.keys() - known.keys():
+        setattr(block, name, columns[name])
+    return block

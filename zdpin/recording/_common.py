@@ -16,13 +16,15 @@ STEP = "step"  # sequence k = 0 … N
 
 APPLICATION_ID = "zdpin"
 #: Also recorded when the arm has joints with position limits: distance to the nearest limit [rad or m].
-_MARGINS = "joints/limit_margin"
+MARGINS = "joints/limit_margin"
+_MARGINS = MARGINS  # the name _streams.py imports
 _PREFIX_PART = re.compile(r"^[A-Za-z0-9_.\-]+$")
 #: A 3-D view's camera: eye position and look target [m].
 View = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
-def _check_prefix(prefix: str) -> str:
+def check_prefix(prefix: str) -> str:
+    """The prefix as ``a/b/c`` names, or ConfigError naming what is allowed."""
     parts = [p for p in prefix.strip().strip("/").split("/") if p]
     bad = [p for p in parts if not _PREFIX_PART.match(p)]
     if not parts or bad:
@@ -30,6 +32,9 @@ def _check_prefix(prefix: str) -> str:
             f"entity prefix {prefix!r} must be one or more '/'-separated names made of letters, digits, '_', '-', '.'"
         )
     return "/".join(parts)
+
+
+_check_prefix = check_prefix  # the name _streams.py imports
 
 
 def run_label(prefix: str) -> str:

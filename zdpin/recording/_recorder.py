@@ -15,14 +15,14 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock
+from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
-from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, Array, _check_prefix, run_label
+from zdpin.recording._common import APPLICATION_ID, MARGINS, STEP, TIME, Array, check_prefix, run_label
 from zdpin.recording._runs import close, is_closed, recorded_runs
 from zdpin.recording._streams import default_blueprint, open_recording
 from zdpin.recording._urdf import _JointSet, _package_path, _urdf_joints
-from zdpin.recording._values import _camera, _flat, _jsonable, _nullspace_norm, _task_positions
+from zdpin.recording._values import camera, flat, jsonable, nullspace_norm, task_positions
 
 if TYPE_CHECKING:
     from zdpin.robot import Robot
@@ -44,6 +44,12 @@ _EVENT_LEVEL = {
     "velocity-scaled": rr.TextLogLevel.INFO,
     "divergence": rr.TextLogLevel.ERROR,
 }
+#: The run's series this recorder draws in its own entities (below); any other series of
+#: :data:`zdpin.control.SERIES` is recorded as it is under ``P/signals/<name>`` (a new signal needs no edit here).
+_DRAWN = frozenset(
+    {"t", "q", "qdot", "f", "r_d", "eps", "error_norm", "sigma_min", "manipulability", "scale", "damped"}
+    | {"nullspace_norm", "rdot_d"}
+)
 _SCALAR_SERIES = (
     "error/norm",
     "error/log10_norm",
@@ -103,7 +109,7 @@ class Recorder(Sink):
         if not (math.isfinite(flush_seconds) and flush_seconds >= 0):
             raise ConfigError(f"flush_seconds must be a finite value >= 0, got {flush_seconds!r}")
         self.recording = recording
-        self.prefix = _check_prefix(prefix) if prefix is not None else None
+        self.prefix = check_prefix(prefix) if prefix is not None else None
         self.log_robot = robot
         self.send_blueprint = blueprint
         self.close_at_end = close
@@ -162,8 +168,11 @@ class Recorder(Sink):
         self._info = info
         self._robot = info.robot
         self._tau = info.options.tau
-        self._coords = _task_positions(info.robot, info.q0)
+        self._coords = task_positions(info.robot, info.q0)
         self._limited = limited_joints(info.robot)
+        self._margins = getattr(info.robot, "limit_margins", None) or (lambda Q: limit_margins(info.robot, Q))
+        self._other_series = [s.name for s in records.SERIES if s.name not in _DRAWN]
+        self._signal_entities = tuple(f"signals/{name}" for name in self._other_series)
         self._label = run_label(self._P)
         # pinv_error is only computed on request (an SVD per step)
         self._residual_names = [r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error]
@@ -182,7 +191,7 @@ class Recorder(Sink):
                 self._joint_columns = []
         path_points = self._log_path(info)
         self._log_styles(info.robot)
-        runs[self._P] = view = _camera(info.robot, info.q0, path_points)
+        runs[self._P] = view = camera(info.robot, info.q0, path_points)
         self.recording.send_property(self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1]))
         self._last_send = time.perf_counter()
         if self.send_blueprint:
@@ -208,10 +217,12 @@ class Recorder(Sink):
             "joints/qdot": np.array(block.qdot, dtype=float),
             "diagnostics/residuals": self._residuals(block),
             "diagnostics/conditioning": np.column_stack([block.sigma_min, block.manipulability]),
-            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), _nullspace_norm(block)]),
+            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), nullspace_norm(block)]),
         }
         if self._limited:
-            part[_MARGINS] = limit_margins(self._robot, block.q)
+            part[MARGINS] = self._margins(block.q)
+        for name in self._other_series:
+            part[f"signals/{name}"] = np.asarray(getattr(block, name), dtype=float)
         if self._pending and block.k0 != self._pending_k0 + self._pending_steps:
             self._send()  # not contiguous (should not happen): send what came before
         if not self._pending:
@@ -260,7 +271,8 @@ class Recorder(Sink):
                 positions = data["target" if name == "target" else "ee"]
                 rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
                 sent.add(name)
-        for name in (*_SCALAR_SERIES, _MARGINS) if self._limited else _SCALAR_SERIES:
+        scalars = (*_SCALAR_SERIES, *((MARGINS,) if self._limited else ()), *self._signal_entities)
+        for name in scalars:
             if name not in sent:
                 rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Scalars.columns(scalars=data[name]))
                 sent.add(name)
@@ -296,15 +308,15 @@ class Recorder(Sink):
     # -- static content ---------------------------------------------------------------------------
 
     def _log_settings(self, info: RunInfo) -> None:
-        settings = _jsonable(info.settings)
+        settings = jsonable(info.settings)
         text = f"# Run `{self._P}`\n\n```json\n{json.dumps(settings, indent=2)}\n```\n"
         self.recording.log(
             f"{self._P}/settings",
             rr.TextDocument(text, media_type="text/markdown"),
             static=True,
         )
-        flat = {"prefix": self._P, **_flat(info.settings)}
-        self.recording.send_property(self._property_name("settings"), rr.AnyValues(**flat))
+        values = {"prefix": self._P, **flat(info.settings)}
+        self.recording.send_property(self._property_name("settings"), rr.AnyValues(**values))
 
     def _property_name(self, what: str) -> str:
         return f"{self._P.replace('/', '.')}.{what}"
@@ -386,7 +398,7 @@ class Recorder(Sink):
             "diagnostics/command": [f"velocity scale {lab}", f"damped {lab}", f"‖(I − XJ) z‖ {lab}"],
         }
         if self._limited:
-            styles[_MARGINS] = [f"{j} margin" for j in self._limited]
+            styles[MARGINS] = [f"{j} margin" for j in self._limited]
         for name, names in styles.items():
             single = len(names) == 1
             rec.log(
@@ -440,7 +452,7 @@ class Recorder(Sink):
         raw = result.summary()
         raw.pop("events", None)  # logged one by one
         raw["steps_recorded"] = self.steps_logged
-        summary = _jsonable(raw)
+        summary = jsonable(raw)
         # at the last step recorded, or after a divergence at the step that failed
         last = max([self.steps_logged - 1, 0, *(int(e.step) for e in result.events)])
         level = rr.TextLogLevel.INFO if result.status == "ok" else rr.TextLogLevel.ERROR
@@ -460,4 +472,4 @@ class Recorder(Sink):
         body = json.dumps(summary, indent=2)
         doc = f"# Run `{self._P}`: {result.status}\n\n```json\n{body}\n```\n"
         self.recording.log(f"{self._P}/summary", rr.TextDocument(doc, media_type="text/markdown"), static=True)
-        self.recording.send_property(self._property_name("summary"), rr.AnyValues(**_flat(raw)))
+        self.recording.send_property(self._property_name("summary"), rr.AnyValues(**flat(raw)))

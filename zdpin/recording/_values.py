@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from zdpin.robot import Robot
 
 
-class _TaskPositions:
+class TaskPositions:
     """Task values (N, m) → 3-D points (N, 3): planar tasks at the frame's height z."""
 
     def __init__(self, m: int, planar: bool, z: float) -> None:
@@ -31,12 +31,12 @@ class _TaskPositions:
         return pts
 
 
-def _task_positions(robot: Robot, q0: Array) -> _TaskPositions:
+def task_positions(robot: Robot, q0: Array) -> TaskPositions:
     z = float(robot.placement(q0).translation[2])
-    return _TaskPositions(robot.m, robot.task == "planar", z)
+    return TaskPositions(robot.m, robot.task == "planar", z)
 
 
-def _flat(values: dict[str, Any]) -> dict[str, Any]:
+def flat(values: dict[str, Any]) -> dict[str, Any]:
     """Property values: numbers as floats (NaN stays NaN), text, lists and dicts as JSON; no None.
 
     Rerun fixes the type of an ``AnyValues`` field by its first use in a process, so a field keeps
@@ -53,11 +53,11 @@ def _flat(values: dict[str, Any]) -> dict[str, Any]:
         elif isinstance(value, str):
             out[key] = value
         else:
-            out[key] = json.dumps(_jsonable(value))
+            out[key] = json.dumps(jsonable(value))
     return out
 
 
-def _camera(robot: Robot, q0: Array, path: Array) -> View:
+def camera(robot: Robot, q0: Array, path: Array) -> View:
     """A camera that frames the arm at q0 and the whole path: from above for planar arms."""
     robot.placement(q0)  # updates every frame placement
     frames = np.array([robot.data.oMf[i].translation for i in range(robot.model.nframes)])
@@ -73,13 +73,13 @@ def _camera(robot: Robot, q0: Array, path: Array) -> View:
     )
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -89,7 +89,7 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
-def _nullspace_norm(block: StepBlock) -> Array:
+def nullspace_norm(block: StepBlock) -> Array:
     """‖(I − XJ) z‖ per step (zeros when the run has no secondary objective)."""
     v = block.nullspace_norm
     return np.asarray(v, dtype=float) if len(v) == len(block) else np.zeros(len(block))
