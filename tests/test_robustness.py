@@ -479,3 +479,48 @@ def test_urdf_fuzz_raises_only_library_errors(tmp_path: Path, data: st.DataObjec
         robot.kinematics(robot.q_reference)
     except ZdpinError:
         pass
+
+
+# -- honest status and exit codes -----------------------------------------------------------------------
+
+
+def test_tracking_lost_is_said_and_has_its_exit_code(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.json"
+    args = ["run", "--robot", "planar3", "--duration", "1", "--no-progress", "--json", str(out)]
+    assert main([*args, "--tolerance", "1e-9"]) == 3
+    err = capsys.readouterr().err
+    assert "tracking lost: max ||e|| =" in err and "exceeds the tolerance 1e-09" in err
+    record = json.loads(out.read_text())
+    assert record["status"] == "tracking-lost" and record["max_error"] > 1e-9 and record["max_error_t"] >= 0
+    assert main(args) == 0 and json.loads(out.read_text())["status"] == "ok"
+
+
+def test_singular_start_in_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.json"
+    args = ["run", "--robot", "planar5", "--q0", "0,0,0,0,0", "--duration", "0.5", "--no-progress", "--json", str(out)]
+    assert main([*args, "--on-singular", "stop"]) == 1
+    captured = capsys.readouterr()
+    assert "singular start: sigma_min(J) =" in captured.err and "diverged" not in captured.err
+    assert "no steps" in captured.out and "nan" not in captured.out
+    assert json.loads(out.read_text())["status"] == "singular"
+    code = main(args)  # the default policy starts damped
+    captured = capsys.readouterr()
+    assert code in (0, 3) and "diverged" not in captured.err
+    assert json.loads(out.read_text())["events"][0]["kind"] == "singular-start"
+
+
+def test_help_lists_the_exit_codes(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--help"]) == 0
+    text = capsys.readouterr().out
+    for line in ("0    ok", "1    a run failed", "2    bad input", "3    tracking lost", "130  interrupted"):
+        assert line in text
+
+
+def test_second_order_update_from_the_cli(tmp_path: Path) -> None:
+    out = tmp_path / "r.json"
+    base = ["run", "--robot", "planar3", "--duration", "2", "--no-progress", "--solver", "pinv", "--json", str(out)]
+    assert main(base) == 0
+    euler = json.loads(out.read_text())["max_error"]
+    assert main([*base, "--joint-update", "second-order", "--feedforward", "displacement"]) == 0
+    record = json.loads(out.read_text())
+    assert record["settings"]["joint_update"] == "second-order" and record["max_error"] < 1e-3 * euler

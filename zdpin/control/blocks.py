@@ -105,10 +105,11 @@ class BlockDiagnostics:
         cols.update(t=t[:n], r_d=R[:n], rdot_d=V[:n], error_norm=err, sigma_min=sig, manipulability=manip)
         events = self._events(k0, t[:n], cols["q"], sig, cols["scale"])
         ticked = [e for c in cmds if c.events for e in c.events]
-        if ticked:  # the controller's own events (damped start/stop, re-anchoring), in step order
-            events = sorted(events + ticked, key=lambda e: e.step)
-            self.events.extend(ticked)
-            self.events.sort(key=lambda e: e.step)
+        if ticked:  # the controller's own events (singular start, damping, re-anchoring) first at a step
+            merged = sorted(ticked + events, key=lambda e: e.step)
+            del self.events[len(self.events) - len(events) :]  # _events appended the block's own
+            self.events.extend(merged)
+            events = merged
         block = make_block(k0, residuals, events, cols)
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
