@@ -67,60 +67,74 @@ class BlockDiagnostics:
             DivergenceError: A step (not damped) whose estimate is no longer a right inverse; the
                 block is kept up to the step before.
         """
-        n = len(cmds)
-        if n == 0:
+        if not cmds:
             return
-        cols: dict[str, Array] = {"q": np.array(qs[:n])}
+        cols: dict[str, Array] = {"q": np.array(qs[: len(cmds)])}
         for series in records.SERIES:
             if series.source and series.source != "q":
                 cols[series.name] = np.array([getattr(c, series.source) for c in cmds], dtype=series.dtype)
         J = np.array([c.J for c in cmds])
-        X = np.array([c.X for c in cmds])
-        damped = cols["damped"]
-        res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
+        res = diagnostics.residuals(J, np.array([c.X for c in cmds]), pinv_error=self.opts.pinv_error)
         residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
-        lost = ~(residuals["right_inverse"] <= self.opts.residual_limit) & ~damped
-        if self.damped_solver:
-            lost[:] = False  # a damped solver is no right inverse near a singularity, by design
-        failure: DivergenceError | None = None
-        if np.any(lost):  # the estimate is no longer a right inverse: keep only the steps before
-            i = int(np.flatnonzero(lost)[0])
-            k = k0 + i
-            failure = DivergenceError(
-                f"solver {self.solver!r} diverged at step {k} (t = {t[i]:g} s): it lost the pseudoinverse, "
-                f"||J X - I||_F = {residuals['right_inverse'][i]:.3g} > {self.opts.residual_limit:g}",
-                step=k,
-                solver=self.solver,
-            )
-            if i == 0:
-                raise failure
-            n = i
-            J, X = J[:n], X[:n]
+        failure = self._lost(k0, t, residuals["right_inverse"], cols["damped"])
+        n = len(cmds) if failure is None else failure.step - k0
+        if n < len(cmds):  # keep only the steps before the estimate was lost
+            J, cmds = J[:n], cmds[:n]
             residuals = {name: v[:n] for name, v in residuals.items()}
             cols = {name: v[:n] for name, v in cols.items()}
-            cmds = cmds[:n]
         cond = diagnostics.gram_conditioning(J)
-        sig, manip = cond.sigma_min, cond.manipulability
         err = np.linalg.norm(cols["eps"], axis=1)
-        cols.update(t=t[:n], r_d=R[:n], rdot_d=V[:n], error_norm=err, sigma_min=sig, manipulability=manip)
-        events = self._events(k0, t[:n], cols["q"], sig, cols["scale"])
-        ticked = [e for c in cmds if c.events for e in c.events]
-        if ticked:  # the controller's own events (singular start, damping, re-anchoring) first at a step
-            merged = sorted(ticked + events, key=lambda e: e.step)
-            del self.events[len(self.events) - len(events) :]  # _events appended the block's own
-            self.events.extend(merged)
-            events = merged
-        block = make_block(k0, residuals, events, cols)
+        cols.update(t=t[:n], r_d=R[:n], rdot_d=V[:n], error_norm=err)
+        cols.update(sigma_min=cond.sigma_min, manipulability=cond.manipulability)
+        block = make_block(k0, residuals, self._block_events(k0, cols, cmds), cols)
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
             for name in (series.name for series in records.SERIES):
                 getattr(result, name)[sl] = cols[name]
             for name, values in residuals.items():
                 result.residuals[name][sl] = values
-        self.done = k0 + n
+        self._summarise(k0, cols, residuals)
+        for s in sinks:
+            s.on_block(block)
+        if failure is not None:
+            raise failure
+
+    def _lost(self, k0: int, t: Array, right_inverse: Array, damped: Array) -> DivergenceError | None:
+        """The first undamped step whose estimate is no longer a right inverse (raised if it is the first)."""
+        if self.damped_solver:  # a damped solver is no right inverse near a singularity, by design
+            return None
+        lost = ~(right_inverse <= self.opts.residual_limit) & ~damped
+        if not np.any(lost):
+            return None
+        i = int(np.flatnonzero(lost)[0])
+        failure = DivergenceError(
+            f"solver {self.solver!r} diverged at step {k0 + i} (t = {t[i]:g} s): it lost the pseudoinverse, "
+            f"||J X - I||_F = {right_inverse[i]:.3g} > {self.opts.residual_limit:g}",
+            step=k0 + i,
+            solver=self.solver,
+        )
+        if i == 0:
+            raise failure
+        return failure
+
+    def _block_events(self, k0: int, cols: dict[str, Array], cmds: list[Command]) -> list[Event]:
+        """The block's events: transitions found in its series, and the controller's own (first at a step)."""
+        events = self._events(k0, cols["t"], cols["q"], cols["sigma_min"], cols["scale"])
+        ticked = [e for c in cmds if c.events for e in c.events]
+        if not ticked:
+            return events
+        merged = sorted(ticked + events, key=lambda e: e.step)
+        del self.events[len(self.events) - len(events) :]  # _events appended the block's own
+        self.events.extend(merged)
+        return merged
+
+    def _summarise(self, k0: int, cols: dict[str, Array], residuals: dict[str, Array]) -> None:
+        """Fold the block into the running summary."""
+        err, sig = cols["error_norm"], cols["sigma_min"]
+        self.done = k0 + err.size
         worst = int(np.argmax(err))
         if err[worst] > self.max_error:
-            self.max_error, self.max_error_t = float(err[worst]), float(t[worst])
+            self.max_error, self.max_error_t = float(err[worst]), float(cols["t"][worst])
         self.final_error = float(err[-1])
         self.singular_steps += int(np.count_nonzero(sig < self.opts.singular_threshold))
         self.damped_steps += int(np.count_nonzero(cols["damped"]))
@@ -128,10 +142,6 @@ class BlockDiagnostics:
         self.min_sigma = min(self.min_sigma, float(np.min(sig)))
         for name, values in residuals.items():
             self.max_residual[name] = max(self.max_residual[name], float(np.max(values)))
-        for s in sinks:
-            s.on_block(block)
-        if failure is not None:
-            raise failure
 
     def _events(self, k0: int, t: Array, Q: Array, sig: Array, scale: Array) -> list[Event]:
         events: list[Event] = []
