@@ -393,4 +393,12 @@ def test_options_accept_numpy_scalars(planar3: Robot) -> None:
 def test_a_result_too_large_for_memory_is_refused_before_allocating(planar3: Robot) -> None:
     path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
     with pytest.raises(ConfigError, match=r"needs .* GiB.*stream it"):
-        run(planar3, path, "pinv", options=RunOptions(tau=1e-3, duration=1e9))
+        run(planar3, path, "pinv", options=RunOptions(tau=1e-3, duration=1e7))
+
+
+def test_absurd_step_counts_are_refused() -> None:
+    with pytest.raises(ConfigError, match=r"1e\+300 steps, more than the 1e\+10"):
+        RunOptions(tau=1e-300, duration=1.0)
+    with pytest.raises(ConfigError, match=r"1e\+12 steps"):
+        RunOptions(tau=1e-3, duration=1e9)
+    assert RunOptions(tau=1e-3, duration=1e6, keep_arrays=False).steps == 10**9  # streamed: allowed

@@ -21,6 +21,8 @@ Feedforward = Literal["rate", "displacement"]
 FEEDFORWARDS: tuple[str, ...] = ("rate", "displacement")
 #: The default tracking tolerance as a share of the path's size (the diagonal of its bounding box).
 TOLERANCE_SHARE = 0.1
+#: The most steps a run takes (about 2 days at 20 µs a step): more is refused as a mistake.
+MAX_STEPS = 10**10
 #: A run keeping its arrays refuses to start when they would need more than this share of the free memory.
 MEMORY_SHARE = 0.5
 
@@ -134,6 +136,12 @@ class RunOptions:
         if isinstance(self.block, (bool, np.bool_)) or not isinstance(self.block, numbers.Integral) or self.block < 1:
             raise ConfigError(f"block must be an integer >= 1, got {self.block!r}")
         store("block", int(self.block))
+        ratio = self.duration / self.tau
+        if not ratio <= MAX_STEPS:
+            raise ConfigError(
+                f"duration {self.duration:g} s at tau {self.tau:g} s is {ratio:.3g} steps, more than the "
+                f"{MAX_STEPS:.0e} a run may take: shorten it or raise tau"
+            )
         if self.velocity_limit is not None:
             v = np.asarray(self.velocity_limit, dtype=float)
             if v.ndim != 1 or not np.all(v > 0):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 import re
 import time
@@ -62,6 +63,16 @@ _SCALAR_SERIES = (
 )
 
 
+def _is_integer(value: object) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_real(value: object) -> bool:
+    """A Python or numpy number, not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
 class Recorder(Sink):
     """A sink that streams one run into a Rerun recording, block by block.
 
@@ -102,11 +113,11 @@ class Recorder(Sink):
             raise StateError(
                 "the recording was closed (close_recording): nothing more can be written to it; open a new one"
             )
-        if path_samples < 2:
-            raise ConfigError(f"path_samples must be >= 2, got {path_samples!r}")
-        if not (isinstance(flush_steps, int) and flush_steps >= 1):
+        if not (_is_integer(path_samples) and path_samples >= 2):
+            raise ConfigError(f"path_samples must be an integer >= 2, got {path_samples!r}")
+        if not (_is_integer(flush_steps) and flush_steps >= 1):
             raise ConfigError(f"flush_steps must be an integer >= 1, got {flush_steps!r}")
-        if not (math.isfinite(flush_seconds) and flush_seconds >= 0):
+        if not (_is_real(flush_seconds) and math.isfinite(flush_seconds) and flush_seconds >= 0):
             raise ConfigError(f"flush_seconds must be a finite value >= 0, got {flush_seconds!r}")
         self.recording = recording
         self.prefix = check_prefix(prefix) if prefix is not None else None
@@ -114,7 +125,7 @@ class Recorder(Sink):
         self.send_blueprint = blueprint
         self.close_at_end = close
         self.path_samples = int(path_samples)
-        self.flush_steps = flush_steps
+        self.flush_steps = int(flush_steps)
         self.flush_seconds = float(flush_seconds)
         self.steps_logged = 0  #: steps sent to the recording so far
         self._pending: list[dict[str, Array]] = []
