@@ -147,10 +147,16 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     from zdpin.control.interrupts import TERMINATING, deferred_signals
 
     with deferred_signals(TERMINATING) as pending:
-        return _run_all(args, solvers, pending)
+        status, serving = _run_all(args, solvers, pending)
+    if serving is not None:  # outside the deferral: Ctrl-C stops the served viewer at once
+        from zdpin.recording import wait_for_viewers
+
+        wait_for_viewers(serving)
+    return status
 
 
-def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> int:
+def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> tuple[int, Any]:
+    """The runs and their outputs; returns the exit code and the recording to keep serving (or None)."""
     from zdpin.control import Interrupted, Run
     from zdpin.errors import ZdpinError
     from zdpin.solvers import make_solver, solver_class
@@ -219,11 +225,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
             print("\n".join(_summary_lines(res)))
     else:
         print(_compare_table(results))
-    if rec is not None and args.serve and stopped is None:
-        from zdpin.recording import wait_for_viewers
-
-        wait_for_viewers(rec)
-    return status
+    return status, rec if rec is not None and args.serve and stopped is None else None
 
 
 def _has_gain(cls: type) -> bool:
