@@ -117,7 +117,7 @@ class Controller:
         settings: :class:`ControlSettings` (κ, singularity policy, limits, joint update); keyword
             arguments of it may be given instead, e.g. ``kappa=10``.
         nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
-        tau: Sampling period τ [s] when ``solver`` is a name (a solver object brings its own).
+        tau: Sampling period τ [s] when ``solver`` is a name (default 1 ms; a solver object brings its own).
         **options: Fields of :class:`ControlSettings`, then solver options (e.g. ``h=0.3``).
 
     Example:

@@ -84,7 +84,9 @@ class Event:
 
     step: int
     t: float
-    kind: str  #: singular-enter, singular-exit, limit-exit, limit-enter, velocity-scaled, divergence, ...
+    #: singular-enter/-exit, singular-start, damped-start/-stop, reanchor, limit-exit/-enter,
+    #: velocity-scaled/-unscaled, divergence
+    kind: str
     message: str
 
 

@@ -44,6 +44,9 @@ _EVENT_LEVEL = {
     "limit-exit": rr.TextLogLevel.WARN,
     "velocity-scaled": rr.TextLogLevel.INFO,
     "divergence": rr.TextLogLevel.ERROR,
+    "singular-start": rr.TextLogLevel.WARN,
+    "damped-start": rr.TextLogLevel.WARN,
+    "reanchor": rr.TextLogLevel.WARN,
 }
 #: The run's series this recorder draws in its own entities (below); any other series of
 #: :data:`zdpin.control.SERIES` is recorded as it is under ``P/signals/<name>`` (a new signal needs no edit here).
