@@ -157,7 +157,7 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
 
 def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> tuple[int, Any]:
     """The runs and their outputs; returns the exit code and the recording to keep serving (or None)."""
-    from zdpin.control import Interrupted, Run
+    from zdpin.control import Run
     from zdpin.errors import ZdpinError
     from zdpin.solvers import make_solver, solver_class
 
@@ -210,14 +210,8 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
             pending.check()  # a signal that came while the last outputs were written
         except KeyboardInterrupt as exc:
             stopped = exc
-    if isinstance(stopped, KeyboardInterrupt):
-        name = results[-1][0] if results else "set-up"
-        how = str(stopped) if isinstance(stopped, Interrupted) else "interrupted"
-        print(f"zdpin: {how} during {name}; partial outputs saved", file=sys.stderr)
-        status = stopped.exit_code if isinstance(stopped, Interrupted) else EXIT_INTERRUPTED
-    elif stopped is not None:
-        print(f"zdpin: error: {type(stopped).__name__}: {stopped}; partial outputs saved", file=sys.stderr)
-        status = EXIT_FAILED
+    if stopped is not None:
+        status = _report_stop(stopped, results[-1][0] if results else "set-up")
     print(robot.describe())
     if args.command == "run":
         for name, res in results:
@@ -226,6 +220,18 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     else:
         print(_compare_table(results))
     return status, rec if rec is not None and args.serve and stopped is None else None
+
+
+def _report_stop(stopped: BaseException, during: str) -> int:
+    """One line on stderr for what stopped the runs; the exit code it gives."""
+    from zdpin.control import Interrupted
+
+    if isinstance(stopped, KeyboardInterrupt):
+        how = str(stopped) if isinstance(stopped, Interrupted) else "interrupted"
+        print(f"zdpin: {how} during {during}; partial outputs saved", file=sys.stderr)
+        return stopped.exit_code if isinstance(stopped, Interrupted) else EXIT_INTERRUPTED
+    print(f"zdpin: error: {type(stopped).__name__}: {stopped}; partial outputs saved", file=sys.stderr)
+    return EXIT_FAILED
 
 
 def _has_gain(cls: type) -> bool:
