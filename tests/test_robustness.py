@@ -524,3 +524,49 @@ def test_second_order_update_from_the_cli(tmp_path: Path) -> None:
     assert main([*base, "--joint-update", "second-order", "--feedforward", "displacement"]) == 0
     record = json.loads(out.read_text())
     assert record["settings"]["joint_update"] == "second-order" and record["max_error"] < 1e-3 * euler
+
+
+class _Signal(Sink):
+    """Sends SIGINT to its own process at a chosen phase (deterministic: the handler runs at once)."""
+
+    def __init__(self, phase: str, block: int = 3) -> None:
+        self.phase, self.block, self.blocks = phase, block, 0
+
+    def _send(self) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def on_start(self, info: RunInfo) -> None:
+        if self.phase == "start":
+            self._send()
+
+    def on_block(self, block: StepBlock) -> None:
+        self.blocks += 1
+        if self.phase == "block" and self.blocks == self.block:
+            self._send()
+
+    def on_end(self, result: RunResult) -> None:
+        if self.phase == "end":
+            self._send()
+
+
+@pytest.mark.skipif(signal.getsignal(signal.SIGINT) is not signal.default_int_handler, reason="SIGINT is handled")
+@pytest.mark.parametrize(
+    ("phase", "done", "status"), [("start", 0, "interrupted"), ("block", 300, "interrupted"), ("end", 1001, "ok")]
+)
+def test_ctrl_c_in_the_python_api_stops_between_blocks(planar3: Robot, phase: str, done: int, status: str) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    opts = RunOptions(duration=1.0, block=100, progress=False)
+    counter = _Counter()
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(planar3, path, "pinv", options=opts, sinks=[_Signal(phase), counter])
+    result = info.value.result  # type: ignore[attr-defined]
+    assert result.status == status and result.steps_done == done == counter.rows
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+class _Counter(Sink):
+    def __init__(self) -> None:
+        self.rows = 0
+
+    def on_block(self, block: StepBlock) -> None:
+        self.rows += len(block)

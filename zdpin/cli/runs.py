@@ -205,11 +205,10 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
         unwritten = _write_outputs(args, robot, path, rec, results)
     if unwritten:
         status = status or EXIT_FAILED
-    if stopped is None:
-        try:
-            pending.check()  # a signal that came while the last outputs were written
-        except KeyboardInterrupt as exc:
-            stopped = exc
+    try:
+        pending.check()  # a signal that came while the last outputs were written
+    except KeyboardInterrupt as exc:
+        stopped = stopped or exc
     if stopped is not None:
         status = _report_stop(stopped, results[-1][0] if results else "set-up")
     print(robot.describe())

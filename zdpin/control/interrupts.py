@@ -81,7 +81,7 @@ def deferred_signals(signals: Sequence[int] | None = None) -> Iterator[PendingSi
     """Defer ``signals`` (default: SIGINT when Python's default handler is in place) for the block.
 
     Nested deferrals share the outer one's handler. The previous handlers come back on exit; a
-    signal still pending then is left for the caller to :meth:`~PendingSignal.check`.
+    signal still pending then is raised as :class:`Interrupted` (unless the block raised already).
     """
     current = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
     if isinstance(current, PendingSignal):  # an outer deferral (the CLI's) is active
@@ -94,10 +94,17 @@ def deferred_signals(signals: Sequence[int] | None = None) -> Iterator[PendingSi
         signals = [signal.SIGINT] if current is signal.default_int_handler else []
     pending = PendingSignal()
     previous: dict[int, Any] = {}
+
+    def restore() -> None:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
     try:
         for s in signals:
             previous[s] = signal.signal(s, pending)
         yield pending
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    except BaseException:
+        restore()
+        raise
+    restore()
+    pending.check()  # a signal still pending is raised now, by the handlers it was meant for

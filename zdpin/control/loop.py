@@ -244,6 +244,15 @@ class Run:
         if self.result.status != "running" or self._started:
             raise ConfigError("a Run executes once; make a new Run (or call run()) for the next one")
         t_start = time.perf_counter()
+        try:
+            self._execute(t_start)
+        except KeyboardInterrupt as exc:  # also a signal that came after the last step
+            if not hasattr(exc, "result"):
+                exc.result = self.result  # type: ignore[attr-defined]
+            raise
+        return self.result
+
+    def _execute(self, t_start: float) -> None:
         with deferred_signals() as pending:
             try:
                 self._steps(pending)
@@ -262,7 +271,6 @@ class Run:
                 self.result.error = f"a sink failed at the end of the run: {exc or type(exc).__name__}"
                 exc.result = self.result  # type: ignore[attr-defined]
                 raise
-        return self.result
 
     # -- the phases ------------------------------------------------------------------------------
 
