@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -212,10 +213,10 @@ def test_own_control_loop_example_tracks_from_noisy_late_measurements() -> None:
 def test_readme_example_is_the_tested_one() -> None:
     readme = Path(__file__).resolve().parents[1] / "README.md"
     text = readme.read_text(encoding="utf-8")
-    if "## Your own control loop" not in text:
+    heading = re.search(r"^#+ Your own control loop\s*$", text, flags=re.MULTILINE)
+    if heading is None:
         pytest.skip("the README has no 'Your own control loop' section yet")
-    section = text.split("## Your own control loop", 1)[1].split("\n## ", 1)[0]
-    block = section.split("```python\n", 1)[1].split("```", 1)[0]
+    block = text[heading.end() :].split("```python\n", 1)[1].split("```", 1)[0]
     assert block.strip() == OWN_LOOP_EXAMPLE.strip()
 
 

@@ -13,11 +13,12 @@ once (batched residuals, σ_min, manipulability, events) and hands the block to 
 
 The package, one module per kind of thing:
 
-- :mod:`~zdpin.control.controller`: :class:`Controller`, :class:`Command`, :class:`ControlSettings`;
+- :mod:`~zdpin.control.controller`: :class:`Controller`, :class:`Command`, :class:`ControlSettings` and
+  the pure :func:`mvn_step`;
 - :mod:`~zdpin.control.options`: :class:`RunOptions` and the singularity policies;
 - :mod:`~zdpin.control.records`: what a run produces and hands on (:data:`SERIES`, :class:`Step`,
   :class:`Event`, :class:`StepBlock`, :class:`RunInfo`, :class:`Sink`, :class:`RunResult`);
-- :mod:`~zdpin.control.loop`: :class:`Run`, :func:`run` and the pure :func:`mvn_step`;
+- :mod:`~zdpin.control.loop`: :class:`Run` and :func:`run`;
 - :mod:`~zdpin.control.blocks`: the per-block diagnostics and events, and the end of a run;
 - :mod:`~zdpin.control.interrupts`: signals as interrupts between blocks.
 """
@@ -25,9 +26,9 @@ The package, one module per kind of thing:
 from __future__ import annotations
 
 from zdpin.control import records
-from zdpin.control.controller import Command, Controller, ControlSettings, NullspaceFunction
+from zdpin.control.controller import Command, Controller, ControlSettings, NullspaceFunction, mvn_step
 from zdpin.control.interrupts import Interrupted, deferred_signals
-from zdpin.control.loop import Run, mvn_step, run
+from zdpin.control.loop import Run, run
 from zdpin.control.options import RunOptions, SingularPolicy
 from zdpin.control.records import (
     RESIDUAL_NAMES,

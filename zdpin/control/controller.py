@@ -23,7 +23,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 from zdpin.control.options import SingularPolicy, check_choice, check_nonneg, check_positive
-from zdpin.control.records import Array, Event
+from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
@@ -108,6 +108,57 @@ class ControlSettings:
                 raise ConfigError(f"velocity_limit must be a list of values > 0, got {self.velocity_limit!r}")
 
 
+def mvn_step(
+    robot: Robot,
+    X_of: Callable[[Array], Array],
+    q: Array,
+    r_d: Array,
+    rdot_d: Array,
+    kappa: float,
+    nullspace: NullspaceFunction | None = None,
+    t: float = 0.0,
+    velocity_limit: Array | None = None,
+    second_order_tau: float | None = None,
+) -> Step:
+    """One MVN step, pure: f, J, X, ε and θ̇ at configuration q (no guard, no solver advance).
+
+    Args:
+        robot: The arm.
+        X_of: Gives the estimate X_k from J_k (a solver's ``estimate``).
+        q: θ_k (nq).
+        r_d, rdot_d: r_d(t_k), ṙ_d(t_k) (m).
+        kappa: κ [1/s].
+        nullspace: Optional secondary objective z(q, t, J) (nv); adds (I − XJ) z.
+        t: t_k [s] (for the secondary objective).
+        velocity_limit: Optional joint velocity limits (nv): the command is scaled uniformly so
+            that no joint exceeds its limit.
+        second_order_tau: τ [s] of the second-order joint update θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰),
+            θ̇⁰ = Xv (``None``: the Euler command θ̇ = Xv); see ``docs/theory.md#joint-updates``.
+    """
+    f, J = robot.kinematics(q)
+    eps = robot.task_error(r_d, f)
+    X = X_of(J)
+    v = rdot_d + eps * kappa if kappa else rdot_d
+    # ndarray.dot, not @: on 3×7 operands matmul's ufunc dispatch costs ~0.7 µs more per call
+    qdot = X.dot(v)
+    if second_order_tau is not None:  # one correction pass: (J + ½τJ̇(θ, θ̇)) θ̇ = v to second order
+        qdot = X.dot(v - (0.5 * second_order_tau) * robot.jacobian_dot(q, qdot).dot(qdot))
+    null_norm = 0.0
+    if nullspace is not None:
+        z = nullspace(q, t, J)
+        qdot_null = z - X.dot(J.dot(z))
+        qdot = qdot + qdot_null
+        null_norm = float(np.linalg.norm(qdot_null))
+    scale = 1.0
+    if velocity_limit is not None:
+        ratio = float(np.max(np.abs(qdot) / velocity_limit))
+        if ratio > 1.0:
+            scale = 1.0 / ratio
+            qdot = qdot * scale
+            null_norm *= scale
+    return Step(f, J, X, eps, qdot, scale, null_norm)
+
+
 class Controller:
     """The MVN loop's tick at a measured configuration: one call per control period.
 
@@ -167,8 +218,7 @@ class Controller:
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
         self._screen = (1.0 / thr) ** 2 if thr > 0 and settings.on_singular != "continue" else math.inf
         self._limit2 = settings.divergence_limit**2
-        self._second_order = settings.joint_update == "second-order"
-        self._half_tau = 0.5 * solver.tau
+        self._second_order_tau = solver.tau if settings.joint_update == "second-order" else None
         self._k = -1
         self._damping = False
         self._estimate: Callable[[Array], Array] = solver.estimate
@@ -258,30 +308,19 @@ class Controller:
         return cmd
 
     def _command(self, q: Array, r_d: Array, rdot_d: Array, t: float, estimate: Callable[[Array], Array]) -> Command:
-        robot = self.robot
-        f, J = robot.kinematics(q)
-        eps = robot.task_error(r_d, f)
-        X = estimate(J)
-        kappa = self.settings.kappa
-        v = rdot_d + eps * kappa if kappa else rdot_d
-        # ndarray.dot, not @: on 3×7 operands matmul's ufunc dispatch costs ~0.7 µs more per call
-        qdot = X.dot(v)
-        if self._second_order:  # one correction pass: (J + ½τJ̇(θ, θ̇)) θ̇ = v to second order
-            qdot = X.dot(v - self._half_tau * robot.jacobian_dot(q, qdot).dot(qdot))
-        null_norm = 0.0
-        if self.nullspace is not None:
-            z = self.nullspace(q, t, J)
-            qdot_null = z - X.dot(J.dot(z))
-            qdot = qdot + qdot_null
-            null_norm = float(np.linalg.norm(qdot_null))
-        scale = 1.0
-        if self._vlim is not None:
-            ratio = float(np.max(np.abs(qdot) / self._vlim))
-            if ratio > 1.0:
-                scale = 1.0 / ratio
-                qdot = qdot * scale
-                null_norm *= scale
-        return Command(qdot, f, J, X, eps, scale, null_norm, self._damping)
+        st = mvn_step(
+            self.robot,
+            estimate,
+            q,
+            r_d,
+            rdot_d,
+            self.settings.kappa,
+            self.nullspace,
+            t,
+            self._vlim,
+            self._second_order_tau,
+        )
+        return Command(st.qdot, st.f, st.J, st.X, st.eps, st.scale, st.null_norm, self._damping)
 
     def _guard(self, cmd: Command, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
         """The singularity guard: σ_min(J) exactly, the damped fallback in and out (hysteresis)."""

@@ -1,5 +1,4 @@
-"""The loop along a known path: :class:`Run` (and :func:`run`) over a :class:`Controller`; the pure
-step :func:`mvn_step`."""
+"""The loop along a known path: :class:`Run` (and :func:`run`) over a :class:`Controller`."""
 
 from __future__ import annotations
 
@@ -7,7 +6,7 @@ import math
 import os
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -24,7 +23,6 @@ from zdpin.control.records import (
     RunResult,
     RunStatus,
     Sink,
-    Step,
     StepBlock,
     empty_result,
     residual_names,
@@ -33,51 +31,6 @@ from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWa
 from zdpin.paths import DesiredPath
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
-
-
-def mvn_step(
-    robot: Robot,
-    X_of: Callable[[Array], Array],
-    q: Array,
-    r_d: Array,
-    rdot_d: Array,
-    kappa: float,
-    nullspace: NullspaceFunction | None = None,
-    t: float = 0.0,
-    velocity_limit: Array | None = None,
-) -> Step:
-    """One MVN step: f, J, X, ε and θ̇ at configuration q.
-
-    Args:
-        robot: The arm.
-        X_of: Gives the estimate X_k from J_k (a solver's ``estimate``).
-        q: θ_k (nq).
-        r_d, rdot_d: r_d(t_k), ṙ_d(t_k) (m).
-        kappa: κ [1/s].
-        nullspace: Optional secondary objective z(q, t, J) (nv); adds (I − XJ) z.
-        t: t_k [s] (for the secondary objective).
-        velocity_limit: Optional joint velocity limits (nv): the command is scaled uniformly so
-            that no joint exceeds its limit.
-    """
-    f, J = robot.kinematics(q)
-    eps = robot.task_error(r_d, f)
-    X = X_of(J)
-    # ndarray.dot, not @: on 3×7 operands matmul's ufunc dispatch costs ~0.7 µs more per call
-    qdot = X.dot(rdot_d + eps * kappa) if kappa else X.dot(rdot_d)
-    null_norm = 0.0
-    if nullspace is not None:
-        z = nullspace(q, t, J)
-        qdot_null = z - X.dot(J.dot(z))
-        qdot = qdot + qdot_null
-        null_norm = float(np.linalg.norm(qdot_null))
-    scale = 1.0
-    if velocity_limit is not None:
-        ratio = float(np.max(np.abs(qdot) / velocity_limit))
-        if ratio > 1.0:
-            scale = 1.0 / ratio
-            qdot = qdot * scale
-            null_norm *= scale
-    return Step(f, J, X, eps, qdot, scale, null_norm)
 
 
 class _Progress(Sink):
