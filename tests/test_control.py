@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from zdpin.control import Command, Controller, RunOptions, RunResult, Sink, StepBlock, mvn_step, run
-from zdpin.errors import ConfigError, SingularityError, StateError, ZdpinWarning
+from zdpin.errors import ConfigError, DivergenceError, SingularityError, StateError, ZdpinWarning
 from zdpin.paths import Circle, Line, PosePath, Square
 from zdpin.robot import Robot, load_robot
 from zdpin.scenarios import SCENARIOS, run_scenario
@@ -403,3 +403,16 @@ def test_absurd_step_counts_are_refused() -> None:
     with pytest.raises(ConfigError, match=r"1e\+12 steps"):
         RunOptions(tau=1e-3, duration=1e9)
     assert RunOptions(tau=1e-3, duration=1e6, keep_arrays=False).steps == 10**9  # streamed: allowed
+
+
+def test_controller_stops_an_estimate_that_left_the_pseudoinverse(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    with pytest.warns(ZdpinWarning, match="stable range"):
+        ctrl = Controller(planar5, "edtzd-u", tau=1e-3, h=2.5)  # an Euler model beyond its stable h
+    q = planar5.q_reference.copy()
+    ctrl.reset(q)
+    with pytest.raises(DivergenceError, match=r"diverged at step \d+") as info:
+        for k in range(2000):
+            r_d, v = path(k * 1e-3)
+            q = planar5.integrate(q, ctrl.step(q, r_d, v, k * 1e-3).qdot, 1e-3)
+    assert 0 < info.value.step < 2000

@@ -31,6 +31,8 @@ from zdpin.solvers import Solver, make_solver
 #: A secondary objective z(q, t, J) projected into the null space of the task.
 NullspaceFunction = Callable[[Array, float, Array], Array]
 
+#: With ``check_residual``, ‖J X − I‖_F is checked every this many ticks (and at every guarded tick).
+RESIDUAL_EVERY = 10
 JointUpdate = Literal["euler", "second-order"]
 JOINT_UPDATES: tuple[str, ...] = ("euler", "second-order")
 
@@ -67,8 +69,8 @@ class ControlSettings:
         divergence_limit: A tick raises :class:`~zdpin.errors.DivergenceError` when ‖X‖_F or ‖θ̇‖
             exceeds this (or is not finite).
         residual_limit: ‖J X − I‖_F above this means the estimate is no longer a right inverse.
-        check_residual: Check ``residual_limit`` at every tick (one m×m product); :func:`run`
-            checks it per block instead.
+        check_residual: Check ``residual_limit`` every :data:`RESIDUAL_EVERY` ticks (one m×m product;
+            never for a solver damped by design such as ``dls``); :func:`run` checks it per block instead.
         velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
             uniformly (``None``: no scaling).
         joint_update: ``euler`` (the chapter's: θ̇ = X(ṙ_d + κε)) or ``second-order``
@@ -213,7 +215,7 @@ class Controller:
         self._vlim = vlim
         self._damped_solver = make_solver("dls", tau=solver.tau, damping=settings.damping)
         # a solver that is damped by design is never "lost" for not being an exact right inverse
-        self._solver_is_damped = getattr(solver, "damping", None) is not None
+        self._check_residual = settings.check_residual and getattr(solver, "damping", None) is None
         thr = settings.singular_threshold
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
         self._screen = (1.0 / thr) ** 2 if thr > 0 and settings.on_singular != "continue" else math.inf
@@ -296,7 +298,7 @@ class Controller:
             raise self._diverged(xx, qdot, t)
         if xx > self._screen or self._damping:  # rare: near a singularity, or damped
             cmd = self._guard(cmd, q, r_d, rdot_d, t)
-        elif self.settings.check_residual and not self._solver_is_damped:
+        elif self._check_residual and self._k % RESIDUAL_EVERY == 0:
             self._check_right_inverse(cmd)
         if not self._damping:
             self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
@@ -344,7 +346,7 @@ class Controller:
             self._estimate = self.solver.estimate
             self.solver.reset(cmd.J)
             events = (Event(self._k, t, "damped-stop", f"sigma_min(J) = {sig:.3g}: solver restarted from J+"),)
-        elif s.check_residual and not self._damping and not self._solver_is_damped:
+        elif self._check_residual and not self._damping:
             self._check_right_inverse(cmd)
         return cmd._replace(sigma_min=sig, events=events)
 
