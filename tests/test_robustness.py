@@ -570,3 +570,24 @@ class _Counter(Sink):
 
     def on_block(self, block: StepBlock) -> None:
         self.rows += len(block)
+
+
+def test_outputs_are_never_written_over_a_device_or_pipe(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for flag in ("--save", "--json", "--export"):
+        assert main(["run", "--robot", "planar3", "--duration", "0.1", "--no-progress", flag, str(fifo)]) == 2
+        assert "not a regular file" in capsys.readouterr().err
+        assert fifo.is_fifo()
+
+
+def test_a_saved_recording_behind_a_symlink_replaces_the_target(tmp_path: Path) -> None:
+    target = tmp_path / "real.rrd"
+    target.write_bytes(b"old")
+    link = tmp_path / "link.rrd"
+    link.symlink_to(target)
+    assert main(["run", "--robot", "planar3", "--duration", "0.1", "--no-progress", "--save", str(link)]) == 0
+    assert link.is_symlink() and target.stat().st_size > 3
+    from zdpin.recording import read_scalar_rows
+
+    assert read_scalar_rows(link, "run/error/norm") == 101

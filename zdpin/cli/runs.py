@@ -87,14 +87,18 @@ def _check_outputs(args: argparse.Namespace) -> None:
     for flag in ("json", "export", "save"):
         value = getattr(args, flag, None)
         if value:
-            check_writable(value, f"--{flag}")
+            final = Path(value).resolve()  # through a symlink: its target is what gets written
+            if final.exists() and not final.is_file():
+                raise _UsageError(f"--{flag} {value}: not a regular file (a device, a pipe?); give a file path")
+            check_writable(final, f"--{flag}")
     if getattr(args, "export", None) and Path(args.export).suffix.lower() not in EXPORT_FORMATS:
         raise _UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
 
 
 def _partial_name(save: str) -> Path:
-    """Where a recording is written until the command ends: beside ``save``, hidden, this process's."""
-    target = Path(save)
+    """Where a recording is written until the command ends: beside ``save`` (beside its target when it
+    is a symlink), hidden, this process's."""
+    target = Path(save).resolve()
     return target.with_name(f".{target.name}.{os.getpid()}.partial.rrd")
 
 
@@ -259,7 +263,7 @@ def _write_outputs(args: argparse.Namespace, robot: Any, path: Any, rec: Any, re
         try:
             close_recording(rec)
             if args.save:
-                os.replace(_partial_name(args.save), args.save)
+                os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link
         except OSError as exc:
             errors.append(f"cannot write the recording {args.save}: {exc.strerror or exc}")
     records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
