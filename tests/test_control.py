@@ -416,3 +416,19 @@ def test_controller_stops_an_estimate_that_left_the_pseudoinverse(planar5: Robot
             r_d, v = path(k * 1e-3)
             q = planar5.integrate(q, ctrl.step(q, r_d, v, k * 1e-3).qdot, 1e-3)
     assert 0 < info.value.step < 2000
+
+
+def test_settings_are_frozen_and_kept_apart(planar5: Robot) -> None:
+    from dataclasses import FrozenInstanceError
+
+    from zdpin.control import ControlSettings, SafetyPolicy
+
+    ctrl = Controller(planar5, "pinv", kappa=3.0, on_singular="stop", damping=0.1)
+    assert ctrl.settings.kappa == 3.0 and ctrl.safety == SafetyPolicy(on_singular="stop", damping=0.1)
+    with pytest.raises(FrozenInstanceError):
+        ctrl.settings.kappa = 1.0  # type: ignore[misc]
+    with pytest.raises(ConfigError, match="given with a ControlSettings object"):
+        Controller(planar5, "pinv", ControlSettings(), on_singular="stop")
+    with pytest.raises(ConfigError, match="on_singular must be one of damp, continue, stop, got 'halt'"):
+        SafetyPolicy(on_singular="halt")  # type: ignore[arg-type]
+    assert ctrl.tau == ctrl.solver.tau  # τ has one owner: the solver

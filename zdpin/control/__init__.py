@@ -26,7 +26,7 @@ The package, one module per kind of thing:
 from __future__ import annotations
 
 from zdpin.control import records
-from zdpin.control.controller import Command, Controller, ControlSettings, NullspaceFunction, mvn_step
+from zdpin.control.controller import Command, Controller, ControlSettings, NullspaceFunction, SafetyPolicy, mvn_step
 from zdpin.control.interrupts import Interrupted, deferred_signals
 from zdpin.control.loop import Run, run
 from zdpin.control.options import RunOptions, SingularPolicy
@@ -62,6 +62,7 @@ __all__ = [
     "RunOptions",
     "RunResult",
     "RunStatus",
+    "SafetyPolicy",
     "Series",
     "SingularPolicy",
     "Sink",

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -56,26 +56,20 @@ class Command(NamedTuple):
 
 
 @dataclass(frozen=True)
-class ControlSettings:
-    """The settings of the loop around the solver (not the solver's own, nor the run's length).
+class SafetyPolicy:
+    """What the controller does when the estimate or the arm leaves safe ground.
 
     Attributes:
-        kappa: Position-feedback gain κ [1/s], ≥ 0.
         singular_threshold: σ_min(J) below this is a near-singularity [m/rad for position tasks].
         on_singular: ``damp`` (a damped least-squares command until σ_min(J) is back above twice the
-            threshold, then restart the solver from J⁺), ``continue`` (nothing), ``stop`` (raise
-            :class:`~zdpin.errors.SingularityError`).
+            threshold, then restart the solver from J⁺; a singular start starts damped), ``continue``
+            (nothing), ``stop`` (raise :class:`~zdpin.errors.SingularityError`, also at the start).
         damping: λ of the damped fallback Jᵀ(JJᵀ + λ²I)⁻¹.
         divergence_limit: A tick raises :class:`~zdpin.errors.DivergenceError` when ‖X‖_F or ‖θ̇‖
             exceeds this (or is not finite).
         residual_limit: ‖J X − I‖_F above this means the estimate is no longer a right inverse.
         check_residual: Check ``residual_limit`` every :data:`RESIDUAL_EVERY` ticks (one m×m product;
             never for a solver damped by design such as ``dls``); :func:`run` checks it per block instead.
-        velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
-            uniformly (``None``: no scaling).
-        joint_update: ``euler`` (the chapter's: θ̇ = X(ṙ_d + κε)) or ``second-order``
-            (θ̇ = X(ṙ_d + κε − ½τJ̇(θ, θ̇⁰)θ̇⁰) with θ̇⁰ the Euler command: with q ⊕ τθ̇ the task
-            moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#joint-updates``).
         reanchor_every: Check every this many ticks whether a ZD estimate has drifted off J⁺
             (0: never).
         reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when σ_min(J)‖X‖_F/√m exceeds this
@@ -83,27 +77,48 @@ class ControlSettings:
             ``docs/theory.md#drift``).
     """
 
-    kappa: float = 0.0
     singular_threshold: float = 0.05
     on_singular: SingularPolicy = "damp"
     damping: float = 0.05
     divergence_limit: float = 1e8
     residual_limit: float = 0.5
     check_residual: bool = True
-    velocity_limit: tuple[float, ...] | None = None
-    joint_update: JointUpdate = "euler"
     reanchor_every: int = 50
     reanchor_limit: float = 2.0
 
     def __post_init__(self) -> None:
-        check_nonneg("kappa", self.kappa)
         check_nonneg("singular_threshold", self.singular_threshold)
         check_choice("on_singular", self.on_singular, ("damp", "continue", "stop"))
         for name in ("damping", "divergence_limit", "residual_limit", "reanchor_limit"):
             check_positive(name, getattr(self, name))
-        check_choice("joint_update", self.joint_update, JOINT_UPDATES)
         if not (isinstance(self.reanchor_every, (int, np.integer)) and self.reanchor_every >= 0):
             raise ConfigError(f"reanchor_every must be an integer >= 0, got {self.reanchor_every!r}")
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The settings of the loop around the solver (not the solver's own, nor the run's length).
+
+    Attributes:
+        kappa: Position-feedback gain κ [1/s], ≥ 0.
+        velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
+            uniformly (``None``: no scaling).
+        joint_update: ``euler`` (the chapter's: θ̇ = X(ṙ_d + κε)) or ``second-order``
+            (θ̇ = X(ṙ_d + κε − ½τJ̇(θ, θ̇⁰)θ̇⁰) with θ̇⁰ the Euler command: with q ⊕ τθ̇ the task
+            moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#joint-updates``).
+        safety: The :class:`SafetyPolicy` (singularities, divergence, drift).
+    """
+
+    kappa: float = 0.0
+    velocity_limit: tuple[float, ...] | None = None
+    joint_update: JointUpdate = "euler"
+    safety: SafetyPolicy = field(default_factory=SafetyPolicy)
+
+    def __post_init__(self) -> None:
+        check_nonneg("kappa", self.kappa)
+        check_choice("joint_update", self.joint_update, JOINT_UPDATES)
+        if not isinstance(self.safety, SafetyPolicy):
+            raise ConfigError(f"safety must be a SafetyPolicy, got {type(self.safety).__name__}")
         if self.velocity_limit is not None:
             v = np.asarray(self.velocity_limit, dtype=float)
             if v.ndim != 1 or not np.all(v > 0):
@@ -167,11 +182,13 @@ class Controller:
     Args:
         robot: The arm (its task sets m).
         solver: A solver object, or a solver name made with ``tau`` and ``solver_options``.
-        settings: :class:`ControlSettings` (κ, singularity policy, limits, joint update); keyword
-            arguments of it may be given instead, e.g. ``kappa=10``.
+        settings: :class:`ControlSettings` (κ, velocity limits, joint update, and its
+            :class:`SafetyPolicy`); keyword arguments of either may be given instead, e.g.
+            ``kappa=10, on_singular="stop"``.
         nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
         tau: Sampling period τ [s] when ``solver`` is a name (default 1 ms; a solver object brings its own).
-        **options: Fields of :class:`ControlSettings`, then solver options (e.g. ``h=0.3``).
+        **options: Fields of :class:`ControlSettings` and :class:`SafetyPolicy`, then solver options
+            (e.g. ``h=0.3``).
 
     Example:
         >>> ctrl = Controller(robot, "tdtzd-u", tau=1e-3, kappa=10.0)  # doctest: +SKIP
@@ -193,12 +210,16 @@ class Controller:
         tau: float | None = None,
         **options: Any,
     ) -> None:
-        fields = set(ControlSettings.__dataclass_fields__)
-        mine = {k: options.pop(k) for k in list(options) if k in fields}
+        loop = {k: options.pop(k) for k in list(options) if k in ControlSettings.__dataclass_fields__}
+        safety = {k: options.pop(k) for k in list(options) if k in SafetyPolicy.__dataclass_fields__}
         if settings is None:
-            settings = ControlSettings(**mine)
-        elif mine:
-            raise ConfigError(f"settings {sorted(mine)} given with a ControlSettings object")
+            if safety and "safety" not in loop:
+                loop["safety"] = SafetyPolicy(**safety)
+            elif safety:
+                raise ConfigError(f"settings {sorted(safety)} given with a SafetyPolicy object")
+            settings = ControlSettings(**loop)
+        elif loop or safety:
+            raise ConfigError(f"settings {sorted(loop) + sorted(safety)} given with a ControlSettings object")
         if isinstance(solver, str):
             solver = make_solver(solver, tau=1e-3 if tau is None else tau, **options)
         elif options:
@@ -211,15 +232,16 @@ class Controller:
         self.robot = robot
         self.solver = solver
         self.settings = settings
+        self.safety = safety_ = settings.safety
         self.nullspace = nullspace
         self._vlim = vlim
-        self._damped_solver = make_solver("dls", tau=solver.tau, damping=settings.damping)
+        self._damped_solver = make_solver("dls", tau=solver.tau, damping=safety_.damping)
         # a solver that is damped by design is never "lost" for not being an exact right inverse
-        self._check_residual = settings.check_residual and getattr(solver, "damping", None) is None
-        thr = settings.singular_threshold
+        self._check_residual = safety_.check_residual and getattr(solver, "damping", None) is None
+        thr = safety_.singular_threshold
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
-        self._screen = (1.0 / thr) ** 2 if thr > 0 and settings.on_singular != "continue" else math.inf
-        self._limit2 = settings.divergence_limit**2
+        self._screen = (1.0 / thr) ** 2 if thr > 0 and safety_.on_singular != "continue" else math.inf
+        self._limit2 = safety_.divergence_limit**2
         self._second_order_tau = solver.tau if settings.joint_update == "second-order" else None
         self._k = -1
         self._damping = False
@@ -260,7 +282,7 @@ class Controller:
         self._damping = False
         self._estimate = self.solver.estimate
         self._damped_solver.reset(J)
-        s = self.settings
+        s = self.safety
         sig = float(np.linalg.svd(J, compute_uv=False)[-1]) if s.singular_threshold > 0 else math.inf
         if sig < s.singular_threshold and s.on_singular != "continue":
             if s.on_singular == "stop":
@@ -302,7 +324,7 @@ class Controller:
             self._check_right_inverse(cmd)
         if not self._damping:
             self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
-            every = self.settings.reanchor_every
+            every = self.safety.reanchor_every
             if every and self._k % every == every - 1:
                 event = self._reanchor_if_drifted(cmd.J, t)
                 if event is not None:
@@ -326,7 +348,7 @@ class Controller:
 
     def _guard(self, cmd: Command, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
         """The singularity guard: σ_min(J) exactly, the damped fallback in and out (hysteresis)."""
-        s = self.settings
+        s = self.safety
         sig = float(np.linalg.svd(cmd.J, compute_uv=False)[-1])
         events: tuple[Event, ...] = ()
         if sig < s.singular_threshold:
@@ -354,10 +376,10 @@ class Controller:
         R = cmd.J.dot(cmd.X)
         R.flat[:: R.shape[0] + 1] -= 1.0
         r = math.sqrt(float(np.vdot(R, R)))
-        if not r <= self.settings.residual_limit:
+        if not r <= self.safety.residual_limit:
             raise DivergenceError(
                 f"solver {self.solver.name!r} diverged at step {self._k}: it lost the pseudoinverse, "
-                f"||J X - I||_F = {r:.3g} > {self.settings.residual_limit:g}",
+                f"||J X - I||_F = {r:.3g} > {self.safety.residual_limit:g}",
                 step=self._k,
                 solver=self.solver.name,
             )
@@ -374,14 +396,14 @@ class Controller:
         m = J.shape[0]
         sig2 = float(np.linalg.eigvalsh(J.dot(J.T))[0])
         ratio = math.sqrt(max(sig2, 0.0) * float(np.vdot(X, X)) / m)
-        if not ratio > self.settings.reanchor_limit:
+        if not ratio > self.safety.reanchor_limit:
             return None
         self.solver.reset(J)
         return Event(
             self._k + 1,
             t + self.tau,
             "reanchor",
-            f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {self.settings.reanchor_limit:g}: "
+            f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {self.safety.reanchor_limit:g}: "
             "estimate restarted from J+",
         )
 

@@ -155,17 +155,19 @@ class RunOptions:
 
     def control(self, check_residual: bool = False) -> ControlSettings:
         """The settings of the controller the run drives (the residual is checked per block)."""
-        from zdpin.control.controller import ControlSettings
+        from zdpin.control.controller import ControlSettings, SafetyPolicy
 
         return ControlSettings(
             kappa=self.kappa,
-            singular_threshold=self.singular_threshold,
-            on_singular=self.on_singular,
-            damping=self.damping,
-            divergence_limit=self.divergence_limit,
-            residual_limit=self.residual_limit,
-            check_residual=check_residual,
             velocity_limit=self.velocity_limit,
             joint_update=self.joint_update,
-            reanchor_every=50 if self.reanchor else 0,
+            safety=SafetyPolicy(
+                singular_threshold=self.singular_threshold,
+                on_singular=self.on_singular,
+                damping=self.damping,
+                divergence_limit=self.divergence_limit,
+                residual_limit=self.residual_limit,
+                check_residual=check_residual,
+                reanchor_every=50 if self.reanchor else 0,
+            ),
         )
