@@ -239,7 +239,7 @@ def _report_stop(stopped: BaseException, during: str) -> int:
 
 def _has_gain(cls: type) -> bool:
     """Whether a solver class takes h/γ: its ``has_gain`` trait, else whether its default h is a number."""
-    trait = getattr(cls, "has_gain", None)
+    trait = getattr(getattr(cls, "traits", None), "has_gain", getattr(cls, "has_gain", None))
     if isinstance(trait, bool):
         return trait
     return not math.isnan(getattr(cls, "default_h", math.nan)) and getattr(cls, "name", "") != "newton"

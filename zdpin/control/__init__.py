@@ -1,4 +1,4 @@
-"""The MVN loop with position feedback (see ``docs/theory.md#the-loop``).
+"""The MVN loop with position feedback (see ``docs/theory.md#mvn-loop``).
 
     θ̇ = X (ṙ_d + κ (r_d − f(θ))) + (I − X J) z,     X ≈ J⁺(θ)
 

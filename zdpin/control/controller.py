@@ -8,7 +8,7 @@ a driver, a state estimate) and send the returned :attr:`Command.qdot` to the ar
 kinematics, the command, J̇ when the solver needs it, the solver's advance to the next tick, the
 singularity guard (a damped fallback with hysteresis) and the divergence check. The measured q need
 not be the one the previous command would have reached: the estimate is advanced with the Jacobian
-at the q it is given (see ``docs/theory.md#the-loop``).
+at the q it is given (see ``docs/theory.md#mvn-loop``).
 
 :func:`zdpin.control.run` is a loop over a controller along a known path.
 """
@@ -74,7 +74,7 @@ class SafetyPolicy:
             (0: never).
         reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when σ_min(J)‖X‖_F/√m exceeds this
             (it is at most 1 for any pseudoinverse; the chapter's scenarios stay below 0.9, see
-            ``docs/theory.md#drift``).
+            ``docs/theory.md#re-anchoring``).
     """
 
     singular_threshold: float = 0.05
@@ -105,7 +105,7 @@ class ControlSettings:
             uniformly (``None``: no scaling).
         joint_update: ``euler`` (the chapter's: θ̇ = X(ṙ_d + κε)) or ``second-order``
             (θ̇ = X(ṙ_d + κε − ½τJ̇(θ, θ̇⁰)θ̇⁰) with θ̇⁰ the Euler command: with q ⊕ τθ̇ the task
-            moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#joint-updates``).
+            moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#second-order-update``).
         safety: The :class:`SafetyPolicy` (singularities, divergence, drift).
     """
 
@@ -150,7 +150,7 @@ def mvn_step(
         velocity_limit: Optional joint velocity limits (nv): the command is scaled uniformly so
             that no joint exceeds its limit.
         second_order_tau: τ [s] of the second-order joint update θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰),
-            θ̇⁰ = Xv (``None``: the Euler command θ̇ = Xv); see ``docs/theory.md#joint-updates``.
+            θ̇⁰ = Xv (``None``: the Euler command θ̇ = Xv); see ``docs/theory.md#second-order-update``.
     """
     f, J = robot.kinematics(q)
     eps = robot.task_error(r_d, f)

@@ -326,7 +326,7 @@ def run(
     nullspace: NullspaceFunction | None = None,
     **solver_options: Any,
 ) -> RunResult:
-    """Run the MVN loop along ``path`` (see ``docs/theory.md#the-loop``): a :class:`Run`, executed.
+    """Run the MVN loop along ``path`` (see ``docs/theory.md#mvn-loop``): a :class:`Run`, executed.
 
     Args:
         robot: The arm (its task sets m).

@@ -86,7 +86,7 @@ class RunOptions:
             uniformly (``None``: no scaling).
         joint_update: ``euler`` (the chapter's θ_{k+1} = θ_k ⊕ τθ̇_k with θ̇_k = X(ṙ_d + κε)) or
             ``second-order`` (θ̇_k = X(ṙ_d + κε − ½τJ̇θ̇⁰), per-step error O(τ³); see
-            ``docs/theory.md#joint-updates``).
+            ``docs/theory.md#second-order-update``).
         feedforward: ``rate`` (ṙ_d(t_k), the chapter's) or ``displacement`` ((r_d(t_{k+1}) ⊖ r_d(t_k))/τ,
             which removes the ½τ²r̈_d per step of the rate).
         tolerance: Tracking tolerance [task units]: a run whose ‖ε‖ exceeds it ends with status
