@@ -207,7 +207,7 @@ def test_own_control_loop_example_tracks_from_noisy_late_measurements() -> None:
     # feedback then holds the error well below it despite the noise
     assert errors.size == 10_000 and np.all(np.isfinite(errors))
     assert errors.max() < 1e-4, errors.max()
-    assert np.max(errors[5000:]) < 2e-5, np.max(errors[5000:])
+    assert np.max(errors[1000:]) < 2e-5, np.max(errors[1000:])  # measured 9.4e-6
 
 
 def test_readme_example_is_the_tested_one() -> None:
