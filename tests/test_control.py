@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -315,8 +316,9 @@ def test_reanchoring_brings_a_drifted_estimate_back_to_the_pseudoinverse(panda: 
             assert np.linalg.norm(X - oblique) < 1e-3 * np.linalg.norm(oblique)  # the drift, as explained
             assert ratio > 5 and drift > 0.5 and not events
         else:
-            assert [e.kind for e in events][:1] == ["reanchor"] and drift < 0.05 and ratio < 1.0
-            assert np.linalg.norm(ctrl.solver.X - np.linalg.pinv(J)) < 0.01 * np.linalg.norm(np.linalg.pinv(J))
+            # re-anchored whenever it grew past the limit: it ends within it, far closer to J⁺
+            assert events and {e.kind for e in events} == {"reanchor"} and ratio <= ctrl.safety.reanchor_limit
+            assert drift < 0.2 and np.linalg.norm(X - np.linalg.pinv(J)) < 0.2 * np.linalg.norm(np.linalg.pinv(J))
 
 
 def test_chapter_scenarios_never_reanchor() -> None:
@@ -432,3 +434,22 @@ def test_settings_are_frozen_and_kept_apart(planar5: Robot) -> None:
     with pytest.raises(ConfigError, match="on_singular must be one of damp, continue, stop, got 'halt'"):
         SafetyPolicy(on_singular="halt")  # type: ignore[arg-type]
     assert ctrl.tau == ctrl.solver.tau  # τ has one owner: the solver
+
+
+UR5E = Path(__file__).resolve().parent / "data" / "urdf" / "ur5e.urdf"  # a copy of the robot tests' file
+
+
+def test_reanchoring_lets_the_default_solver_complete_the_ur5e_circle() -> None:
+    # from its zero configuration the UR5e is well conditioned (σ_min(J) ≥ 0.086 along the way), yet
+    # the chapter's models drift to an oblique right inverse that blows up at t = 0.84 s
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)  # its meshes are not shipped
+        robot = load_robot(UR5E, frame="tool0", task="position", q_reference=np.zeros(6))
+    path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
+    opts = RunOptions(duration=2.0, kappa=10.0, progress=False)
+    with pytest.raises(DivergenceError, match=r"diverged at step 83\d"):
+        run(robot, path, "tdtzd-u", options=replace(opts, reanchor=False))
+    res = run(robot, path, "tdtzd-u", options=opts)
+    assert res.status == "ok" and res.max_error < 1e-3 and res.event_count("reanchor") >= 1
+    first = next(e for e in res.events if e.kind == "reanchor")
+    assert 0.7 < first.t < 0.84 and "estimate restarted from J+" in first.message

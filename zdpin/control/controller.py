@@ -84,7 +84,7 @@ class SafetyPolicy:
     residual_limit: float = 0.5
     check_residual: bool = True
     reanchor_every: int = 50
-    reanchor_limit: float = 2.0
+    reanchor_limit: float = 1.3
 
     def __post_init__(self) -> None:
         check_nonneg("singular_threshold", self.singular_threshold)
@@ -242,6 +242,7 @@ class Controller:
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
         self._screen = (1.0 / thr) ** 2 if thr > 0 and safety_.on_singular != "continue" else math.inf
         self._limit2 = safety_.divergence_limit**2
+        self._reanchor_xx = math.inf  # ‖X‖_F² that calls for a drift check before the next due one
         self._second_order_tau = solver.tau if settings.joint_update == "second-order" else None
         self._k = -1
         self._damping = False
@@ -283,7 +284,8 @@ class Controller:
         self._estimate = self.solver.estimate
         self._damped_solver.reset(J)
         s = self.safety
-        sig = float(np.linalg.svd(J, compute_uv=False)[-1]) if s.singular_threshold > 0 else math.inf
+        sig = float(np.linalg.svd(J, compute_uv=False)[-1])
+        self._reanchor_xx = s.reanchor_limit**2 * J.shape[0] / sig**2 if sig > 0 else math.inf
         if sig < s.singular_threshold and s.on_singular != "continue":
             if s.on_singular == "stop":
                 raise SingularityError(
@@ -325,7 +327,8 @@ class Controller:
         if not self._damping:
             self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
             every = self.safety.reanchor_every
-            if every and self._k % every == every - 1:
+            # ‖X‖_F² against the σ_min(J)² of the last check: one comparison per tick
+            if every and (xx > self._reanchor_xx or self._k % every == every - 1):
                 event = self._reanchor_if_drifted(cmd.J, t)
                 if event is not None:
                     cmd = cmd._replace(events=(*cmd.events, event))
@@ -388,23 +391,25 @@ class Controller:
         """Restart the estimate from J⁺ when it has drifted to a much larger right inverse.
 
         A ZD estimate started at J_0⁺ stays in the row space of J_0 and follows J_0ᵀ(J_k J_0ᵀ)⁻¹,
-        which grows without bound as J_k turns away from J_0. Every pseudoinverse has
-        σ_min(J)‖J⁺‖_F ≤ √m; the estimate is re-anchored when σ_min(J)‖X‖_F exceeds
-        ``reanchor_limit``·√m (σ_min from the m×m Gram matrix).
+        which grows without bound as J_k turns away from J_0 (see ``docs/theory.md#row-space-drift``).
+        Every pseudoinverse has σ_min(J)‖J⁺‖_F ≤ √m; the estimate is re-anchored when σ_min(J)‖X‖_F
+        exceeds ``reanchor_limit``·√m. σ_min comes from the m×m Gram matrix every ``reanchor_every``
+        ticks; in between, a tick whose ‖X‖_F² exceeds the bound at the last σ_min checks at once.
         """
         X = self.solver.X  # the stored estimate X_{k+1}: nothing is computed for direct solvers
         m = J.shape[0]
-        sig2 = float(np.linalg.eigvalsh(J.dot(J.T))[0])
-        ratio = math.sqrt(max(sig2, 0.0) * float(np.vdot(X, X)) / m)
-        if not ratio > self.safety.reanchor_limit:
+        sig2 = max(float(np.linalg.eigvalsh(J.dot(J.T))[0]), 0.0)
+        limit = self.safety.reanchor_limit
+        ratio = math.sqrt(sig2 * float(np.vdot(X, X)) / m)
+        self._reanchor_xx = limit**2 * m / sig2 if sig2 > 0 else math.inf
+        if not ratio > limit:
             return None
         self.solver.reset(J)
         return Event(
             self._k + 1,
             t + self.tau,
             "reanchor",
-            f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {self.safety.reanchor_limit:g}: "
-            "estimate restarted from J+",
+            f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {limit:g}: estimate restarted from J+",
         )
 
     def _diverged(self, xx: float, qdot: Array, t: float) -> DivergenceError:
