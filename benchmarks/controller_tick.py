@@ -2,8 +2,9 @@
 
 Usage: python benchmarks/controller_tick.py OLD_TREE [ROUNDS]
 
-Interleaved: each round runs one child process per tree and case; the table gives medians of the
-per-step wall times (µs/step) over the rounds. The child measures run() on a streamed run (no result
+Interleaved: each round runs one child process per tree and case (alternating which tree goes first);
+the table gives medians of the per-step wall times (µs/step) over the rounds, and the median of the
+per-round ratios. The child measures run() on a streamed run (no result
 arrays, no progress bar, no sinks), so what is compared is the loop itself.
 """
 
@@ -51,15 +52,16 @@ def main() -> None:
     new = Path(__file__).resolve().parents[1]
     steps = 20_000
     times: dict[tuple[str, str, str], list[float]] = {}
-    for _ in range(rounds):
+    for r in range(rounds):
         for robot, solver in CASES:
-            for label, tree in (("old", old), ("new", new)):
+            order = (("old", old), ("new", new)) if r % 2 == 0 else (("new", new), ("old", old))
+            for label, tree in order:  # alternating which goes first cancels a slow drift of the load
                 times.setdefault((robot, solver, label), []).append(_time(tree, robot, solver, steps))
             times.setdefault((robot, solver, "second-order"), []).append(
                 _time(new, robot, solver, steps, "second-order")
             )
     print(
-        "| arm | solver | old loop [µs/step] | Controller loop [µs/step] | ratio "
+        "| arm | solver | old loop [µs/step] | Controller loop [µs/step] | ratio (median of paired rounds) "
         "| second-order [µs/step] | ratio to Euler |"
     )
     print("|---|---|---:|---:|---:|---:|---:|")
@@ -67,7 +69,9 @@ def main() -> None:
         o = statistics.median(times[(robot, solver, "old")])
         n = statistics.median(times[(robot, solver, "new")])
         s = statistics.median(times[(robot, solver, "second-order")])
-        print(f"| {robot} | {solver} | {o:.1f} | {n:.1f} | {n / o:.3f} | {s:.1f} | {s / n:.2f} |")
+        pairs = zip(times[(robot, solver, "new")], times[(robot, solver, "old")], strict=True)
+        paired = statistics.median(a / b for a, b in pairs)
+        print(f"| {robot} | {solver} | {o:.1f} | {n:.1f} | {paired:.3f} | {s:.1f} | {s / n:.2f} |")
 
 
 if __name__ == "__main__":
