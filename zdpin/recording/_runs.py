@@ -1,12 +1,14 @@
 """What a recording stream owns: the runs recorded into it (and their cameras), and whether it is closed.
 
 Both live on the stream object itself (no module-level table): a stream that is gone takes its runs
-with it, and two streams never share them.
+with it, and two streams never share them. Should a Rerun version not allow attributes on its
+streams, a table keyed weakly by the stream stands in (the stream still owns its entry's lifetime).
 """
 
 from __future__ import annotations
 
-from typing import cast
+import weakref
+from typing import Any, cast
 
 import rerun as rr
 
@@ -16,18 +18,38 @@ _RUNS_ATTR = "_zdpin_runs"
 _CLOSED_ATTR = "_zdpin_closed"
 
 
+_FALLBACK: weakref.WeakKeyDictionary[Any, dict[str, Any]] = weakref.WeakKeyDictionary()
+
+
+def _get(recording: rr.RecordingStream, name: str) -> Any:
+    value = getattr(recording, name, None)
+    if value is None:
+        try:
+            value = _FALLBACK.get(recording, {}).get(name)
+        except TypeError:  # not weakly referenceable either
+            value = None
+    return value
+
+
+def _set(recording: rr.RecordingStream, name: str, value: Any) -> None:
+    try:
+        setattr(recording, name, value)
+    except (AttributeError, TypeError):
+        _FALLBACK.setdefault(recording, {})[name] = value
+
+
 def recorded_runs(recording: rr.RecordingStream) -> dict[str, View | None]:
     """The runs recorded into ``recording`` so far, by entity prefix (their cameras as values)."""
-    runs = getattr(recording, _RUNS_ATTR, None)
+    runs = _get(recording, _RUNS_ATTR)
     if runs is None:
         runs = {}
-        setattr(recording, _RUNS_ATTR, runs)
+        _set(recording, _RUNS_ATTR, runs)
     return cast("dict[str, View | None]", runs)
 
 
 def is_closed(recording: rr.RecordingStream) -> bool:
     """Whether :func:`close` was called on ``recording``."""
-    return bool(getattr(recording, _CLOSED_ATTR, False))
+    return bool(_get(recording, _CLOSED_ATTR))
 
 
 def close(recording: rr.RecordingStream) -> None:
@@ -38,5 +60,5 @@ def close(recording: rr.RecordingStream) -> None:
     from zdpin.recording._streams import close_recording
 
     close_recording(recording)
-    setattr(recording, _CLOSED_ATTR, True)
-    setattr(recording, _RUNS_ATTR, {})
+    _set(recording, _CLOSED_ATTR, True)
+    _set(recording, _RUNS_ATTR, {})
