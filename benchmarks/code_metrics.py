@@ -1,5 +1,6 @@
-"""Code metrics of a zdpin tree: the longest functions, and the modules that import another module's
-underscore names.
+"""Code metrics of a zdpin tree.
+
+The longest functions, and the modules that import another module's underscore names.
 
 Usage: python benchmarks/code_metrics.py [TREE]   (default: this tree)
 """

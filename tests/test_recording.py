@@ -472,8 +472,10 @@ def test_default_blueprint_needs_a_run() -> None:
 
 @pytest.fixture
 def notebook_viewer(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[bytes]]:
-    """rerun's notebook widget, imported with a dummy asset URL (inlining it takes ~20 s), with
-    the data it is sent captured instead of delivered to a browser."""
+    """Rerun's notebook widget, imported with a dummy asset URL (inlining it takes ~20 s).
+
+    The data it is sent is captured instead of delivered to a browser.
+    """
     pytest.importorskip("rerun_notebook")
     if "rerun_notebook" not in sys.modules:
         monkeypatch.setenv("RERUN_NOTEBOOK_ASSET", "http://127.0.0.1:9/widget.js")
@@ -560,8 +562,10 @@ def main_bind_default() -> str:
 
 
 def test_a_new_signal_is_one_declaration(planar3: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """One entry in SERIES (here: the guard's σ_min of each tick, a Command field) reaches the blocks,
-    the result, its export columns and the recording, with no other edit."""
+    """One entry in SERIES reaches the blocks, the result, its export columns and the recording.
+
+    Here the guard's σ_min of each tick (a Command field), with no other edit.
+    """
     from zdpin.control import records
     from zdpin.recording import Recorder, read_scalar_rows
 

@@ -96,8 +96,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def _partial_name(save: str) -> Path:
-    """Where a recording is written until the command ends: beside ``save`` (beside its target when it
-    is a symlink), hidden, this process's."""
+    """Where a recording is written until the command ends.
+
+    Beside ``save`` (beside its target when it is a symlink), hidden, this process's.
+    """
     target = Path(save).resolve()
     return target.with_name(f".{target.name}.{os.getpid()}.partial.rrd")
 
@@ -146,8 +148,11 @@ def _summary_lines(result: Any) -> list[str]:
 
 
 def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
-    """``zdpin run`` / ``zdpin compare``: signals (SIGINT, SIGTERM, SIGHUP) stop the runs between two
-    blocks; the outputs are written whatever stopped them."""
+    """``zdpin run`` / ``zdpin compare``.
+
+    Signals (SIGINT, SIGTERM, SIGHUP) stop the runs between two blocks; the outputs are written
+    whatever stopped them.
+    """
     from zdpin.control.interrupts import TERMINATING, deferred_signals
 
     with deferred_signals(TERMINATING) as pending:

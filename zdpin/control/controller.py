@@ -143,7 +143,8 @@ def mvn_step(
         robot: The arm.
         X_of: Gives the estimate X_k from J_k (a solver's ``estimate``).
         q: θ_k (nq).
-        r_d, rdot_d: r_d(t_k), ṙ_d(t_k) (m).
+        r_d: r_d(t_k) (m).
+        rdot_d: ṙ_d(t_k) (m), or the feed-forward rate in its place.
         kappa: κ [1/s].
         nullspace: Optional secondary objective z(q, t, J) (nv); adds (I − XJ) z.
         t: t_k [s] (for the secondary objective).
@@ -305,7 +306,8 @@ class Controller:
         Args:
             q: The measured configuration θ_k (nq), e.g. from a driver; need not be the one the
                 last command aimed for.
-            r_d, rdot_d: Desired task value r_d(t_k) and its rate (m) [m, m/s].
+            r_d: Desired task value r_d(t_k) (m) [m].
+            rdot_d: Its rate ṙ_d(t_k) (m) [m/s], or the feed-forward in its place.
             t: t_k [s], for the secondary objective and the events.
 
         Raises:

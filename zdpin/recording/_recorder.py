@@ -214,8 +214,11 @@ class Recorder(Sink):
             )
 
     def on_block(self, block: StepBlock) -> None:
-        """Take one block of steps; send what has gathered once it is ``flush_steps`` long or
-        ``flush_seconds`` old (a few ``send_columns`` calls)."""
+        """Take one block of steps.
+
+        What has gathered is sent once it is ``flush_steps`` long or ``flush_seconds`` old (a few
+        ``send_columns`` calls).
+        """
         if self._closed:
             return
         n = len(block)
