@@ -453,3 +453,15 @@ def test_reanchoring_lets_the_default_solver_complete_the_ur5e_circle() -> None:
     assert res.status == "ok" and res.max_error < 1e-3 and res.event_count("reanchor") >= 1
     first = next(e for e in res.events if e.kind == "reanchor")
     assert 0.7 < first.t < 0.84 and "estimate restarted from J+" in first.message
+
+
+def test_a_nan_measurement_is_named_not_blamed_on_the_solver(planar3: Robot) -> None:
+    ctrl = Controller(planar3, "tdtzd-u")
+    q = planar3.q_reference.copy()
+    ctrl.reset(q)
+    f = planar3.fk(q)
+    ctrl.step(q, f, np.zeros(2))
+    with pytest.raises(ConfigError, match=r"q given at tick 1 is not finite"):
+        ctrl.step(np.array([0.1, np.nan, 0.2]), f, np.zeros(2))
+    with pytest.raises(ConfigError, match=r"rdot_d given at tick 2 is not finite"):
+        ctrl.step(q, f, np.array([np.inf, 0.0]))

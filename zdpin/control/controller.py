@@ -70,6 +70,8 @@ class SafetyPolicy:
         residual_limit: ‖J X − I‖_F above this means the estimate is no longer a right inverse.
         check_residual: Check ``residual_limit`` every :data:`RESIDUAL_EVERY` ticks (one m×m product;
             never for a solver damped by design such as ``dls``); :func:`run` checks it per block instead.
+        check_inputs: Check that every measured q is finite (one dot product a tick; :func:`run`, whose
+            q is its own, does not).
         reanchor_every: Check every this many ticks whether a ZD estimate has drifted off J⁺
             (0: never).
         reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when σ_min(J)‖X‖_F/√m exceeds this
@@ -83,6 +85,7 @@ class SafetyPolicy:
     divergence_limit: float = 1e8
     residual_limit: float = 0.5
     check_residual: bool = True
+    check_inputs: bool = True
     reanchor_every: int = 50
     reanchor_limit: float = 1.3
 
@@ -238,6 +241,7 @@ class Controller:
         self._vlim = vlim
         self._damped_solver = make_solver("dls", tau=solver.tau, damping=safety_.damping)
         # a solver that is damped by design is never "lost" for not being an exact right inverse
+        self._check_q = safety_.check_inputs
         self._check_residual = safety_.check_residual and getattr(solver, "damping", None) is None
         thr = safety_.singular_threshold
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
@@ -317,10 +321,13 @@ class Controller:
             StateError: Before :meth:`reset`.
         """
         self._k += 1
+        if self._check_q and not math.isfinite(q.dot(q)):  # a measurement may be NaN (0.3 µs)
+            self._check_inputs(q, r_d, rdot_d)
         cmd = self._command(q, r_d, rdot_d, t, self._estimate)
         X, qdot = cmd.X, cmd.qdot
         xx = float(np.vdot(X, X))
         if not (xx < self._limit2 and qdot.dot(qdot) < self._limit2):
+            self._check_inputs(q, r_d, rdot_d)  # only now: a NaN measurement is not the solver's fault
             raise self._diverged(xx, qdot, t)
         if xx > self._screen or self._damping:  # rare: near a singularity, or damped
             cmd = self._guard(cmd, q, r_d, rdot_d, t)
@@ -413,6 +420,11 @@ class Controller:
             "reanchor",
             f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {limit:g}: estimate restarted from J+",
         )
+
+    def _check_inputs(self, q: Array, r_d: Array, rdot_d: Array) -> None:
+        for name, value in (("q", q), ("r_d", r_d), ("rdot_d", rdot_d)):
+            if not np.all(np.isfinite(value)):
+                raise ConfigError(f"{name} given at tick {self._k} is not finite: {np.asarray(value).tolist()}")
 
     def _diverged(self, xx: float, qdot: Array, t: float) -> DivergenceError:
         k = self._k

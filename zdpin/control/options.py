@@ -168,6 +168,7 @@ class RunOptions:
                 divergence_limit=self.divergence_limit,
                 residual_limit=self.residual_limit,
                 check_residual=check_residual,
+                check_inputs=False,
                 reanchor_every=50 if self.reanchor else 0,
             ),
         )
