@@ -240,8 +240,8 @@ class Controller:
         self.nullspace = nullspace
         self._vlim = vlim
         self._damped_solver = make_solver("dls", tau=solver.tau, damping=safety_.damping)
-        # a solver that is damped by design is never "lost" for not being an exact right inverse
         self._check_q = safety_.check_inputs
+        # a solver that is damped by design is never "lost" for not being an exact right inverse
         self._check_residual = safety_.check_residual and getattr(solver, "damping", None) is None
         thr = safety_.singular_threshold
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
