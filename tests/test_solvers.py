@@ -8,30 +8,49 @@ of J_0, see ``test_chapter_models_stay_in_row_space_of_J0``).
 from __future__ import annotations
 
 import functools
+import inspect
+import itertools
 import math
 import warnings
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from zdpin.errors import ConfigError, StateError, UnknownNameError, ZdpinWarning
-from zdpin.solvers import Solver, make_solver, solver_descriptions, solver_names
+from zdpin.solvers import (
+    Solver,
+    SolverTraits,
+    make_solver,
+    register,
+    solver_class,
+    solver_descriptions,
+    solver_names,
+    unregister,
+)
 
 Array = np.ndarray
 
+# The chapter's models and the library's own: the registry holds at least these. Everything the
+# contract below checks is derived from each model's traits, never from this list.
 CHAPTER_ZD = ["ctzd", "edtzd-k", "edtzd-u", "newton", "tdtzd-k", "tdtzd-u"]
-ALL_EXPECTED = sorted([*CHAPTER_ZD, "dls", "gd", "pinv", "zd-mp-k", "zd-mp-u"])
-DIRECT = ["dls", "pinv"]
+EXPECTED = sorted([*CHAPTER_ZD, "dls", "gd", "pinv", "zd-mp-k", "zd-mp-u"])
 
-# Steady-state ‖J_k X_k − I‖ each solver reaches at τ = 1e-3 on the test J (measured values in
-# brackets, 2×5 / 3×7). A newly registered solver gets DEFAULT_BOUND.
-DEFAULT_BOUND = 1e-4
-BOUNDS = {
-    "newton": 5e-3,  # O(τ) lag [1.1e-3 / 8.5e-4]
-    "gd": 0.5,  # no J̇ term, lags [0.17 / 0.07]
-    "dls": 1e-3,  # λ²/σ_min² with λ = 1e-2 [2.1e-4 / 7.8e-5]
-}
+
+def traits(name: str) -> SolverTraits:
+    return solver_class(name).traits
+
+
+def tracking_bound(t: SolverTraits) -> float:
+    """Steady-state ‖J_k X_k − I‖ a model must reach at τ = 1e-3 on the test J, from its traits
+    (measured values in brackets, 2×5 / 3×7)."""
+    if t.order is not None:
+        return 1e-4 if t.order >= 2 else 5e-3  # newton's O(τ) lag [1.1e-3 / 8.5e-4]
+    return {
+        "exact": 1e-12,  # pinv
+        "damped": 1e-3,  # λ²/σ_min² with λ = 1e-2 [2.1e-4 / 7.8e-5]
+    }.get(t.fixed_point, 0.5)  # no order: no J̇ term, lags (gd [0.17 / 0.07])
 
 
 # -- test data -------------------------------------------------------------------------------
@@ -103,9 +122,9 @@ def rng() -> np.random.Generator:
 
 
 def test_registry_lists_every_model() -> None:
-    assert solver_names() == ALL_EXPECTED
+    assert set(EXPECTED) <= set(solver_names()) and solver_names() == sorted(solver_names())
     descriptions = solver_descriptions()
-    assert list(descriptions) == ALL_EXPECTED
+    assert list(descriptions) == solver_names()
     for name, text in descriptions.items():
         assert text and "\n" not in text and len(text) <= 90, name
     for name in ["dls", "gd", "zd-mp-k", "zd-mp-u"]:
@@ -141,7 +160,7 @@ def test_contract_tracks_smooth_time_varying_jacobian(name: str, shape: tuple[in
     Xs = run_loop(s, Js, Jds)
     r = right_inverse_residual(Js, Xs)
     assert np.all(np.isfinite(r))
-    assert steady_max(r) < BOUNDS.get(name, DEFAULT_BOUND)
+    assert steady_max(r) < tracking_bound(s.traits)
 
 
 @pytest.mark.parametrize("name", solver_names())
@@ -210,48 +229,69 @@ def test_contract_step_before_reset_raises(name: str) -> None:
 @pytest.mark.parametrize("name", solver_names())
 def test_contract_gain_properties(name: str) -> None:
     s = make_solver(name, tau=2e-3)
-    if name in DIRECT:
-        assert math.isnan(s.h) and math.isnan(s.gamma)
+    t = s.traits
+    if math.isnan(t.default_h):  # no gain at all (direct solvers)
+        assert not t.has_gain and math.isnan(s.h) and math.isnan(s.gamma)
     else:
-        assert s.h > 0 and s.gamma == pytest.approx(s.h / 2e-3)
+        assert s.h == t.default_h and s.gamma == pytest.approx(s.h / 2e-3)
+    if t.has_gain:
+        assert s.h == t.default_h and (t.stable_h is None or t.stable_h[0] < s.h < t.stable_h[1])
+        other = t.default_h * 0.9
+        assert make_solver(name, tau=2e-3, h=other).h == other
 
 
 # -- convergence orders ------------------------------------------------------------------------
 
-ORDERS = {
-    "newton": 1.0,
-    "edtzd-k": 2.0,
-    "edtzd-u": 2.0,
-    "tdtzd-k": 3.0,
-    "tdtzd-u": 3.0,
-    "zd-mp-k": 2.0,
-    "zd-mp-u": 2.0,
-    "ctzd": 2.0,  # O(τ²) from J(s) = J_k + s J̇_k over the interval
-}
-TAUS = (1e-2, 1e-3, 1e-4)
+
+def ordered() -> list[str]:
+    return [n for n in solver_names() if traits(n).order is not None]
+
+
+def order_band(order: float) -> tuple[tuple[float, ...], float]:
+    """The τ values and the slope tolerance for a model of residual order ``order``.
+
+    Up to τ³ the slope is fitted over τ = 1e-2 … 1e-4 (±0.3). Higher orders reach roundoff there
+    and approach their asymptote only slowly: τ = 1e-2 … 2.5e-3 (±0.4), see
+    ``docs/theory.md#zead``."""
+    if order <= 3:
+        return (1e-2, 1e-3, 1e-4), 0.3
+    return (1e-2, 5e-3, 2.5e-3), 0.4
 
 
 def loglog_slope(taus: tuple[float, ...], values: list[float]) -> float:
     return float(np.polyfit(np.log10(taus), np.log10(values), 1)[0])
 
 
-@pytest.mark.parametrize(("name", "order"), ORDERS.items())
-def test_convergence_order(name: str, order: float) -> None:
-    """Max steady-state ‖J_k X_k − I‖ over t ∈ [0.5, 1] s at h = 0.3 scales as τ^order."""
+def measured_slopes(name: str, taus: tuple[float, ...]) -> tuple[float, float, list[float]]:
+    """Slopes of max steady-state ‖J_k X_k − I‖ and ‖X J Jᵀ − Jᵀ‖ over t ∈ [0.5, 1] s at the
+    model's default h, and the residuals."""
     residual, min_norm = [], []
-    for tau in TAUS:
+    for tau in taus:
         Js, Jds = samples(2, 5, tau, 1.0)
-        s = make_solver(name, tau=tau) if name == "newton" else make_solver(name, tau=tau, h=0.3)
-        Xs = run_loop(s, Js, Jds)
+        Xs = run_loop(make_solver(name, tau=tau), Js, Jds)
         residual.append(steady_max(right_inverse_residual(Js, Xs)))
         min_norm.append(steady_max(min_norm_residual(Js, Xs)))
+    return loglog_slope(taus, residual), loglog_slope(taus, min_norm), residual
+
+
+@pytest.mark.parametrize("name", ordered())
+def test_convergence_order(name: str) -> None:
+    """The residual scales as τ^order (the model's trait)."""
+    t = traits(name)
+    assert t.order is not None
+    taus, tol = order_band(t.order)
+    slope, min_norm_slope, residual = measured_slopes(name, taus)
     assert min(residual) > 1e-12  # well above roundoff, so the slope is honest
-    assert loglog_slope(TAUS, residual) == pytest.approx(order, abs=0.3)
-    if name.startswith("zd-mp"):  # it tracks J⁺ itself: the min-norm residual falls too
-        assert loglog_slope(TAUS, min_norm) == pytest.approx(order, abs=0.3)
+    assert slope == pytest.approx(t.order, abs=tol)
+    if t.fixed_point == "Moore-Penrose":  # it tracks J⁺ itself: the min-norm residual falls too
+        assert min_norm_slope == pytest.approx(t.order, abs=tol)
 
 
-@pytest.mark.parametrize("name", CHAPTER_ZD)
+def right_inverse_models() -> list[str]:
+    return [n for n in solver_names() if traits(n).fixed_point == "right inverse"]
+
+
+@pytest.mark.parametrize("name", right_inverse_models())
 def test_chapter_models_stay_in_row_space_of_J0(name: str) -> None:
     """Every chapter rule has the form X_{k+1} = Σ X_j M_j, so X_k keeps the column space of
     X_0 = J_0⁺: X_k → J_0ᵀ (J_k J_0ᵀ)⁻¹, a right inverse, not J_k⁺ (min-norm residual stays)."""
@@ -261,7 +301,7 @@ def test_chapter_models_stay_in_row_space_of_J0(name: str) -> None:
     off_row_space = np.eye(5) - np.linalg.pinv(J0) @ J0
     assert fro(off_row_space @ Xs).max() < 1e-12
     oblique = J0.T @ np.linalg.inv(Js @ J0.T)
-    assert steady_max(fro(Xs - oblique)) < 10 * BOUNDS.get(name, DEFAULT_BOUND)
+    assert steady_max(fro(Xs - oblique)) < 10 * tracking_bound(traits(name))
     assert steady_max(min_norm_residual(Js, Xs)) > 0.1
 
 
@@ -453,30 +493,122 @@ def test_fixed_jacobian_converges_to_a_right_inverse(name: str, init: str, rng: 
         s.step(J, Jdot)
     X = s.estimate(J)
     assert fro(J @ X - np.eye(3)) < 1e-10
-    if name in CHAPTER_ZD:  # the right inverse with the column space of X_0
+    if s.traits.fixed_point == "right inverse":  # the one with the column space of X_0
         np.testing.assert_allclose(X, X0 @ np.linalg.inv(J @ X0), atol=1e-10)
     else:  # pinv, dls (λ → 0), gd, zd-mp: the Moore–Penrose inverse itself
         np.testing.assert_allclose(X, np.linalg.pinv(J), atol=1e-10)
 
 
-@pytest.mark.parametrize(
-    ("name", "stable", "unstable"),
-    [("edtzd-u", 1.9, 2.1), ("edtzd-k", 1.9, 2.1), ("zd-mp-u", 1.9, 2.1), ("tdtzd-u", 0.95, 1.05)],
-)
-def test_documented_stable_range(name: str, stable: float, unstable: float, rng: np.random.Generator) -> None:
-    """Euler-type rules are stable for 0 < h < 2, the Taylor rule for 0 < h < 1."""
+def bounded_models() -> list[str]:
+    return [n for n in solver_names() if traits(n).has_gain and traits(n).stable_h is not None]
+
+
+def make_unchecked(name: str, h: float, tau: float = 1e-3) -> Solver:
+    """The model at an h outside its stable range: warned (chapter) or refused unless asked."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        try:
+            return make_solver(name, tau=tau, h=h)
+        except ConfigError as exc:
+            assert "stable" in str(exc)
+            return make_solver(name, tau=tau, h=h, check_h=False)
+
+
+@pytest.mark.parametrize("name", bounded_models())
+def test_documented_stable_range(name: str, rng: np.random.Generator) -> None:
+    """Just inside the model's stable interval of h (its trait) it converges, just outside not."""
+    t = traits(name)
+    assert t.stable_h is not None
+    hi = t.stable_h[1]
     J = rng.standard_normal((2, 5))
     X0 = np.linalg.pinv(J) + 1e-3 * rng.standard_normal((5, 2))
-    for h, converges in [(stable, True), (unstable, False)]:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ZdpinWarning)
-            s = make_solver(name, tau=1e-3, h=h)
+    for h, converges in [(0.95 * hi, True), (1.05 * hi, False)]:
+        s = make_unchecked(name, h)
         s.reset(J, X0=X0)
         with np.errstate(all="ignore"):
-            for _ in range(2000):
+            for _ in range(4000):
                 X = s.step(J, np.zeros_like(J))
-        r = fro(J @ X - np.eye(2))
-        assert (r < 1e-8) if converges else not (r < 1e-3)
+            r = fro(J @ X - np.eye(2))
+        assert (r < 1e-8) if converges else not (r < 1e-3), (h, r)
+
+
+# -- the contract picks up a new model ----------------------------------------------------------
+
+
+def _contract() -> list[tuple[Callable[..., None], Callable[[str], bool]]]:
+    """Every test above that is parametrized over the registry, with the trait test that selects
+    its models (the same selection the parametrization makes)."""
+    everyone: Callable[[str], bool] = lambda name: True  # noqa: E731
+    return [
+        (test_contract_tracks_smooth_time_varying_jacobian, everyone),
+        (test_contract_shapes_types_and_history, everyone),
+        (test_contract_reset_clears_history, everyone),
+        (test_contract_jdot, everyone),
+        (test_contract_step_before_reset_raises, everyone),
+        (test_contract_gain_properties, everyone),
+        (test_convergence_order, lambda name: name in ordered()),
+        (test_chapter_models_stay_in_row_space_of_J0, lambda name: name in right_inverse_models()),
+        (test_fixed_jacobian_converges_to_a_right_inverse, everyone),
+        (test_documented_stable_range, lambda name: name in bounded_models()),
+        (test_unstable_h_warns_or_is_refused, lambda name: name in bounded_models()),
+    ]
+
+
+def run_contract(name: str) -> int:
+    """Run every contract test that selects ``name``, over its other parameters; return how many."""
+    done = 0
+    for fn, selects in _contract():
+        if not selects(name):
+            continue
+        grids = [m.args for m in getattr(fn, "pytestmark", []) if m.name == "parametrize" and m.args[0] != "name"]
+        wants_rng = "rng" in inspect.signature(fn).parameters
+        for combo in itertools.product(*[values for _, values in grids]):
+            kwargs = {argname: value for (argname, _), value in zip(grids, combo, strict=True)}
+            if wants_rng:
+                kwargs["rng"] = np.random.default_rng(1234)
+            fn(name=name, **kwargs)
+            done += 1
+    return done
+
+
+class ThrowawayEuler(Solver):
+    """The Euler J̇-unknown rule written from scratch in one class: traits and one update."""
+
+    name = "throwaway-euler"
+    description = "a throwaway model for the contract test"
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, history=1)
+
+    def _reset_state(self, J0: Array, X0: Array) -> None:
+        self._Jprev = J0.copy()
+
+    def _advance(self, X: Array, J: Array, Jdot: Array | None) -> Array:
+        D, self._Jprev = J - self._Jprev, J.copy()
+        out: Array = X - X @ D @ X - self.h * (X @ J @ X - X)
+        return out
+
+
+class ThrowawayLiar(ThrowawayEuler):
+    """The same rule claiming an order it does not have."""
+
+    name = "throwaway-liar"
+    traits = replace(ThrowawayEuler.traits, order=3.0)
+
+
+def test_contract_suite_picks_up_a_new_model() -> None:
+    register(ThrowawayEuler)
+    try:
+        assert "throwaway-euler" in solver_names()
+        # 11 contract tests; tracking (2 shapes) and the fixed-J test (2 starts) run twice
+        assert run_contract("throwaway-euler") == 13
+    finally:
+        unregister("throwaway-euler")
+    assert "throwaway-euler" not in solver_names()
+    register(ThrowawayLiar)  # the suite is not vacuous: a wrong trait fails it
+    try:
+        with pytest.raises(AssertionError):
+            test_convergence_order("throwaway-liar")
+    finally:
+        unregister("throwaway-liar")
 
 
 # -- validation --------------------------------------------------------------------------------
@@ -507,16 +639,23 @@ def test_h_or_gamma_not_both() -> None:
     assert make_solver("edtzd-u", tau=1e-3).h == 0.3  # the default
 
 
-@pytest.mark.parametrize(
-    ("name", "h_bad", "h_good"),
-    [("edtzd-u", 2.0, 1.9), ("edtzd-k", 2.5, 1.0), ("zd-mp-k", 2.0, 1.0), ("tdtzd-k", 1.0, 0.9)],
-)
-def test_unstable_h_warns(name: str, h_bad: float, h_good: float) -> None:
-    with pytest.warns(ZdpinWarning, match=f"h={h_bad:g} is outside the stable range"):
-        make_solver(name, tau=1e-3, h=h_bad)
+@pytest.mark.parametrize("name", bounded_models())
+def test_unstable_h_warns_or_is_refused(name: str) -> None:
+    t = traits(name)
+    assert t.stable_h is not None
+    hi = t.stable_h[1]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        make_solver(name, tau=1e-3, h=h_good)
+        make_solver(name, tau=1e-3, h=0.9 * hi)
+    for h_bad in (hi, 1.2 * hi):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ZdpinWarning)
+            try:
+                make_solver(name, tau=1e-3, h=h_bad)
+            except ConfigError as exc:  # the ZeaD models refuse it, giving the interval
+                assert f"h={h_bad:g}" in str(exc) and f"{hi:.4g}" in str(exc)
+                continue
+        assert any(f"h={h_bad:g} is outside the stable range" in str(w.message) for w in caught)
 
 
 def test_newton_has_h_one() -> None:

@@ -21,6 +21,7 @@ from zdpin.control import RunOptions, RunResult, Sink, run
 from zdpin.errors import UnknownNameError
 from zdpin.paths import Square
 from zdpin.robot import Robot, load_robot
+from zdpin.solvers import solver_class
 
 
 @dataclass(frozen=True)
@@ -182,7 +183,7 @@ def run_scenario(
             )
             spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note=f"study: {changed}")
         opts = RunOptions(tau=spec_run.tau, duration=sc.duration, kappa=kappa, progress=progress)
-        kw: dict[str, Any] = {} if spec_run.solver == "newton" else {"h": spec_run.h}
+        kw: dict[str, Any] = {"h": spec_run.h} if solver_class(spec_run.solver).traits.has_gain else {}
         res = run(robot, path, spec_run.solver, q0=sc.q0, options=opts, sinks=sinks(spec_run) if sinks else (), **kw)
         scen = replace(sc, kappa=kappa) if kappa != sc.kappa else sc
         out.append(ScenarioResult(scen, spec_run, res, robot))

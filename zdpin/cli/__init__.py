@@ -63,12 +63,9 @@ def _cmd_robots() -> int:
 
 
 def _cmd_solvers() -> int:
-    from zdpin.solvers import solver_descriptions
+    from zdpin.solvers import format_solvers
 
-    d = solver_descriptions()
-    w = max(map(len, d))
-    for name, text in d.items():
-        print(f"{name:<{w}}  {text}")
+    print(format_solvers())
     return 0
 
 

@@ -126,14 +126,14 @@ def _summary_lines(result: Any) -> list[str]:
 def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     from zdpin.control import run
     from zdpin.io import export_timeseries, write_json
-    from zdpin.solvers import make_solver
+    from zdpin.solvers import make_solver, solver_class
 
     _check_outputs(args)
     robot, q0 = _load_robot(args)
     path, q = _make_path(args, robot, q0)
     opts = _options(args, robot)
     kw = _solver_kw(args)
-    made = [make_solver(name, tau=opts.tau, **({} if name in ("newton", "pinv", "dls") else kw)) for name in solvers]
+    made = [make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {})) for name in solvers]
     nullspace = _nullspace(args, robot)
     rec = _open_viewer(args, f"{args.command} {robot.name}")
     results: list[tuple[str, Any]] = []

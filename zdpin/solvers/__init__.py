@@ -13,13 +13,18 @@ The chapter's models live in :mod:`zdpin.solvers.zd` (``ctzd``, ``edtzd-k``, ``e
 from __future__ import annotations
 
 from zdpin.solvers.base import (
+    FIXED_POINTS,
+    History,
     Solver,
+    SolverTraits,
     StepSize,
+    format_solvers,
     make_solver,
     register,
     solver_class,
     solver_descriptions,
     solver_names,
+    unregister,
 )
 from zdpin.solvers.baselines import DLS, GD, Pinv, ZDMPKnown, ZDMPUnknown
 from zdpin.solvers.zd import CTZD, EDTZDKnown, EDTZDUnknown, Newton, TDTZDKnown, TDTZDUnknown
@@ -27,20 +32,25 @@ from zdpin.solvers.zd import CTZD, EDTZDKnown, EDTZDUnknown, Newton, TDTZDKnown,
 __all__ = [
     "CTZD",
     "DLS",
+    "FIXED_POINTS",
     "GD",
     "EDTZDKnown",
     "EDTZDUnknown",
+    "History",
     "Newton",
     "Pinv",
     "Solver",
+    "SolverTraits",
     "StepSize",
     "TDTZDKnown",
     "TDTZDUnknown",
     "ZDMPKnown",
     "ZDMPUnknown",
+    "format_solvers",
     "make_solver",
     "register",
     "solver_class",
     "solver_descriptions",
     "solver_names",
+    "unregister",
 ]

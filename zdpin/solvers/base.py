@@ -9,6 +9,12 @@ J (m×n, m ≤ n) along the motion. The control loop uses it in this order at ev
 
 Arrays returned by ``reset``, ``estimate`` and ``step`` are not written to again by the solver,
 and the caller must not write to them either (they are its history).
+
+Each model is one class: a :class:`SolverTraits` declaration (does it take a gain, its default and
+stable h, its residual order, its fixed point, whether it needs J̇, how much history it keeps) and
+one update method, :meth:`Solver._advance`. The base class's :meth:`Solver.step` checks the state
+and calls it. The CLI, the sweeps, the scenarios and the tests read the traits instead of lists of
+names (see ``docs/theory.md#models``).
 """
 
 from __future__ import annotations
@@ -29,14 +35,19 @@ from zdpin.errors import ConfigError, StateError, UnknownNameError, ZdpinWarning
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "FIXED_POINTS",
     "FloatArray",
+    "History",
     "Solver",
+    "SolverTraits",
     "StepSize",
+    "format_solvers",
     "make_solver",
     "register",
     "solver_class",
     "solver_descriptions",
     "solver_names",
+    "unregister",
 ]
 
 INIT_CHOICES = ("pinv", "transpose")
@@ -100,43 +111,146 @@ class StepSize:
         return cls(tau_f, default_h)
 
 
-class Solver(ABC):
-    """Base class of the pseudoinverse models.
+FIXED_POINTS = ("right inverse", "Moore-Penrose", "exact", "damped")
+"""What a model converges to for a fixed J: any right inverse (the one with the column space of
+X_0), the Moore–Penrose inverse J⁺, J⁺ computed directly, or the damped least-squares inverse."""
 
-    Subclasses set the class attributes, implement :meth:`step` and, when they keep history,
-    :meth:`_reset_state`. The constructor validates every parameter; ``step`` validates nothing.
+
+@dataclass(frozen=True)
+class SolverTraits:
+    """What a model is, in one declaration per class (read by the CLI, sweeps, scenarios, tests).
+
+    Attributes:
+        has_gain: Whether h (or γ) is a free parameter. False for ``newton`` (h = 1 fixed) and the
+            direct solvers (no gain at all).
+        default_h: The h used when neither h nor γ is given (NaN: the model has no gain).
+        stable_h: Open interval of h for which the linearised model is stable; None: no bound.
+        order: The residual order p of the model, max ‖J_k X_k − I‖ = O(τ^p) at fixed h; None when
+            the model has no such order (direct solvers, the lagging gradient dynamics).
+        fixed_point: One of :data:`FIXED_POINTS`.
+        needs_jdot: Whether :meth:`Solver.step` uses J̇_k (the loop computes J̇ only then).
+        history: Past samples (X_{k−1}, …, or J_{k−1}, …) the rule keeps, at most.
+        zd_options: Whether the model takes the ZD options ``activation``, ``integral`` and
+            ``noise`` (see ``docs/theory.md#noise-and-activations``).
+    """
+
+    has_gain: bool = True
+    default_h: float = 0.3
+    stable_h: tuple[float, float] | None = (0.0, 2.0)
+    order: float | None = None
+    fixed_point: str = "right inverse"
+    needs_jdot: bool = False
+    history: int = 0
+    zd_options: bool = False
+
+    def __post_init__(self) -> None:
+        if self.fixed_point not in FIXED_POINTS:
+            raise ConfigError(f"fixed_point must be one of {', '.join(FIXED_POINTS)}, got {self.fixed_point!r}")
+        if self.has_gain and math.isnan(self.default_h):
+            raise ConfigError("a model with a gain needs a default_h, got NaN")
+        if self.stable_h is not None and not 0.0 <= self.stable_h[0] < self.stable_h[1]:
+            raise ConfigError(f"stable_h must be an interval (lo, hi) with 0 <= lo < hi, got {self.stable_h!r}")
+        if self.history < 0:
+            raise ConfigError(f"history must be >= 0, got {self.history!r}")
+
+
+class History:
+    """The last ``length`` arrays of one shape, for multi-step rules (past X's or past J's).
+
+    ``history[j]`` is the j-th newest array (``history[0]`` the last pushed). :meth:`combine`
+    forms Σ_j c_j history[j] with one product over a contiguous buffer.
+
+    Args:
+        length: How many arrays are kept, ≥ 1.
+        shape: Their shape.
+    """
+
+    def __init__(self, length: int, shape: tuple[int, ...]) -> None:
+        if length < 1:
+            raise ConfigError(f"a history keeps at least one array, got length {length!r}")
+        self.length = length
+        self._buf = np.zeros((length, *shape))
+        self._flat = self._buf.reshape(length, -1)
+        self._out = np.empty(self._flat.shape[1])
+        self._head = -1  # slot of the newest array
+        self.count = 0
+        """How many arrays were pushed since the last :meth:`clear` (may exceed ``length``)."""
+
+    def clear(self) -> None:
+        """Forget every array."""
+        self._head = -1
+        self.count = 0
+
+    def push(self, A: FloatArray) -> None:
+        """Add ``A`` (copied) as the newest array; the oldest falls out once ``length`` are kept."""
+        self._head = (self._head + 1) % self.length
+        self._buf[self._head] = A
+        self.count += 1
+
+    def fill(self, A: FloatArray) -> None:
+        """Set every slot to ``A`` (e.g. J_{−1} = J_0), as if ``length`` copies had been pushed."""
+        self._buf[...] = A
+        self._head = self.length - 1
+        self.count = self.length
+
+    def __getitem__(self, j: int) -> FloatArray:
+        """The j-th newest array (a view into the buffer, overwritten as the history moves on)."""
+        if not 0 <= j < min(self.count, self.length):
+            raise IndexError(f"history holds {min(self.count, self.length)} arrays, asked for the {j}-th newest")
+        return self._buf[(self._head - j) % self.length]
+
+    def weights(self, coefficients: ArrayLike) -> list[FloatArray]:
+        """Precompute ``coefficients`` (newest first, at most ``length``) for :meth:`combine`."""
+        c = np.zeros(self.length)
+        given = np.asarray(coefficients, dtype=np.float64)
+        if given.ndim != 1 or len(given) > self.length:
+            raise ConfigError(f"at most {self.length} coefficients for this history, got {given.shape}")
+        c[: len(given)] = given
+        # for head slot r, slot (r − j) mod L holds the j-th newest: weight c_j goes there
+        return [np.array([c[(r - slot) % self.length] for slot in range(self.length)]) for r in range(self.length)]
+
+    def combine(self, weights: list[FloatArray]) -> FloatArray:
+        """Σ_j c_j history[j] for weights from :meth:`weights` (overwritten by the next call)."""
+        weights[self._head].dot(self._flat, out=self._out)
+        return self._out.reshape(self._buf.shape[1:])
+
+
+class Solver(ABC):
+    """Base class of the pseudoinverse models: a template around one update method.
+
+    A subclass declares :attr:`name`, :attr:`description` and :attr:`traits`, implements
+    :meth:`_advance` (the update X_k → X_{k+1}) and, when it keeps history, :meth:`_reset_state`.
+    :meth:`step` checks that :meth:`reset` was called and that J̇ is given when the model needs
+    it, then calls :meth:`_advance`. The constructor validates every parameter; the update
+    validates nothing.
 
     Args:
         tau: Sampling period τ [s], finite and > 0.
-        h: Step size h = τγ [-], finite and > 0. Default: :attr:`default_h`.
+        h: Step size h = τγ [-], finite and > 0. Default: ``traits.default_h``.
         gamma: ZD gain γ [1/s] instead of h.
 
     Raises:
         ConfigError: A parameter outside its range, or both h and gamma given.
 
     Warns:
-        ZdpinWarning: h outside the model's stable range :attr:`stable_h`.
+        ZdpinWarning: h outside the model's stable range ``traits.stable_h``.
     """
 
     name: ClassVar[str]
     """Registry name, e.g. ``"tdtzd-u"``."""
     description: ClassVar[str]
     """One line for ``zdpin solvers``."""
-    needs_jdot: ClassVar[bool] = False
-    """Whether :meth:`step` uses J̇_k (the loop computes J̇ only then)."""
-    default_h: ClassVar[float] = 0.3
-    """The h used when neither h nor gamma is given."""
-    stable_h: ClassVar[tuple[float, float] | None] = (0.0, 2.0)
-    """Open interval of h for which the linearised model is stable; None: no bound."""
+    traits: SolverTraits = SolverTraits()
+    """The model's traits (a class attribute; a model built from data may set its own)."""
 
     def __init__(self, *, tau: float, h: float | None = None, gamma: float | None = None) -> None:
-        self.step_size = StepSize.resolve(tau, h, gamma, self.default_h)
+        self.step_size = StepSize.resolve(tau, h, gamma, self.traits.default_h)
         self._check_stability(self.step_size.h)
         self._X: FloatArray | None = None
         self._k = 0
 
     def _check_stability(self, h: float) -> None:
-        bounds = self.stable_h
+        bounds = self.traits.stable_h
         if bounds is not None and not bounds[0] < h < bounds[1]:
             warnings.warn(
                 f"h={h:g} is outside the stable range {bounds[0]:g} < h < {bounds[1]:g} "
@@ -146,6 +260,11 @@ class Solver(ABC):
             )
 
     # -- parameters -------------------------------------------------------------------------
+
+    @property
+    def needs_jdot(self) -> bool:
+        """Whether :meth:`step` uses J̇_k (the loop computes J̇ only then)."""
+        return self.traits.needs_jdot
 
     @property
     def tau(self) -> float:
@@ -256,7 +375,6 @@ class Solver(ABC):
             raise self._not_reset()
         return X
 
-    @abstractmethod
     def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
         """Advance the estimate from X_k to X_{k+1}.
 
@@ -270,9 +388,27 @@ class Solver(ABC):
 
         Raises:
             StateError: Before :meth:`reset`.
+            ConfigError: ``Jdot`` is None and the model needs it.
         """
+        X = self._X
+        if X is None:
+            raise self._not_reset()
+        if Jdot is None and self.traits.needs_jdot:
+            raise self._no_jdot()
+        Xn = self._advance(X, J, Jdot)
+        self._X = Xn
+        self._k += 1
+        return Xn
 
     # -- for subclasses ---------------------------------------------------------------------
+
+    @abstractmethod
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+        """The model's update: X_{k+1} from X_k, J_k and J̇_k (:attr:`steps` is still k).
+
+        Called by :meth:`step` after its checks; returns a new array (or X_k itself for the
+        direct solvers) and must not write into X_k.
+        """
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:  # noqa: B027
         """Set up history and buffers after :meth:`reset` set ``_X`` (default: nothing)."""
@@ -313,6 +449,16 @@ def register(cls: S) -> S:
     return cls
 
 
+def unregister(name: str) -> None:
+    """Remove ``name`` from the registry (for throwaway models in tests and notebooks).
+
+    Raises:
+        UnknownNameError: No such solver.
+    """
+    solver_class(name)
+    del _REGISTRY[name]
+
+
 def solver_names() -> list[str]:
     """The registered solver names, sorted."""
     return sorted(_REGISTRY)
@@ -321,6 +467,21 @@ def solver_names() -> list[str]:
 def solver_descriptions() -> dict[str, str]:
     """Map of every registered solver name (sorted) to its one-line description."""
     return {name: _REGISTRY[name].description for name in solver_names()}
+
+
+def format_solvers() -> str:
+    """The registry as a text table: every model's traits and description (``zdpin solvers``)."""
+    rows = [("name", "h", "stable h", "order", "fixed point", "Jdot", "description")]
+    for name in solver_names():
+        cls = _REGISTRY[name]
+        t = cls.traits
+        h = f"{t.default_h:g}" if t.has_gain else ("1 fixed" if not math.isnan(t.default_h) else "-")
+        stable = "-" if t.stable_h is None else f"({t.stable_h[0]:g}, {t.stable_h[1]:.4g})"
+        order = "-" if t.order is None else f"tau^{t.order:g}"
+        jdot = "known" if t.needs_jdot else "-"
+        rows.append((name, h, stable, order, t.fixed_point, jdot, cls.description))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1] for r in rows)
 
 
 def solver_class(name: str) -> type[Solver]:

@@ -1,4 +1,4 @@
-"""Baselines and the library's own models (beyond the chapter, SPEC §2).
+"""Baselines and the library's own models (beyond the chapter; see ``docs/theory.md#models``).
 
 - ``pinv``: X_k = J_k⁺ by SVD, the conventional baseline (chapter).
 - ``dls``: damped least squares X_k = J_kᵀ (J_k J_kᵀ + λ² I)⁻¹ (beyond the chapter).
@@ -16,7 +16,7 @@ from typing import cast
 import numpy as np
 
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.solvers.base import FloatArray, Solver, _positive_finite, register
+from zdpin.solvers.base import FloatArray, Solver, SolverTraits, _positive_finite, register
 
 __all__ = ["DLS", "GD", "Pinv", "ZDMPKnown", "ZDMPUnknown"]
 
@@ -28,15 +28,10 @@ class _Direct(Solver):
     signature but have no effect, and default to NaN.
     """
 
-    default_h = math.nan
-    stable_h = None
+    traits = SolverTraits(has_gain=False, default_h=math.nan, stable_h=None, fixed_point="exact")
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """No-op: returns the current estimate (the one from the last :meth:`estimate`)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        self._k += 1
         return X
 
 
@@ -70,6 +65,7 @@ class DLS(_Direct):
 
     name = "dls"
     description = "damped least squares J^T (J J^T + damping^2 I)^-1 (beyond the chapter)"
+    traits = SolverTraits(has_gain=False, default_h=math.nan, stable_h=None, fixed_point="damped")
 
     def __init__(
         self,
@@ -114,7 +110,7 @@ class GD(Solver):
 
     name = "gd"
     description = "gradient dynamics on ||X J J^T - J^T||^2, no Jdot, lags (beyond the chapter)"
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=None, fixed_point="Moore-Penrose")
 
     def __init__(
         self,
@@ -144,11 +140,8 @@ class GD(Solver):
                     stacklevel=3,
                 )
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One gradient step; ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         A = J.dot(J.T)
         E = X.dot(A)
         E -= J.T
@@ -157,10 +150,7 @@ class GD(Solver):
         if self.normalize:
             h = h / float(np.vdot(A, A))
         EA *= h
-        X = X - EA
-        self._X = X
-        self._k += 1
-        return X
+        return X - EA
 
 
 class _ZDMP(Solver):
@@ -175,7 +165,7 @@ class _ZDMP(Solver):
     and for fixed J it converges to J⁺ itself.
     """
 
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose")
 
     def _mp_step(self, X: FloatArray, J: FloatArray, D: FloatArray) -> FloatArray:
         A = J.dot(J.T)
@@ -187,8 +177,6 @@ class _ZDMP(Solver):
         R += D
         R += J * self.step_size.h
         Xn: FloatArray = np.linalg.solve(A, R).T
-        self._X = Xn
-        self._k += 1
         return Xn
 
 
@@ -198,15 +186,11 @@ class ZDMPKnown(_ZDMP):
 
     name = "zd-mp-k"
     description = "ZD on E = X J J^T - J^T, tracks J^+, Jdot known (beyond the chapter)"
-    needs_jdot = True
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", needs_jdot=True)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One Euler step of the E-dynamics with D = τJ̇_k."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        if Jdot is None:
-            raise self._no_jdot()
+        assert Jdot is not None  # checked by step
         return self._mp_step(X, J, Jdot * self.step_size.tau)
 
 
@@ -216,15 +200,13 @@ class ZDMPUnknown(_ZDMP):
 
     name = "zd-mp-u"
     description = "ZD on E = X J J^T - J^T, tracks J^+, Jdot by difference (beyond the chapter)"
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", history=1)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._Jprev = J0.copy()
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One Euler step of the E-dynamics with D = J_k − J_{k−1}; ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         D = J - self._Jprev
         self._Jprev = J.copy()
         return self._mp_step(X, J, D)

@@ -1,4 +1,4 @@
-"""The chapter's zeroing-dynamics (ZD) pseudoinverse models (SPEC §2).
+"""The chapter's zeroing-dynamics (ZD) pseudoinverse models (see ``docs/theory.md#models``).
 
 All of them zero the residual X J X − X of the Getz–Marsden dynamics
 
@@ -30,7 +30,7 @@ import warnings
 import numpy as np
 
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.solvers.base import FloatArray, Solver, register
+from zdpin.solvers.base import FloatArray, Solver, SolverTraits, register
 
 __all__ = ["CTZD", "EDTZDKnown", "EDTZDUnknown", "Newton", "TDTZDKnown", "TDTZDUnknown"]
 
@@ -76,8 +76,7 @@ class CTZD(Solver):
 
     name = "ctzd"
     description = "Getz-Marsden continuous ZD, RK4 substeps between samples, Jdot known (chapter)"
-    needs_jdot = True
-    stable_h = None
+    traits = SolverTraits(stable_h=None, order=2.0, needs_jdot=True)
 
     def __init__(
         self,
@@ -104,13 +103,9 @@ class CTZD(Solver):
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._aI = np.eye(J0.shape[0]) * (self.h / self.substeps)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """Advance X by one sampling period with RK4 substeps (see the class docstring)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        if Jdot is None:
-            raise self._no_jdot()
+        assert Jdot is not None  # checked by step
         N = self.substeps
         d = self.tau / N
         a = self.h / N
@@ -138,8 +133,6 @@ class CTZD(Solver):
             K2 *= 1.0 / 6.0
             X = X + K2
             G = G1
-        self._X = X
-        self._k += 1
         return X
 
 
@@ -153,24 +146,16 @@ class EDTZDKnown(Solver):
 
     name = "edtzd-k"
     description = "Euler-type discrete ZD, Jdot known (chapter)"
-    needs_jdot = True
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, needs_jdot=True)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
         self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − (τ J̇_k + h J_k) X_k)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        if Jdot is None:
-            raise self._no_jdot()
-        X = X.dot(self._cI - self._gain(J, Jdot).dot(X))
-        self._X = X
-        self._k += 1
-        return X
+        assert Jdot is not None  # checked by step
+        return X.dot(self._cI - self._gain(J, Jdot).dot(X))
 
 
 @register
@@ -183,25 +168,19 @@ class EDTZDUnknown(Solver):
 
     name = "edtzd-u"
     description = "Euler-type discrete ZD, Jdot by backward difference (chapter)"
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, history=1)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
         self._c = 1.0 + self.h
         self._Jprev = J0.copy()  # J_{−1} = J_0
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − ((1 + h) J_k − J_{k−1}) X_k); ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         G = J * self._c
         G -= self._Jprev
-        X = X.dot(self._cI - G.dot(X))
         self._Jprev = J.copy()
-        self._X = X
-        self._k += 1
-        return X
+        return X.dot(self._cI - G.dot(X))
 
 
 @register
@@ -214,8 +193,7 @@ class Newton(Solver):
 
     name = "newton"
     description = "Newton iteration X <- 2X - XJX (h = 1, no Jdot; chapter)"
-    default_h = 1.0
-    stable_h = None
+    traits = SolverTraits(has_gain=False, default_h=1.0, stable_h=None, order=1.0)
 
     def __init__(self, *, tau: float, h: float | None = None, gamma: float | None = None) -> None:
         if h is not None and h != 1.0:
@@ -229,15 +207,9 @@ class Newton(Solver):
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._2I = np.eye(J0.shape[0]) * 2.0
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k (2 I − J_k X_k); ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        X = X.dot(self._2I - J.dot(X))
-        self._X = X
-        self._k += 1
-        return X
+        return X.dot(self._2I - J.dot(X))
 
 
 class _Taylor(Solver):
@@ -251,7 +223,7 @@ class _Taylor(Solver):
     docstring); residual O(τ³).
     """
 
-    stable_h = (0.0, 1.0)
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=2)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         m, n = J0.shape
@@ -274,10 +246,7 @@ class _Taylor(Solver):
     def _newton_start(self, X: FloatArray, J: FloatArray) -> FloatArray:
         """Steps k = 0, 1: X_{k+1} = X_k (2I − J_k X_k)."""
         Xn = X.dot(self._2I - J.dot(X))
-        k = self._k + 1
-        self._slots[k % 3][...] = Xn
-        self._X = Xn
-        self._k = k
+        self._slots[(self._k + 1) % 3][...] = Xn
         return Xn
 
     def _taylor(self, X: FloatArray, G: FloatArray) -> FloatArray:
@@ -286,10 +255,7 @@ class _Taylor(Solver):
         r = k % 3
         np.subtract(self._cI, G.dot(X), out=self._middle[r])
         Xn = self._ring.dot(self._right[r])
-        k += 1
-        self._slots[k % 3][...] = Xn
-        self._X = Xn
-        self._k = k
+        self._slots[(k + 1) % 3][...] = Xn
         return Xn
 
 
@@ -299,21 +265,17 @@ class TDTZDKnown(_Taylor):
 
     name = "tdtzd-k"
     description = "Taylor-type discrete ZD, Jdot known, Newton start (chapter)"
-    needs_jdot = True
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, needs_jdot=True, history=2)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
         self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with τJ̇_k from ``Jdot`` (Newton for k < 2)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
+        assert Jdot is not None  # checked by step
         if self._k < 2:
             return self._newton_start(X, J)
-        if Jdot is None:
-            raise self._no_jdot()
         return self._taylor(X, self._gain(J, Jdot))
 
 
@@ -328,6 +290,7 @@ class TDTZDUnknown(_Taylor):
 
     name = "tdtzd-u"
     description = "Taylor-type discrete ZD, Jdot by 4-point difference, Newton start (chapter)"
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=3)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
@@ -340,11 +303,8 @@ class TDTZDUnknown(_Taylor):
         c = np.array([11.0 / 6.0 + self.h, -3.0, 1.5, -1.0 / 3.0])
         self._coef = [np.array([c[(i - s) % 4] for s in range(4)]) for i in range(4)]
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with the difference estimate of τJ̇_k; ``Jdot`` ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         k = self._k
         i = k & 3
         self._H[i] = J

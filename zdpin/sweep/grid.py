@@ -11,8 +11,8 @@ per run: ``scenario=S2`` alone is the chapter's four S2 runs, ``scenario=S2, sol
 its two ``edtzd-k`` runs (τ = 10 ms and 1 ms), ``scenario=S1, tau=1e-2`` the four S1 models at
 τ = 10 ms.
 
-For solvers without a gain (``newton``: h = 1 fixed; ``pinv``, ``dls``) h and γ are dropped from
-the point, so a ``solver × h`` product runs them once.
+For solvers without a gain (trait ``has_gain`` false: ``newton`` with h = 1 fixed, ``pinv``,
+``dls``) h and γ are dropped from the point, so a ``solver × h`` product runs them once.
 """
 
 from __future__ import annotations
@@ -172,10 +172,8 @@ def parse_axis(text: str) -> tuple[str, tuple[Any, ...]]:
 
 def _gainless(solver: str) -> bool:
     from zdpin.solvers import solver_class
-    from zdpin.solvers.zd import Newton
 
-    cls = solver_class(solver)
-    return issubclass(cls, Newton) or math.isnan(cls.default_h)
+    return not solver_class(solver).traits.has_gain
 
 
 def resolve(raw: Mapping[str, Any]) -> list[Point]:
