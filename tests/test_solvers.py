@@ -247,27 +247,27 @@ def ordered() -> list[str]:
     return [n for n in solver_names() if traits(n).order is not None]
 
 
-def order_band(order: float) -> tuple[tuple[float, ...], float]:
-    """The τ values and the slope tolerance for a model of residual order ``order``.
+def order_band(order: float) -> tuple[tuple[float, ...], float, float]:
+    """The τ values, run length [s] and slope tolerance for a model of residual order ``order``.
 
-    Up to τ³ the slope is fitted over τ = 1e-2 … 1e-4 (±0.3). Higher orders reach roundoff there
-    and approach their asymptote only slowly: τ = 1e-2 … 2.5e-3 (±0.4), see
-    ``docs/theory.md#zead``."""
+    Up to τ³ the slope is fitted over τ = 1e-2 … 1e-4 on 1 s (±0.3). Higher orders reach roundoff
+    there, and at τ = 1e-2 their small stable h leaves start-up transients in a short run: τ = 5e-3 …
+    1e-3 on 2 s (±0.4), see ``docs/theory.md#zead``."""
     if order <= 3:
-        return (1e-2, 1e-3, 1e-4), 0.3
-    return (1e-2, 5e-3, 2.5e-3), 0.4
+        return (1e-2, 1e-3, 1e-4), 1.0, 0.3
+    return (5e-3, 2.5e-3, 1e-3), 2.0, 0.4
 
 
 def loglog_slope(taus: tuple[float, ...], values: list[float]) -> float:
     return float(np.polyfit(np.log10(taus), np.log10(values), 1)[0])
 
 
-def measured_slopes(name: str, taus: tuple[float, ...]) -> tuple[float, float, list[float]]:
-    """Slopes of max steady-state ‖J_k X_k − I‖ and ‖X J Jᵀ − Jᵀ‖ over t ∈ [0.5, 1] s at the
-    model's default h, and the residuals."""
+def measured_slopes(name: str, taus: tuple[float, ...], span: float) -> tuple[float, float, list[float]]:
+    """Slopes of max steady-state ‖J_k X_k − I‖ and ‖X J Jᵀ − Jᵀ‖ over the second half of a run
+    of ``span`` seconds at the model's default h, and the residuals."""
     residual, min_norm = [], []
     for tau in taus:
-        Js, Jds = samples(2, 5, tau, 1.0)
+        Js, Jds = samples(2, 5, tau, span)
         Xs = run_loop(make_solver(name, tau=tau), Js, Jds)
         residual.append(steady_max(right_inverse_residual(Js, Xs)))
         min_norm.append(steady_max(min_norm_residual(Js, Xs)))
@@ -279,8 +279,8 @@ def test_convergence_order(name: str) -> None:
     """The residual scales as τ^order (the model's trait)."""
     t = traits(name)
     assert t.order is not None
-    taus, tol = order_band(t.order)
-    slope, min_norm_slope, residual = measured_slopes(name, taus)
+    taus, span, tol = order_band(t.order)
+    slope, min_norm_slope, residual = measured_slopes(name, taus, span)
     assert min(residual) > 1e-12  # well above roundoff, so the slope is honest
     assert slope == pytest.approx(t.order, abs=tol)
     if t.fixed_point == "Moore-Penrose":  # it tracks J⁺ itself: the min-norm residual falls too

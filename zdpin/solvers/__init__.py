@@ -7,7 +7,9 @@
 
 The chapter's models live in :mod:`zdpin.solvers.zd` (``ctzd``, ``edtzd-k``, ``edtzd-u``,
 ``tdtzd-k``, ``tdtzd-u``, ``newton``), the baselines and the library's own models in
-:mod:`zdpin.solvers.baselines` (``pinv``, ``dls``, ``gd``, ``zd-mp-k``, ``zd-mp-u``).
+:mod:`zdpin.solvers.baselines` (``pinv``, ``dls``, ``gd``, ``zd-mp-k``, ``zd-mp-u``), the ZeaD
+family (``zead4-k`` … ``zead7-u``, and any formula given as coefficients) in
+:mod:`zdpin.solvers.zead`, checked by :mod:`zdpin.solvers.formulas`.
 """
 
 from __future__ import annotations
@@ -27,12 +29,15 @@ from zdpin.solvers.base import (
     unregister,
 )
 from zdpin.solvers.baselines import DLS, GD, Pinv, ZDMPKnown, ZDMPUnknown
+from zdpin.solvers.formulas import FORMULAS, ZeaDFormula, backward_difference, four_instant
 from zdpin.solvers.zd import CTZD, EDTZDKnown, EDTZDUnknown, Newton, TDTZDKnown, TDTZDUnknown
+from zdpin.solvers.zead import ZeaD, ZeaDKnown, ZeaDUnknown
 
 __all__ = [
     "CTZD",
     "DLS",
     "FIXED_POINTS",
+    "FORMULAS",
     "GD",
     "EDTZDKnown",
     "EDTZDUnknown",
@@ -46,7 +51,13 @@ __all__ = [
     "TDTZDUnknown",
     "ZDMPKnown",
     "ZDMPUnknown",
+    "ZeaD",
+    "ZeaDFormula",
+    "ZeaDKnown",
+    "ZeaDUnknown",
+    "backward_difference",
     "format_solvers",
+    "four_instant",
     "make_solver",
     "register",
     "solver_class",

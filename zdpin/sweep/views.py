@@ -5,8 +5,11 @@ the Agg backend, imported only when a plot is drawn).
 
 - :func:`residual_slopes`: for each model (every parameter but τ fixed) the least-squares line
   log10(r) = p log10(τ) + c through its runs, r the steady-state residual (max ‖J X − I‖ over the
-  second half of the run); p estimates the order of the model.
-- :func:`stability_map`: max ‖ε‖ and the diverged flag of every run over h × solver.
+  second half of the run); p estimates the order of the model, shown beside the order the model
+  declares (its ``order`` trait, see ``docs/theory.md#orders``).
+- :func:`stability_map`: max ‖ε‖ and the diverged flag of every run over h × solver, with each
+  model's stable interval of h (its ``stable_h`` trait: computed from the characteristic
+  polynomial for the ZeaD models, which refuse an h outside it: ``refused`` cells).
 """
 
 from __future__ import annotations
@@ -24,6 +27,29 @@ from zdpin.io import atomic_open
 from zdpin.sweep.grid import PARAM_NAMES
 
 Row = Mapping[str, Any]
+
+
+def _traits(solver: str) -> Any:
+    """The solver's traits, or None for a name the registry does not know (an old store)."""
+    from zdpin.errors import UnknownNameError
+    from zdpin.solvers import solver_class
+
+    try:
+        return solver_class(solver).traits
+    except UnknownNameError:
+        return None
+
+
+def declared_order(solver: str) -> float | None:
+    """The residual order the model declares (None: no order, or an unknown name)."""
+    t = _traits(solver)
+    return None if t is None else t.order
+
+
+def stable_interval(solver: str) -> list[float] | None:
+    """The model's stable interval of h as [lo, hi] (None: no bound, or an unknown name)."""
+    t = _traits(solver)
+    return None if t is None or t.stable_h is None else [float(t.stable_h[0]), float(t.stable_h[1])]
 
 
 def varying_params(rows: Sequence[Row], exclude: Sequence[str] = (), given: Sequence[str] = ()) -> list[str]:
@@ -62,7 +88,8 @@ def residual_slopes(rows: Sequence[Row], column: str = "steady_residual") -> lis
 
     Returns:
         One entry per model: ``solver``, the other parameters that differ between models,
-        ``points``, ``taus``, ``residuals`` (in increasing τ), ``slope``, ``intercept``.
+        ``points``, ``taus``, ``residuals`` (in increasing τ), ``slope``, ``intercept`` and
+        ``order`` (the declared residual order, None when the model has none).
     """
     ok = [r for r in rows if r["status"] == "ok" and _finite(r[column]) and r[column] > 0]
     others = varying_params(ok, ("tau",), ("solver",))
@@ -87,6 +114,7 @@ def residual_slopes(rows: Sequence[Row], column: str = "steady_residual") -> lis
                 "residuals": values,
                 "slope": slope,
                 "intercept": intercept,
+                "order": declared_order(first["solver"]),
             }
         )
     return out
@@ -96,9 +124,11 @@ def stability_map(rows: Sequence[Row], column: str = "max_error") -> list[dict[s
     """Every run with a gain over h × solver: its ``column``, status and diverged flag.
 
     h is the solver's own (``h_used``: h = τγ when the grid sets γ; 1 for ``newton``); solvers
-    without a gain are left out. Other parameters that differ between rows are kept as columns.
+    without a gain are left out. Runs a model refused because h is outside its stable interval
+    are kept with status ``refused`` and the h of the point. Other parameters that differ between
+    rows are kept as columns; ``stable_h`` is the model's interval ([lo, hi] or None).
     """
-    runs = [r for r in rows if r.get("h_used") is not None]
+    runs = [_with_h(r) for r in rows if r.get("h_used") is not None or _refused(r)]
     others = varying_params(runs, ("h", "gamma"), ("solver",))
     out = [
         {
@@ -109,10 +139,24 @@ def stability_map(rows: Sequence[Row], column: str = "max_error") -> list[dict[s
             "diverged": r["status"] == "diverged",
             column: r[column],
             "steady_residual": r["steady_residual"],
+            "stable_h": stable_interval(r["solver"]),
         }
         for r in runs
     ]
     return sorted(out, key=lambda e: (json.dumps([e[n] for n in others]), e["solver"], e["h"]))
+
+
+def _refused(r: Row) -> bool:
+    return r.get("status") == "failed" and "outside the stable interval" in str(r.get("error") or "")
+
+
+def _with_h(r: Row) -> Row:
+    if not _refused(r):
+        return r
+    h = r.get("h")
+    if h is None and r.get("gamma") is not None:
+        h = r["gamma"] * r["tau"]
+    return {**r, "h_used": h, "status": "refused"}
 
 
 def _label(entry: Mapping[str, Any], skip: Sequence[str]) -> str:
@@ -120,28 +164,35 @@ def _label(entry: Mapping[str, Any], skip: Sequence[str]) -> str:
     return entry["solver"] + (f" ({', '.join(extra)})" if extra else "")
 
 
+def _interval_label(entry: Mapping[str, Any], skip: Sequence[str]) -> str:
+    """The row label of a stability map: the model, its other settings, its stable interval."""
+    iv = entry.get("stable_h")
+    return _label(entry, skip) + (f" [{iv[0]:g}<h<{iv[1]:.3g}]" if iv else "")
+
+
 def _short(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-_SLOPE_KEYS = ("solver", "points", "taus", "residuals", "slope", "intercept")
-_MAP_KEYS = ("solver", "h", "status", "diverged", "max_error", "steady_residual")
+_SLOPE_KEYS = ("solver", "points", "taus", "residuals", "slope", "intercept", "order")
+_MAP_KEYS = ("solver", "h", "status", "diverged", "max_error", "steady_residual", "stable_h")
 
 
 def format_slopes(entries: Sequence[Mapping[str, Any]]) -> str:
-    """The slopes as a text table."""
-    lines = [f"{'model':<34} {'points':>6} {'residual at tau_min':>20} {'at tau_max':>11} {'slope':>6}"]
+    """The slopes as a text table, beside each model's declared order."""
+    lines = [f"{'model':<34} {'points':>6} {'residual at tau_min':>20} {'at tau_max':>11} {'slope':>6} {'order':>6}"]
     for e in entries:
+        order = e.get("order")
         lines.append(
             f"{_label(e, _SLOPE_KEYS):<34} {e['points']:>6} {e['residuals'][0]:>20.3e} "
-            f"{e['residuals'][-1]:>11.3e} {e['slope']:>6.2f}"
+            f"{e['residuals'][-1]:>11.3e} {e['slope']:>6.2f} {'-' if order is None else f'{order:g}':>6}"
         )
     return "\n".join(lines)
 
 
 def _cell(e: Mapping[str, Any], column: str) -> str:
     if e["status"] != "ok":
-        return {"diverged": "div", "singular": "sing"}.get(e["status"], "fail")
+        return {"diverged": "div", "singular": "sing", "refused": "refused"}.get(e["status"], "fail")
     return f"{e[column]:.1e}" if _finite(e[column]) else "nan"
 
 
@@ -155,14 +206,18 @@ def _map_grid(
     entries: Sequence[Mapping[str, Any]], column: str
 ) -> tuple[list[str], list[float], dict[tuple[str, float], Any]]:
     skip = (*_MAP_KEYS, column)
-    labels = list(dict.fromkeys(_label(e, skip) for e in entries))
+    labels = list(dict.fromkeys(_interval_label(e, skip) for e in entries))
     hs = sorted({e["h"] for e in entries})
-    cells = {(_label(e, skip), e["h"]): e for e in entries}
+    cells = {(_interval_label(e, skip), e["h"]): e for e in entries}
     return labels, hs, cells
 
 
 def format_stability(entries: Sequence[Mapping[str, Any]], column: str = "max_error") -> str:
-    """The stability map as text: one line per solver, one column per h (``div``: diverged)."""
+    """The stability map as text: one line per model with its stable interval, one column per h.
+
+    Cells: ``column`` for a run that finished, ``div`` diverged, ``refused`` (h outside the
+    model's interval), ``sing`` stopped at a singularity, ``fail`` any other failure.
+    """
     labels, hs, cells = _map_grid(entries, column)
     w = max([len(s) for s in labels] + [6])
     lines = [f"{'h':<{w}} " + " ".join(f"{h:>8g}" for h in hs)]
@@ -201,11 +256,13 @@ def plot_residual_vs_tau(
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     for e in entries:
+        order = e.get("order")
         (line,) = ax.loglog(
             e["taus"],
             e["residuals"],
             "o",
-            label=f"{_label(e, _SLOPE_KEYS)}: slope {e['slope']:.2f}",
+            label=f"{_label(e, _SLOPE_KEYS)}: slope {e['slope']:.2f}"
+            + ("" if order is None else f" (order {order:g})"),
         )
         t = np.geomspace(min(e["taus"]), max(e["taus"]), 20)
         ax.loglog(t, 10 ** (e["slope"] * np.log10(t) + e["intercept"]), "-", color=line.get_color(), lw=1)
@@ -215,13 +272,25 @@ def plot_residual_vs_tau(
     return _save(fig, path)
 
 
+def _column_position(hs: Sequence[float], value: float) -> float | None:
+    """Where ``value`` falls on a categorical axis of sorted ``hs`` (None: outside their span)."""
+    for i in range(len(hs) - 1):
+        if hs[i] <= value <= hs[i + 1]:
+            return i + (value - hs[i]) / (hs[i + 1] - hs[i])
+    return None
+
+
 def plot_stability_map(
     entries: Sequence[Mapping[str, Any]],
     path: str | os.PathLike[str],
     column: str = "max_error",
     title: str = "stability map: max ||e|| over h",
 ) -> Path:
-    """Heat map of log10 ``column`` over h × solver, PNG; diverged cells ×, other failures !."""
+    """Heat map of log10 ``column`` over h × solver, PNG; diverged cells ×, refused ○, other failures !.
+
+    Each model's row carries its stable interval in the label and a red bar where h crosses the
+    interval's upper end (between the two h columns it falls between).
+    """
     plt = _plt()
     labels, hs, cells = _map_grid(entries, column)
     Z = np.full((len(labels), len(hs)), np.nan)
@@ -236,11 +305,17 @@ def plot_stability_map(
             ax.text(
                 hs.index(h),
                 labels.index(lab),
-                "×" if e["status"] == "diverged" else "!",
+                {"diverged": "×", "refused": "○"}.get(e["status"], "!"),
                 ha="center",
                 va="center",
                 color="k",
             )
+    for lab in labels:
+        iv = next((e.get("stable_h") for (la, _), e in cells.items() if la == lab), None)
+        x = _column_position(hs, iv[1]) if iv else None
+        if x is not None:
+            y = labels.index(lab)
+            ax.plot([x, x], [y - 0.5, y + 0.5], color="red", lw=2)
     ax.set_xticks(range(len(hs)), [f"{h:g}" for h in hs])
     ax.set_yticks(range(len(labels)), labels)
     ax.set(xlabel="h = τγ", title=title)
