@@ -242,6 +242,8 @@ class Solver(ABC):
     """One line for ``zdpin solvers``."""
     traits: SolverTraits = SolverTraits()
     """The model's traits (a class attribute; a model built from data may set its own)."""
+    last_noise: FloatArray | None = None
+    """The noise N_k the last :meth:`step` injected into the dynamics (None: the model has none)."""
 
     def __init__(self, *, tau: float, h: float | None = None, gamma: float | None = None) -> None:
         self.step_size = StepSize.resolve(tau, h, gamma, self.traits.default_h)

@@ -15,8 +15,12 @@ from typing import cast
 
 import numpy as np
 
+from zdpin.activations import Activation
 from zdpin.errors import ConfigError, ZdpinWarning
+from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, Solver, SolverTraits, _positive_finite, register
+from zdpin.solvers.formulas import EULER
+from zdpin.solvers.options import check_zd_options, zd_options
 
 __all__ = ["DLS", "GD", "Pinv", "ZDMPKnown", "ZDMPUnknown"]
 
@@ -163,13 +167,48 @@ class _ZDMP(Solver):
     solved as (J Jᵀ) X_{k+1}ᵀ = S X_kᵀ + D + h J (one m×m solve, S symmetric). Then
     E_{k+1} ≈ (1 − h) E_k: stable for 0 < h < 2; both ‖X J Jᵀ − Jᵀ‖ and ‖J X − I‖ are O(τ²),
     and for fixed J it converges to J⁺ itself.
+
+    With the ZD options (:mod:`zdpin.solvers.options`) the h-term h E_k becomes
+    h φ(E_k) + h₂ Σ_{i≤k} E_i − τN_k (N of shape n×m), so that E_{k+1} = E_k − h φ(E_k) − … exactly
+    as in the design Ė = −γ φ(E) − λ∫E + N.
+
+    Args:
+        tau: Sampling period τ [s].
+        h: Step size h = τγ [-] (default 0.3).
+        gamma: ZD gain γ [1/s] instead of h.
+        activation: φ applied to E, e.g. ``"power:3"`` (default linear).
+        integral: h₂ of the integration-enhanced term (default 0: off), inside its stable interval.
+        noise: Additive noise in the dynamics, e.g. ``"constant:0.5"``.
     """
 
-    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose")
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", zd_options=True)
+
+    def __init__(
+        self,
+        *,
+        tau: float,
+        h: float | None = None,
+        gamma: float | None = None,
+        activation: str | Activation | None = None,
+        integral: float | None = None,
+        noise: str | Noise | None = None,
+    ) -> None:
+        super().__init__(tau=tau, h=h, gamma=gamma)
+        self.options = zd_options(activation, integral, noise)
+        check_zd_options(self.name, EULER, self.h, self.options, refuse=False)
+        self._plain = self.options.plain
+
+    def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
+        self._S = np.zeros_like(X0)  # Σ_{i≤k} E_i
+        self.last_noise = None
+        if self.options.noise is not None:
+            self.options.noise.reset()
 
     def _mp_step(self, X: FloatArray, J: FloatArray, D: FloatArray) -> FloatArray:
         A = J.dot(J.T)
         M = D.dot(J.T)
+        if not self._plain:
+            return self._mp_step_with_options(X, J, D, A, M)
         S = A * (1.0 - self.step_size.h)
         S -= M
         S -= M.T
@@ -179,6 +218,24 @@ class _ZDMP(Solver):
         Xn: FloatArray = np.linalg.solve(A, R).T
         return Xn
 
+    def _mp_step_with_options(
+        self, X: FloatArray, J: FloatArray, D: FloatArray, A: FloatArray, M: FloatArray
+    ) -> FloatArray:
+        opts = self.options
+        E = X.dot(A) - J.T
+        rhs = X.dot(A - M - M.T)  # X_{k+1} A = X_k (A − D Jᵀ − J Dᵀ) + Dᵀ − h φ(E) − h₂ ΣE + τN
+        rhs += D.T
+        rhs -= self.step_size.h * opts.activation(E)
+        if opts.integral:
+            self._S += E
+            rhs -= opts.integral * self._S
+        if opts.noise is not None:
+            N = opts.noise.sample(self._k * self.step_size.tau, E.shape)
+            self.last_noise = N
+            rhs += self.step_size.tau * N
+        Xn: FloatArray = np.linalg.solve(A, rhs.T).T
+        return Xn
+
 
 @register
 class ZDMPKnown(_ZDMP):
@@ -186,7 +243,7 @@ class ZDMPKnown(_ZDMP):
 
     name = "zd-mp-k"
     description = "ZD on E = X J J^T - J^T, tracks J^+, Jdot known (beyond the chapter)"
-    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", needs_jdot=True)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", needs_jdot=True, zd_options=True)
 
     def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One Euler step of the E-dynamics with D = τJ̇_k."""
@@ -200,9 +257,10 @@ class ZDMPUnknown(_ZDMP):
 
     name = "zd-mp-u"
     description = "ZD on E = X J J^T - J^T, tracks J^+, Jdot by difference (beyond the chapter)"
-    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", history=1)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", history=1, zd_options=True)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
+        super()._reset_state(J0, X0)
         self._Jprev = J0.copy()
 
     def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:

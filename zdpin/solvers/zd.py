@@ -26,11 +26,18 @@ from __future__ import annotations
 
 import math
 import warnings
+from abc import abstractmethod
+from typing import ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from zdpin.activations import Activation
 from zdpin.errors import ConfigError, ZdpinWarning
+from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, Solver, SolverTraits, register
+from zdpin.solvers.formulas import EULER, TAYLOR, ZeaDFormula
+from zdpin.solvers.options import check_zd_options, zd_options
 
 __all__ = ["CTZD", "EDTZDKnown", "EDTZDUnknown", "Newton", "TDTZDKnown", "TDTZDUnknown"]
 
@@ -136,8 +143,90 @@ class CTZD(Solver):
         return X
 
 
+class _WithOptions(Solver):
+    """A chapter rule that also takes the ZD options (activation, integral, noise).
+
+    Without options it runs its own update (the chapter's numbers); with them the update is the
+    ZeaD engine (:mod:`zdpin.solvers.zead`) on the rule's own formula, start and J̇ difference,
+    which for linear φ gives the same numbers to rounding.
+
+    Args:
+        tau: Sampling period τ [s].
+        h: Step size h = τγ [-] (default 0.3).
+        gamma: ZD gain γ [1/s] instead of h.
+        activation: φ applied to the residual R = J X − I, e.g. ``"power:3"`` (default linear).
+        integral: h₂ of the integration-enhanced term (default 0: off), inside its stable interval.
+        noise: Additive noise in the dynamics, e.g. ``"constant:0.5"``.
+    """
+
+    _formula: ClassVar[ZeaDFormula]
+    _start: ClassVar[str] = "euler"
+    _difference: ClassVar[int | None] = None
+
+    def __init__(
+        self,
+        *,
+        tau: float,
+        h: float | None = None,
+        gamma: float | None = None,
+        activation: str | Activation | None = None,
+        integral: float | None = None,
+        noise: str | Noise | None = None,
+    ) -> None:
+        super().__init__(tau=tau, h=h, gamma=gamma)
+        self.options = zd_options(activation, integral, noise)
+        self._engine: Solver | None = None
+        if not self.options.plain:
+            check_zd_options(self.name, self._formula, self.h, self.options, refuse=False)
+            from zdpin.solvers.zead import ZeaDKnown, ZeaDUnknown
+
+            engine = ZeaDKnown if self.traits.needs_jdot else ZeaDUnknown
+            kw = {} if self._difference is None else {"difference_order": self._difference}
+            with warnings.catch_warnings():  # checked above, as warnings of this model
+                warnings.simplefilter("ignore", ZdpinWarning)
+                self._engine = engine(
+                    coefficients=self._formula,
+                    tau=tau,
+                    h=self.h,
+                    start=self._start,
+                    check_h=False,
+                    activation=self.options.activation,
+                    integral=self.options.integral,
+                    noise=self.options.noise,
+                    **kw,
+                )
+
+    def reset(
+        self,
+        J0: ArrayLike,
+        init: str | None = None,
+        *,
+        X0: ArrayLike | None = None,
+        alpha: float | None = None,
+    ) -> FloatArray:
+        """Start (again) from J_0, clearing all history (see :meth:`Solver.reset`)."""
+        X = super().reset(J0, init, X0=X0, alpha=alpha)
+        if self._engine is not None:
+            self._engine.reset(J0, X0=X)
+        return X
+
+    @property
+    def last_noise(self) -> FloatArray | None:  # type: ignore[override]
+        """The noise N_k the last step injected (None: no noise option)."""
+        return None if self._engine is None else self._engine.last_noise
+
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+        if self._engine is not None:
+            return self._engine.step(J, Jdot)
+        return self._rule(X, J, Jdot)
+
+    @abstractmethod
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+        """The chapter's own update (no options)."""
+
+
 @register
-class EDTZDKnown(Solver):
+class EDTZDKnown(_WithOptions):
     """Euler-type discrete ZD with J̇ known.
 
     X_{k+1} = X_k − τ X_k J̇_k X_k − h (X_k J_k X_k − X_k), stable for 0 < h < 2;
@@ -146,20 +235,21 @@ class EDTZDKnown(Solver):
 
     name = "edtzd-k"
     description = "Euler-type discrete ZD, Jdot known (chapter)"
-    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, needs_jdot=True)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, needs_jdot=True, zd_options=True)
+    _formula = EULER
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
         self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
-    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − (τ J̇_k + h J_k) X_k)."""
         assert Jdot is not None  # checked by step
         return X.dot(self._cI - self._gain(J, Jdot).dot(X))
 
 
 @register
-class EDTZDUnknown(Solver):
+class EDTZDUnknown(_WithOptions):
     """Euler-type discrete ZD with J̇ unknown: τJ̇_k ≈ J_k − J_{k−1}, J_{−1} = J_0.
 
     X_{k+1} = X_k − X_k (J_k − J_{k−1}) X_k − h (X_k J_k X_k − X_k), stable for 0 < h < 2;
@@ -168,14 +258,15 @@ class EDTZDUnknown(Solver):
 
     name = "edtzd-u"
     description = "Euler-type discrete ZD, Jdot by backward difference (chapter)"
-    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, history=1)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, history=1, zd_options=True)
+    _formula = EULER
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
         self._c = 1.0 + self.h
         self._Jprev = J0.copy()  # J_{−1} = J_0
 
-    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − ((1 + h) J_k − J_{k−1}) X_k); ``Jdot`` is ignored."""
         G = J * self._c
         G -= self._Jprev
@@ -212,7 +303,7 @@ class Newton(Solver):
         return X.dot(self._2I - J.dot(X))
 
 
-class _Taylor(Solver):
+class _Taylor(_WithOptions):
     """Shared start and history of the Taylor-type rules.
 
     X_{k+1} = −τ X_k J̇_k X_k − h (X_k J_k X_k − X_k) + 3/2 X_k − X_{k−1} + 1/2 X_{k−2}
@@ -223,7 +314,9 @@ class _Taylor(Solver):
     docstring); residual O(τ³).
     """
 
-    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=2)
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=2, zd_options=True)
+    _formula = TAYLOR
+    _start = "newton"
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         m, n = J0.shape
@@ -265,13 +358,13 @@ class TDTZDKnown(_Taylor):
 
     name = "tdtzd-k"
     description = "Taylor-type discrete ZD, Jdot known, Newton start (chapter)"
-    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, needs_jdot=True, history=2)
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, needs_jdot=True, history=2, zd_options=True)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
         self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
-    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with τJ̇_k from ``Jdot`` (Newton for k < 2)."""
         assert Jdot is not None  # checked by step
         if self._k < 2:
@@ -290,7 +383,8 @@ class TDTZDUnknown(_Taylor):
 
     name = "tdtzd-u"
     description = "Taylor-type discrete ZD, Jdot by 4-point difference, Newton start (chapter)"
-    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=3)
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=3, zd_options=True)
+    _difference = 3
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
@@ -303,7 +397,7 @@ class TDTZDUnknown(_Taylor):
         c = np.array([11.0 / 6.0 + self.h, -3.0, 1.5, -1.0 / 3.0])
         self._coef = [np.array([c[(i - s) % 4] for s in range(4)]) for i in range(4)]
 
-    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with the difference estimate of τJ̇_k; ``Jdot`` ignored."""
         k = self._k
         i = k & 3

@@ -14,6 +14,10 @@ design τẊ_k = −τ X_k J̇_k X_k − h (X_k J_k X_k − X_k) =: F_k gives
   (``start="newton"``, with which the a = 1/2 member is the chapter's ``tdtzd-k``/``tdtzd-u``).
 - An h outside the formula's stable interval is refused (``check_h=False`` allows it, for
   stability studies).
+- The ZD options (:mod:`zdpin.solvers.options`): activation φ, integral gain h₂, noise N; the
+  general update is X_{k+1} = X_k (M_k − c_1 I)/c_0 − Σ_{j≥2} (c_j/c_0) X_{k+1−j} with
+  M_k = −τJ̇_k X_k − h φ(R_k) − h₂ Σ_{i≤k} R_i + τN_k, R_k = J_k X_k − I. The Euler start steps
+  take the options too (X_{k+1} = X_k (I + M_k)); the Newton start steps do not.
 
 Registered: ``zead4-k/-u``, ``zead5-k/-u``, ``zead6-k/-u``, ``zead7-k/-u``. Any other formula:
 ``ZeaDKnown(coefficients=[...], tau=..., h=...)`` or :class:`ZeaDUnknown`.
@@ -27,9 +31,12 @@ from typing import ClassVar
 
 import numpy as np
 
+from zdpin.activations import Activation
 from zdpin.errors import ConfigError
+from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, History, Solver, SolverTraits, register
 from zdpin.solvers.formulas import FORMULAS, ZeaDFormula, _as_formula, backward_difference
+from zdpin.solvers.options import check_zd_options, zd_options
 from zdpin.solvers.zd import _KnownGain
 
 __all__ = [
@@ -84,11 +91,17 @@ class ZeaD(Solver):
         start: ``"euler"`` (default) or ``"newton"``: the steps before the formula has its history.
         difference_order: Order of the J̇ backward difference of the ``-u`` variants (default: the
             formula's order q; the chapter's ``tdtzd-u`` uses 3 with the Taylor rule's q = 2).
-        check_h: Refuse an h outside the stable interval (default True).
+        check_h: Refuse an h (and an h₂) outside its stable interval (default True; False warns).
+        activation: φ applied to the error, e.g. ``"power:3"`` (default linear); see
+            :mod:`zdpin.activations`.
+        integral: h₂ of the integration-enhanced term (default 0: off), inside its computed
+            stable interval.
+        noise: Additive noise in the dynamics, e.g. ``"constant:0.5"``; see :mod:`zdpin.noise`.
 
     Raises:
-        ConfigError: A bad formula (the failed condition), an h outside the stable interval (the
-            interval), an unknown ``start``, or coefficients given to a named model.
+        ConfigError: A bad formula (the failed condition), an h (or h φ'(0)) outside the stable
+            interval (the interval), an h₂ outside its interval, an unknown ``start``, or
+            coefficients given to a named model.
     """
 
     formula: ClassVar[ZeaDFormula | None] = None
@@ -110,6 +123,9 @@ class ZeaD(Solver):
         start: str = "euler",
         difference_order: int | None = None,
         check_h: bool = True,
+        activation: str | Activation | None = None,
+        integral: float | None = None,
+        noise: str | Noise | None = None,
     ) -> None:
         named = type(self).formula
         if named is not None:
@@ -134,6 +150,9 @@ class ZeaD(Solver):
         if not self.jdot_known and difference_order is not None:
             self.traits = replace(self.traits, history=max(self.zead.instants - 2, len(self.difference) - 1))
         super().__init__(tau=tau, h=h, gamma=gamma)
+        self.options = zd_options(activation, integral, noise)
+        check_zd_options(self.name, self.zead, self.h, self.options, refuse=self.check_h, refuse_integral=self.check_h)
+        self._plain = self.options.plain
 
     def _check_stability(self, h: float) -> None:
         lo, hi = self.zead.stable_h
@@ -156,6 +175,12 @@ class ZeaD(Solver):
         self._tail = self._Xh.weights([0.0, *(cj / c[0] for cj in c[2:])]) if s > 2 else None
         self._eulerI = np.eye(m) * (1.0 + h)
         self._2I = np.eye(m) * 2.0
+        self._I = np.eye(m)
+        self._c1I = np.eye(m) * c[1]
+        self._S = np.zeros((m, m))  # Σ_{i≤k} R_i
+        self.last_noise = None
+        if self.options.noise is not None:
+            self.options.noise.reset()
         if self.jdot_known:
             self._gain = _KnownGain(J0.shape, h, self.tau)
         else:
@@ -176,12 +201,47 @@ class ZeaD(Solver):
 
     def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         G = self._G(J, Jdot)
+        if not self._plain:
+            return self._advance_with_options(X, J, G)
         if self._k < self._first:
             Xn = X.dot(self._2I - J.dot(X)) if self.start == "newton" else X.dot(self._eulerI - G.dot(X))
         else:
             M = G.dot(X)
             M *= -self._inv_c0
             M += self._cI
+            Xn = X.dot(M)
+            if self._tail is not None:
+                Xn -= self._Xh.combine(self._tail)
+        self._Xh.push(Xn)
+        return Xn
+
+    def _advance_with_options(self, X: FloatArray, J: FloatArray, G: FloatArray) -> FloatArray:
+        """The update with activation, integral term and noise (see the module docstring)."""
+        opts = self.options
+        h = self.h
+        R = J.dot(X)
+        R -= self._I
+        M = G.dot(X)  # τJ̇ X + h J X = τJ̇ X + h (R + I)
+        M *= -1.0
+        M += self._I * h
+        if not opts.activation.is_linear:
+            M += h * (R - opts.activation(R))
+        if opts.integral:
+            self._S += R
+            M -= opts.integral * self._S
+        newton = self._k < self._first and self.start == "newton"
+        if opts.noise is not None:
+            N = opts.noise.sample(self._k * self.tau, R.shape)
+            self.last_noise = np.zeros_like(N) if newton else N
+            M += self.tau * N
+        if newton:
+            Xn = X.dot(self._2I - J.dot(X))
+        elif self._k < self._first:
+            M += self._I
+            Xn = X.dot(M)
+        else:
+            M -= self._c1I
+            M *= self._inv_c0
             Xn = X.dot(M)
             if self._tail is not None:
                 Xn -= self._Xh.combine(self._tail)
