@@ -136,8 +136,11 @@ def test_linear_options_path_gives_the_plain_numbers(name: str) -> None:
 
 def test_models_without_options_refuse_them() -> None:
     for name in [n for n in solver_names() if not solver_class(n).traits.zd_options]:
-        with pytest.raises(ConfigError, match="takes no option activation"):
-            make_solver(name, tau=1e-3, activation="power:3")
+        with pytest.raises(ConfigError, match=r"takes no option (integral|noise)"):
+            make_solver(name, tau=1e-3, integral=0.1, noise="constant:1")
+        if name != "ctzd":  # the continuous model takes an activation only
+            with pytest.raises(ConfigError, match="takes no option activation"):
+                make_solver(name, tau=1e-3, activation="power:3")
     with pytest.raises(ConfigError, match=r"integral \(h2\) must be a finite number >= 0, got -0\.1"):
         make_solver("edtzd-u", tau=1e-3, integral=-0.1)
 
@@ -261,6 +264,28 @@ def test_activations_with_a_linear_regime_keep_the_order(spec: str) -> None:
         Xs = run_loop(make_solver("edtzd-k", tau=tau, h=0.3, activation=spec), Js, Jds)
         residual.append(np.linalg.norm(Js @ Xs - np.eye(2), axis=(1, 2))[len(Js) // 2 :].max())
     assert math.log10(residual[0] / residual[1]) == pytest.approx(2.0, abs=0.3)
+
+
+def test_ctzd_with_activation_matches_fine_integration(rng: np.random.Generator) -> None:
+    J = rng.standard_normal((2, 5))
+    Jd = 0.3 * rng.standard_normal((2, 5))
+    X0 = np.linalg.pinv(J) + 0.05 * rng.standard_normal((5, 2))
+    tau, h = 1e-2, 0.8
+    phi = parse_activation("sinh:1")
+    n = 20000
+    dt = tau / n
+    X = X0.copy()
+    for i in range(n):  # midpoint rule on the ODE, independent of the solver's RK4
+
+        def f(Y: Array, s: float) -> Array:
+            return -Y @ Jd @ Y - h / tau * Y @ phi((J + s * Jd) @ Y - np.eye(2))
+
+        Xm = X + 0.5 * dt * f(X, i * dt)
+        X = X + dt * f(Xm, (i + 0.5) * dt)
+    s = make_solver("ctzd", tau=tau, h=h, substeps=16, activation="sinh:1")
+    s.reset(J, X0=X0)
+    assert np.abs(s.step(J, Jd) - X).max() < 1e-8
+    assert np.abs(X - make_solver("ctzd", tau=tau, h=h).reset(J, X0=X0)).max() > 1e-4  # it did move
 
 
 def test_power_activation_loses_the_order() -> None:

@@ -32,7 +32,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from zdpin.activations import Activation
+from zdpin.activations import Activation, parse_activation
 from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, Solver, SolverTraits, register
@@ -79,6 +79,9 @@ class CTZD(Solver):
         gamma: ZD gain γ [1/s] instead of h.
         substeps: RK4 steps per sampling period, an integer ≥ 1 (default 2; for h ≤ 1 one to
             ten substeps give the same residual to four digits, the linearised J dominates).
+        activation: φ in Ẋ = −X J̇ X − γ X φ(J X − I), e.g. ``"sinh:1"`` (default linear, the
+            fused fast path). The continuous model takes no integral term or noise (use a
+            discrete model for those).
     """
 
     name = "ctzd"
@@ -92,6 +95,7 @@ class CTZD(Solver):
         h: float | None = None,
         gamma: float | None = None,
         substeps: int = 2,
+        activation: str | Activation | None = None,
     ) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
@@ -99,20 +103,26 @@ class CTZD(Solver):
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
         super().__init__(tau=tau, h=h, gamma=gamma)
         self.substeps = int(substeps)
-        if self.h / self.substeps >= RK4_REAL_STABILITY:
+        self.activation = parse_activation(activation)
+        slope = self.activation.slope_at_zero
+        h_eff = self.h * (slope if 0.0 < slope < math.inf else 1.0)
+        if h_eff / self.substeps >= RK4_REAL_STABILITY:
             warnings.warn(
-                f"h/substeps = {self.h / self.substeps:g} >= {RK4_REAL_STABILITY} leaves RK4's "
-                f"stability region; use substeps > {math.floor(self.h / RK4_REAL_STABILITY)}",
+                f"h/substeps = {h_eff / self.substeps:g} >= {RK4_REAL_STABILITY} leaves RK4's "
+                f"stability region; use substeps > {math.floor(h_eff / RK4_REAL_STABILITY)}",
                 ZdpinWarning,
                 stacklevel=2,
             )
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._aI = np.eye(J0.shape[0]) * (self.h / self.substeps)
+        self._I = np.eye(J0.shape[0])
 
     def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """Advance X by one sampling period with RK4 substeps (see the class docstring)."""
         assert Jdot is not None  # checked by step
+        if not self.activation.is_linear:
+            return self._advance_activation(X, J, Jdot)
         N = self.substeps
         d = self.tau / N
         a = self.h / N
@@ -140,6 +150,30 @@ class CTZD(Solver):
             K2 *= 1.0 / 6.0
             X = X + K2
             G = G1
+        return X
+
+    def _advance_activation(self, X: FloatArray, J: FloatArray, Jdot: FloatArray) -> FloatArray:
+        """RK4 of Ẋ = −X J̇_k X − γ X φ(J(s) X − I) over [t_k, t_{k+1}], J(s) = J_k + s J̇_k."""
+        N = self.substeps
+        d = self.tau / N
+        a = self.h / N
+        phi = self.activation
+        eye = self._I
+
+        def f(Y: FloatArray, s: float) -> FloatArray:
+            R = (J + s * Jdot).dot(Y)
+            R -= eye
+            out: FloatArray = -d * Y.dot(Jdot.dot(Y)) - a * Y.dot(phi(R))
+            return out
+
+        s0 = 0.0
+        for _ in range(N):
+            K1 = f(X, s0)
+            K2 = f(X + 0.5 * K1, s0 + 0.5 * d)
+            K3 = f(X + 0.5 * K2, s0 + 0.5 * d)
+            K4 = f(X + K3, s0 + d)
+            X = X + (K1 + 2.0 * (K2 + K3) + K4) / 6.0
+            s0 += d
         return X
 
 
