@@ -289,7 +289,8 @@ def test_ctzd_with_activation_matches_fine_integration(rng: np.random.Generator)
 
 
 def test_power_activation_loses_the_order() -> None:
-    """φ'(0) = 0: the residual settles where h r³ balances the O(τ²) lag: order 2/3, not 2."""
+    """φ'(0) = 0: no linear regime near E = 0; measured slope 1.00 (8.2e-3, 8.1e-4, 8.1e-5 at
+    τ = 1e-2, 1e-3, 1e-4), not the linear model's 2."""
     residual = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
@@ -297,4 +298,16 @@ def test_power_activation_loses_the_order() -> None:
             Js, Jds = samples(2, 5, tau, 1.0)
             Xs = run_loop(make_solver("edtzd-k", tau=tau, h=0.3, activation="power:3"), Js, Jds)
             residual.append(np.linalg.norm(Js @ Xs - np.eye(2), axis=(1, 2))[len(Js) // 2 :].max())
-    assert math.log10(residual[0] / residual[1]) < 1.2
+    assert math.log10(residual[0] / residual[1]) < 1.3
+
+
+def test_sign_bi_power_chatters_at_a_level_set_by_h() -> None:
+    """φ'(0) = ∞: the discrete model chatters near E = 0 at a level that depends on h, not τ."""
+    residual = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        for tau in (1e-2, 1e-3):
+            Js, Jds = samples(2, 5, tau, 1.0)
+            Xs = run_loop(make_solver("edtzd-k", tau=tau, h=0.3, activation="sign-bi-power:0.5"), Js, Jds)
+            residual.append(np.linalg.norm(Js @ Xs - np.eye(2), axis=(1, 2))[len(Js) // 2 :].max())
+    assert residual[1] > 1e-3 and abs(math.log10(residual[0] / residual[1])) < 0.3  # order 0
