@@ -48,12 +48,27 @@ def _spectral_radius(poly: np.ndarray) -> float:
     return float(np.max(np.abs(np.roots(poly)))) if len(poly) > 1 else 0.0
 
 
+def _radii(polys: np.ndarray) -> np.ndarray:
+    """Spectral radii of a stack of polynomials (rows, highest degree first), from companion matrices."""
+    lead = polys[:, :1]
+    monic = polys[:, 1:] / lead
+    d = monic.shape[1]
+    if d == 0:
+        return np.zeros(len(polys))
+    C = np.zeros((len(polys), d, d))
+    C[:, 0, :] = -monic
+    if d > 1:
+        C[:, np.arange(1, d), np.arange(d - 1)] = 1.0
+    return np.abs(np.linalg.eigvals(C)).max(axis=1)  # type: ignore[no-any-return]
+
+
 def stable_interval(poly_of: Callable[[float], np.ndarray]) -> tuple[float, float]:
     """The interval (0, p_max) of a parameter p over which the roots of ``poly_of(p)`` stay inside the unit circle.
 
-    Scans p upwards from 1e-6 (geometric to 1e-2, then steps of 5e-3 to 4 and 0.1 to 40) for the
-    first p whose spectral radius reaches 1, then bisects to double precision. Only the first
-    interval is reported (a family could turn stable again further out).
+    Scans p upwards from 1e-6 (geometric to 1e-2, then steps of 5e-3 to 4 and 0.1 to 40; the spectral
+    radii of the whole scan in one batched eigenvalue call) for the first p whose spectral radius
+    reaches 1, then bisects to double precision. Only the first interval is reported (a family could
+    turn stable again further out).
 
     Args:
         poly_of: p ↦ polynomial coefficients, highest degree first (``numpy.roots`` order).
@@ -64,21 +79,21 @@ def stable_interval(poly_of: Callable[[float], np.ndarray]) -> tuple[float, floa
     Raises:
         ConfigError: Already unstable at p = 1e-6.
     """
-    prev = 0.0
-    for p in _SCAN:
-        if _spectral_radius(poly_of(float(p))) >= 1.0:
-            if prev == 0.0:
-                raise ConfigError("unstable for every parameter value scanned (from 1e-6)")
-            lo, hi = prev, float(p)
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if _spectral_radius(poly_of(mid)) >= 1.0:
-                    hi = mid
-                else:
-                    lo = mid
-            return 0.0, lo
-        prev = float(p)
-    return 0.0, math.inf
+    radii = _radii(np.array([poly_of(float(p)) for p in _SCAN]))
+    bad = np.flatnonzero(radii >= 1.0)
+    if len(bad) == 0:
+        return 0.0, math.inf
+    i = int(bad[0])
+    if i == 0:
+        raise ConfigError("unstable for every parameter value scanned (from 1e-6)")
+    lo, hi = float(_SCAN[i - 1]), float(_SCAN[i])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _spectral_radius(poly_of(mid)) >= 1.0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.0, lo
 
 
 def backward_difference(order: int) -> tuple[float, ...]:
