@@ -204,6 +204,30 @@ def activation_orders() -> None:
     print()
 
 
+def loop() -> None:
+    from zdpin.control import RunOptions, run
+    from zdpin.paths import make_path
+    from zdpin.robot import load_robot
+
+    print(
+        "### Tracking under noise in the model's dynamics: max ||e|| [m], tau = 1 ms, kappa = 10/s, tdtzd-u h = 0.1\n"
+    )
+    print("| arm, path | noise | plain | integral h2 = 0.2 |")
+    print("|---|---|---|---|")
+    for robot_name, size, T in [("planar5", 0.3, 5.0), ("panda", 0.1, 10.0)]:
+        robot = load_robot(robot_name)
+        q = robot.q_reference
+        path = make_path("circle", np.asarray(robot.fk(q)), T, size=size, period=T)
+        opts = RunOptions(tau=1e-3, duration=T, kappa=10.0, progress=False)
+        for spec in [None, "constant:0.5", "linear:0,0.1", "uniform:0.5,1", "harmonic:0.5,3"]:
+            errs = []
+            for integ in (None, 0.2):
+                res = run(robot, path, "tdtzd-u", q0=q, options=opts, h=0.1, noise=spec, integral=integ)
+                errs.append(f"{res.max_error:.3e}" if res.status == "ok" else res.status)
+            print(f"| {robot_name}, circle r = {size:g} m, T = {T:g} s | {spec or 'none'} | {errs[0]} | {errs[1]} |")
+    print()
+
+
 SECTIONS = {
     "orders": orders,
     "ranges": ranges,
@@ -211,6 +235,7 @@ SECTIONS = {
     "sbp": sbp,
     "noise": noise,
     "activation-orders": activation_orders,
+    "loop": loop,
 }
 
 if __name__ == "__main__":
