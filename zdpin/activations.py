@@ -1,4 +1,4 @@
-"""Activation functions φ of the ZD design Ė = −γ φ(E) (``docs/theory.md#noise-and-activations``).
+r"""Activation functions φ of the ZD design Ė = −γ φ(E) (``docs/theory.md#noise-and-activations``).
 
 Applied elementwise to the model's error E; a discrete ZD model then has h φ(E_k) where the
 linear design has h E_k. Each is odd, monotone increasing, φ(0) = 0:
@@ -8,9 +8,9 @@ linear design has h E_k. Each is odd, monotone increasing, φ(0) = 0:
 | ``linear`` | e | |
 | ``power`` | e^p | p odd ≥ 3 (3) |
 | ``sigmoid`` (bipolar) | (1 − e^{−ξe}) / (1 + e^{−ξe}) = tanh(ξe/2) | ξ > 0 (4) |
-| ``power-sigmoid`` | e^p for \\|e\\| ≥ 1, else coth(ξ/2) (1 − e^{−ξe})/(1 + e^{−ξe}) | p odd ≥ 3 (3), ξ > 0 (4) |
+| ``power-sigmoid`` | e^p for \|e\| ≥ 1, else coth(ξ/2) (1 − e^{−ξe})/(1 + e^{−ξe}) | p odd ≥ 3 (3), ξ > 0 (4) |
 | ``sinh`` (hyperbolic sine) | e^{ξe} − e^{−ξe} | ξ > 0 (1) |
-| ``sign-bi-power`` | ½ (\\|e\\|^r + \\|e\\|^{1/r}) sgn e | 0 < r < 1 (0.5) |
+| ``sign-bi-power`` | ½ (\|e\|^r + \|e\|^{1/r}) sgn e | 0 < r < 1 (0.5) |
 
 The slope φ'(0) sets the step the linearised discrete model takes near E = 0: h φ'(0) must lie in
 the model's stable interval of h. ``power`` (φ'(0) = 0) and ``sign-bi-power`` (φ'(0) = ∞) have

@@ -83,7 +83,7 @@ class Linear(Noise):
         _finite("b", self.b)
 
     def sample(self, t: float, shape: tuple[int, ...]) -> FloatArray:
-        """a + b t."""
+        """The value a + b t."""
         return np.full(shape, self.a + self.b * t)
 
 
@@ -102,7 +102,7 @@ class Harmonic(Noise):
         _finite("phase", self.phase)
 
     def sample(self, t: float, shape: tuple[int, ...]) -> FloatArray:
-        """amplitude · sin(ω t + phase)."""
+        """The value amplitude · sin(ω t + phase)."""
         return np.full(shape, self.amplitude * math.sin(self.omega * t + self.phase))
 
 
