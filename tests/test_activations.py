@@ -311,3 +311,13 @@ def test_sign_bi_power_chatters_at_a_level_set_by_h() -> None:
             Xs = run_loop(make_solver("edtzd-k", tau=tau, h=0.3, activation="sign-bi-power:0.5"), Js, Jds)
             residual.append(np.linalg.norm(Js @ Xs - np.eye(2), axis=(1, 2))[len(Js) // 2 :].max())
     assert residual[1] > 1e-3 and abs(math.log10(residual[0] / residual[1])) < 0.3  # order 0
+
+
+def test_integral_range_follows_the_activation_slope() -> None:
+    """With sigmoid:ξ the linearised step is h ξ/2, and the h₂ range is that of h ξ/2."""
+    hi_plain = TAYLOR.integral_range(0.1)[1]
+    hi_sigmoid = TAYLOR.integral_range(0.1 * 1.5)[1]  # sigmoid:3 → φ'(0) = 1.5
+    assert hi_sigmoid != pytest.approx(hi_plain)
+    make_solver("tdtzd-u", tau=1e-3, h=0.1, activation="sigmoid:3", integral=0.98 * hi_sigmoid)
+    with pytest.raises(ConfigError, match=rf"0 < h2 < {hi_sigmoid:.4g} .* with activation sigmoid:3"):
+        make_solver("tdtzd-u", tau=1e-3, h=0.1, activation="sigmoid:3", integral=1.02 * hi_sigmoid)

@@ -703,3 +703,47 @@ def test_reset_validation() -> None:
     with pytest.raises(ConfigError, match="alpha must be a finite number > 0"):
         s.reset(J, init="transpose", alpha=-1.0)
     np.testing.assert_allclose(s.reset(J, init="transpose", alpha=0.1), 0.1 * J.T)
+
+
+# -- the history object and the trait table ----------------------------------------------------
+
+
+def test_history_ring() -> None:
+    from zdpin.solvers import History
+
+    h = History(3, (2, 2))
+    assert h.count == 0
+    with pytest.raises(IndexError, match="holds 0 arrays"):
+        h[0]
+    for k in range(5):
+        h.push(np.full((2, 2), float(k)))
+    assert h.count == 5 and [h[j][0, 0] for j in range(3)] == [4.0, 3.0, 2.0]
+    w = h.weights([1.0, -2.0, 0.5])
+    np.testing.assert_array_equal(h.combine(w), np.full((2, 2), 4.0 - 6.0 + 1.0))
+    h.push(np.full((2, 2), 5.0))  # the ring turns: weights follow the newest
+    np.testing.assert_array_equal(h.combine(w), np.full((2, 2), 5.0 - 8.0 + 1.5))
+    h.fill(np.ones((2, 2)))
+    assert h.count == 3 and h.combine(h.weights([1.0, 1.0, 1.0]))[0, 0] == 3.0
+    h.clear()
+    assert h.count == 0
+    with pytest.raises(ConfigError, match="at most 3 coefficients"):
+        h.weights([1.0, 2.0, 3.0, 4.0])
+    with pytest.raises(ConfigError, match="at least one array"):
+        History(0, (2,))
+
+
+def test_trait_table_and_trait_validation() -> None:
+    from zdpin.solvers import format_solvers
+
+    lines = format_solvers().splitlines()
+    assert lines[0].split()[:5] == ["name", "h", "stable", "h", "order"]
+    rows = {line.split()[0]: line for line in lines[1:]}
+    assert set(rows) == set(solver_names())
+    assert "(0, 0.2808)" in rows["zead5-u"] and "tau^4" in rows["zead5-u"] and "1 fixed" in rows["newton"]
+    assert "Moore-Penrose" in rows["zd-mp-k"] and "exact" in rows["pinv"] and "damped" in rows["dls"]
+    with pytest.raises(ConfigError, match="fixed_point must be one of right inverse, Moore-Penrose"):
+        SolverTraits(fixed_point="left inverse")
+    with pytest.raises(ConfigError, match="needs a default_h"):
+        SolverTraits(default_h=math.nan)
+    with pytest.raises(ConfigError, match="stable_h must be an interval"):
+        SolverTraits(stable_h=(1.0, 0.5))
