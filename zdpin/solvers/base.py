@@ -155,64 +155,78 @@ class SolverTraits:
 
 
 class History:
-    """The last ``length`` arrays of one shape, for multi-step rules (past X's or past J's).
+    """The last ``length`` matrices of one shape, for multi-step rules (past X's or past J's).
 
-    ``history[j]`` is the j-th newest array (``history[0]`` the last pushed). :meth:`combine`
-    forms Σ_j c_j history[j] with one product over a contiguous buffer.
+    ``history[j]`` is the j-th newest matrix (``history[0]`` the last pushed). The matrices sit
+    side by side as column blocks of one r × (length·c) array, so that a combination
+    Σ_j history[j] W_j (W_j = c_j I, or any c×c matrix in the newest block) is one product with a
+    precomputed right factor (:meth:`weights`, :meth:`combine`).
 
     Args:
-        length: How many arrays are kept, ≥ 1.
-        shape: Their shape.
+        length: How many matrices are kept, ≥ 1.
+        shape: Their shape (r, c).
     """
 
-    def __init__(self, length: int, shape: tuple[int, ...]) -> None:
+    def __init__(self, length: int, shape: tuple[int, int]) -> None:
         if length < 1:
             raise ConfigError(f"a history keeps at least one array, got length {length!r}")
         self.length = length
-        self._buf = np.zeros((length, *shape))
-        self._flat = self._buf.reshape(length, -1)
-        self._out = np.empty(self._flat.shape[1])
-        self._head = -1  # slot of the newest array
+        r, c = shape
+        self._c = c
+        self._buf = np.zeros((r, length, c))
+        self._ring = self._buf.reshape(r, length * c)
+        self._head = length - 1  # slot of the newest matrix
         self.count = 0
-        """How many arrays were pushed since the last :meth:`clear` (may exceed ``length``)."""
+        """How many matrices were pushed since the last :meth:`clear` (may exceed ``length``)."""
 
     def clear(self) -> None:
-        """Forget every array."""
-        self._head = -1
+        """Forget every matrix."""
+        self._head = self.length - 1
         self.count = 0
 
     def push(self, A: FloatArray) -> None:
-        """Add ``A`` (copied) as the newest array; the oldest falls out once ``length`` are kept."""
+        """Add ``A`` (copied) as the newest matrix; the oldest falls out once ``length`` are kept."""
         self._head = (self._head + 1) % self.length
-        self._buf[self._head] = A
+        self._buf[:, self._head, :] = A
         self.count += 1
 
     def fill(self, A: FloatArray) -> None:
         """Set every slot to ``A`` (e.g. J_{−1} = J_0), as if ``length`` copies had been pushed."""
-        self._buf[...] = A
+        self._buf[...] = A[:, None, :]
         self._head = self.length - 1
         self.count = self.length
 
     def __getitem__(self, j: int) -> FloatArray:
-        """The j-th newest array (a view into the buffer, overwritten as the history moves on)."""
+        """The j-th newest matrix (a view into the buffer, overwritten as the history moves on)."""
         if not 0 <= j < min(self.count, self.length):
             raise IndexError(f"history holds {min(self.count, self.length)} arrays, asked for the {j}-th newest")
-        return self._buf[(self._head - j) % self.length]
+        return self._buf[:, (self._head - j) % self.length, :]
 
     def weights(self, coefficients: ArrayLike) -> list[FloatArray]:
-        """Precompute ``coefficients`` (newest first, at most ``length``) for :meth:`combine`."""
-        c = np.zeros(self.length)
+        """Right factors for :meth:`combine`: c_j I for the j-th newest (at most ``length`` coefficients)."""
         given = np.asarray(coefficients, dtype=np.float64)
         if given.ndim != 1 or len(given) > self.length:
             raise ConfigError(f"at most {self.length} coefficients for this history, got {given.shape}")
-        c[: len(given)] = given
-        # for head slot r, slot (r − j) mod L holds the j-th newest: weight c_j goes there
-        return [np.array([c[(r - slot) % self.length] for slot in range(self.length)]) for r in range(self.length)]
+        c, L = self._c, self.length
+        eye = np.eye(c)
+        out = []
+        for head in range(L):  # the j-th newest sits in slot (head − j) mod L
+            R = np.zeros((L * c, c))
+            for j, w in enumerate(given):
+                slot = (head - j) % L
+                R[slot * c : (slot + 1) * c] = w * eye
+            out.append(R)
+        return out
+
+    def newest_block(self, weights: list[FloatArray]) -> FloatArray:
+        """The block of the current right factor that multiplies ``history[0]``, to write a matrix into."""
+        c = self._c
+        return weights[self._head][self._head * c : (self._head + 1) * c]
 
     def combine(self, weights: list[FloatArray]) -> FloatArray:
-        """Σ_j c_j history[j] for weights from :meth:`weights` (overwritten by the next call)."""
-        weights[self._head].dot(self._flat, out=self._out)
-        return self._out.reshape(self._buf.shape[1:])
+        """Σ_j history[j] W_j for right factors from :meth:`weights` (a new array)."""
+        out: FloatArray = self._ring.dot(weights[self._head])
+        return out
 
 
 class Solver(ABC):

@@ -59,7 +59,7 @@ def _radii(polys: np.ndarray) -> np.ndarray:
     C[:, 0, :] = -monic
     if d > 1:
         C[:, np.arange(1, d), np.arange(d - 1)] = 1.0
-    return np.abs(np.linalg.eigvals(C)).max(axis=1)  # type: ignore[no-any-return]
+    return np.abs(np.linalg.eigvals(C)).max(axis=1)
 
 
 def stable_interval(poly_of: Callable[[float], np.ndarray]) -> tuple[float, float]:

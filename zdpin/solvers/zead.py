@@ -172,7 +172,8 @@ class ZeaD(Solver):
         self._first = s - 2  # the formula runs from k = s − 2
         self._cI = np.eye(m) * ((h - c[1]) / c[0])
         self._inv_c0 = 1.0 / c[0]
-        self._tail = self._Xh.weights([0.0, *(cj / c[0] for cj in c[2:])]) if s > 2 else None
+        # X_{k+1} = [X_k … X_{k+2−s}] [M_k; −c_2/c_0 I; …] with M_k written into the newest block
+        self._right = self._Xh.weights([0.0, *(-cj / c[0] for cj in c[2:])])
         self._eulerI = np.eye(m) * (1.0 + h)
         self._2I = np.eye(m) * 2.0
         self._I = np.eye(m)
@@ -206,12 +207,10 @@ class ZeaD(Solver):
         if self._k < self._first:
             Xn = X.dot(self._2I - J.dot(X)) if self.start == "newton" else X.dot(self._eulerI - G.dot(X))
         else:
-            M = G.dot(X)
-            M *= -self._inv_c0
+            M = self._Xh.newest_block(self._right)
+            np.multiply(G.dot(X), -self._inv_c0, out=M)
             M += self._cI
-            Xn = X.dot(M)
-            if self._tail is not None:
-                Xn -= self._Xh.combine(self._tail)
+            Xn = self._Xh.combine(self._right)
         self._Xh.push(Xn)
         return Xn
 
@@ -241,10 +240,8 @@ class ZeaD(Solver):
             Xn = X.dot(M)
         else:
             M -= self._c1I
-            M *= self._inv_c0
-            Xn = X.dot(M)
-            if self._tail is not None:
-                Xn -= self._Xh.combine(self._tail)
+            np.multiply(M, self._inv_c0, out=self._Xh.newest_block(self._right))
+            Xn = self._Xh.combine(self._right)
         self._Xh.push(Xn)
         return Xn
 
