@@ -175,7 +175,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     path, q = _make_path(args, robot, q0)
     opts = _options(args, robot)
     kw = _solver_kw(args)
-    made = [make_solver(name, tau=opts.tau, **(kw if _has_gain(solver_class(name)) else {})) for name in solvers]
+    made = [make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {})) for name in solvers]
     nullspace = _nullspace(args, robot)
     rec = _open_viewer(args, f"{args.command} {robot.name}")
     results: list[tuple[str, Any]] = []
@@ -240,14 +240,6 @@ def _report_stop(stopped: BaseException, during: str) -> int:
         return stopped.exit_code if isinstance(stopped, Interrupted) else EXIT_INTERRUPTED
     print(f"zdpin: error: {type(stopped).__name__}: {stopped}; partial outputs saved", file=sys.stderr)
     return EXIT_FAILED
-
-
-def _has_gain(cls: type) -> bool:
-    """Whether a solver class takes h/γ: its ``has_gain`` trait, else whether its default h is a number."""
-    trait = getattr(getattr(cls, "traits", None), "has_gain", getattr(cls, "has_gain", None))
-    if isinstance(trait, bool):
-        return trait
-    return not math.isnan(getattr(cls, "default_h", math.nan)) and getattr(cls, "name", "") != "newton"
 
 
 def _write_outputs(args: argparse.Namespace, robot: Any, path: Any, rec: Any, results: list[tuple[str, Any]]) -> int:

@@ -1,4 +1,4 @@
-"""The chapter's zeroing-dynamics (ZD) pseudoinverse models (SPEC §2).
+"""The chapter's zeroing-dynamics (ZD) pseudoinverse models (see ``docs/theory.md#models``).
 
 All of them zero the residual X J X − X of the Getz–Marsden dynamics
 
@@ -26,11 +26,18 @@ from __future__ import annotations
 
 import math
 import warnings
+from abc import abstractmethod
+from typing import ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from zdpin.activations import Activation, parse_activation
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.solvers.base import FloatArray, Solver, register
+from zdpin.noise import Noise
+from zdpin.solvers.base import FloatArray, Solver, SolverTraits, register
+from zdpin.solvers.formulas import EULER, TAYLOR, ZeaDFormula
+from zdpin.solvers.options import check_zd_options, zd_options
 
 __all__ = ["CTZD", "EDTZDKnown", "EDTZDUnknown", "Newton", "TDTZDKnown", "TDTZDUnknown"]
 
@@ -72,12 +79,14 @@ class CTZD(Solver):
         gamma: ZD gain γ [1/s] instead of h.
         substeps: RK4 steps per sampling period, an integer ≥ 1 (default 2; for h ≤ 1 one to
             ten substeps give the same residual to four digits, the linearised J dominates).
+        activation: φ in Ẋ = −X J̇ X − γ X φ(J X − I), e.g. ``"sinh:1"`` (default linear, the
+            fused fast path). The continuous model takes no integral term or noise (use a
+            discrete model for those).
     """
 
     name = "ctzd"
     description = "Getz-Marsden continuous ZD, RK4 substeps between samples, Jdot known (chapter)"
-    needs_jdot = True
-    stable_h = None
+    traits = SolverTraits(stable_h=None, order=2.0, needs_jdot=True)
 
     def __init__(
         self,
@@ -86,6 +95,7 @@ class CTZD(Solver):
         h: float | None = None,
         gamma: float | None = None,
         substeps: int = 2,
+        activation: str | Activation | None = None,
     ) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
@@ -93,24 +103,26 @@ class CTZD(Solver):
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
         super().__init__(tau=tau, h=h, gamma=gamma)
         self.substeps = int(substeps)
-        if self.h / self.substeps >= RK4_REAL_STABILITY:
+        self.activation = parse_activation(activation)
+        slope = self.activation.slope_at_zero
+        h_eff = self.h * (slope if 0.0 < slope < math.inf else 1.0)
+        if h_eff / self.substeps >= RK4_REAL_STABILITY:
             warnings.warn(
-                f"h/substeps = {self.h / self.substeps:g} >= {RK4_REAL_STABILITY} leaves RK4's "
-                f"stability region; use substeps > {math.floor(self.h / RK4_REAL_STABILITY)}",
+                f"h/substeps = {h_eff / self.substeps:g} >= {RK4_REAL_STABILITY} leaves RK4's "
+                f"stability region; use substeps > {math.floor(h_eff / RK4_REAL_STABILITY)}",
                 ZdpinWarning,
                 stacklevel=2,
             )
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._aI = np.eye(J0.shape[0]) * (self.h / self.substeps)
+        self._I = np.eye(J0.shape[0])
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """Advance X by one sampling period with RK4 substeps (see the class docstring)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        if Jdot is None:
-            raise self._no_jdot()
+        assert Jdot is not None  # checked by step
+        if not self.activation.is_linear:
+            return self._advance_activation(X, J, Jdot)
         N = self.substeps
         d = self.tau / N
         a = self.h / N
@@ -138,13 +150,117 @@ class CTZD(Solver):
             K2 *= 1.0 / 6.0
             X = X + K2
             G = G1
-        self._X = X
-        self._k += 1
+        return X
+
+    def _advance_activation(self, X: FloatArray, J: FloatArray, Jdot: FloatArray) -> FloatArray:
+        """RK4 of Ẋ = −X J̇_k X − γ X φ(J(s) X − I) over [t_k, t_{k+1}], J(s) = J_k + s J̇_k."""
+        N = self.substeps
+        d = self.tau / N
+        a = self.h / N
+        phi = self.activation
+        eye = self._I
+
+        def f(Y: FloatArray, s: float) -> FloatArray:
+            R = (J + s * Jdot).dot(Y)
+            R -= eye
+            out: FloatArray = -d * Y.dot(Jdot.dot(Y)) - a * Y.dot(phi(R))
+            return out
+
+        s0 = 0.0
+        for _ in range(N):
+            K1 = f(X, s0)
+            K2 = f(X + 0.5 * K1, s0 + 0.5 * d)
+            K3 = f(X + 0.5 * K2, s0 + 0.5 * d)
+            K4 = f(X + K3, s0 + d)
+            X = X + (K1 + 2.0 * (K2 + K3) + K4) / 6.0
+            s0 += d
         return X
 
 
+class _WithOptions(Solver):
+    """A chapter rule that also takes the ZD options (activation, integral, noise).
+
+    Without options it runs its own update (the chapter's numbers); with them the update is the
+    ZeaD engine (:mod:`zdpin.solvers.zead`) on the rule's own formula, start and J̇ difference,
+    which for linear φ gives the same numbers to rounding.
+
+    Args:
+        tau: Sampling period τ [s].
+        h: Step size h = τγ [-] (default 0.3).
+        gamma: ZD gain γ [1/s] instead of h.
+        activation: φ applied to the residual R = J X − I, e.g. ``"power:3"`` (default linear).
+        integral: h₂ of the integration-enhanced term (default 0: off), inside its stable interval.
+        noise: Additive noise in the dynamics, e.g. ``"constant:0.5"``.
+    """
+
+    _formula: ClassVar[ZeaDFormula]
+    _start: ClassVar[str] = "euler"
+    _difference: ClassVar[int | None] = None
+
+    def __init__(
+        self,
+        *,
+        tau: float,
+        h: float | None = None,
+        gamma: float | None = None,
+        activation: str | Activation | None = None,
+        integral: float | None = None,
+        noise: str | Noise | None = None,
+    ) -> None:
+        super().__init__(tau=tau, h=h, gamma=gamma)
+        self.options = zd_options(activation, integral, noise)
+        self._engine: Solver | None = None
+        if not self.options.plain:
+            check_zd_options(self.name, self._formula, self.h, self.options, refuse=False)
+            from zdpin.solvers.zead import ZeaDKnown, ZeaDUnknown
+
+            engine = ZeaDKnown if self.traits.needs_jdot else ZeaDUnknown
+            kw = {} if self._difference is None else {"difference_order": self._difference}
+            with warnings.catch_warnings():  # checked above, as warnings of this model
+                warnings.simplefilter("ignore", ZdpinWarning)
+                self._engine = engine(
+                    coefficients=self._formula,
+                    tau=tau,
+                    h=self.h,
+                    start=self._start,
+                    check_h=False,
+                    activation=self.options.activation,
+                    integral=self.options.integral,
+                    noise=self.options.noise,
+                    **kw,
+                )
+
+    def reset(
+        self,
+        J0: ArrayLike,
+        init: str | None = None,
+        *,
+        X0: ArrayLike | None = None,
+        alpha: float | None = None,
+    ) -> FloatArray:
+        """Start (again) from J_0, clearing all history (see :meth:`Solver.reset`)."""
+        X = super().reset(J0, init, X0=X0, alpha=alpha)
+        if self._engine is not None:
+            self._engine.reset(J0, X0=X)
+        return X
+
+    @property
+    def last_noise(self) -> FloatArray | None:  # type: ignore[override]
+        """The noise N_k the last step injected (None: no noise option)."""
+        return None if self._engine is None else self._engine.last_noise
+
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+        if self._engine is not None:
+            return self._engine.step(J, Jdot)
+        return self._rule(X, J, Jdot)
+
+    @abstractmethod
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
+        """The chapter's own update (no options)."""
+
+
 @register
-class EDTZDKnown(Solver):
+class EDTZDKnown(_WithOptions):
     """Euler-type discrete ZD with J̇ known.
 
     X_{k+1} = X_k − τ X_k J̇_k X_k − h (X_k J_k X_k − X_k), stable for 0 < h < 2;
@@ -153,28 +269,21 @@ class EDTZDKnown(Solver):
 
     name = "edtzd-k"
     description = "Euler-type discrete ZD, Jdot known (chapter)"
-    needs_jdot = True
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, needs_jdot=True, zd_options=True)
+    _formula = EULER
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
         self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − (τ J̇_k + h J_k) X_k)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        if Jdot is None:
-            raise self._no_jdot()
-        X = X.dot(self._cI - self._gain(J, Jdot).dot(X))
-        self._X = X
-        self._k += 1
-        return X
+        assert Jdot is not None  # checked by step
+        return X.dot(self._cI - self._gain(J, Jdot).dot(X))
 
 
 @register
-class EDTZDUnknown(Solver):
+class EDTZDUnknown(_WithOptions):
     """Euler-type discrete ZD with J̇ unknown: τJ̇_k ≈ J_k − J_{k−1}, J_{−1} = J_0.
 
     X_{k+1} = X_k − X_k (J_k − J_{k−1}) X_k − h (X_k J_k X_k − X_k), stable for 0 < h < 2;
@@ -183,25 +292,20 @@ class EDTZDUnknown(Solver):
 
     name = "edtzd-u"
     description = "Euler-type discrete ZD, Jdot by backward difference (chapter)"
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, history=1, zd_options=True)
+    _formula = EULER
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
         self._c = 1.0 + self.h
         self._Jprev = J0.copy()  # J_{−1} = J_0
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − ((1 + h) J_k − J_{k−1}) X_k); ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         G = J * self._c
         G -= self._Jprev
-        X = X.dot(self._cI - G.dot(X))
         self._Jprev = J.copy()
-        self._X = X
-        self._k += 1
-        return X
+        return X.dot(self._cI - G.dot(X))
 
 
 @register
@@ -214,8 +318,7 @@ class Newton(Solver):
 
     name = "newton"
     description = "Newton iteration X <- 2X - XJX (h = 1, no Jdot; chapter)"
-    default_h = 1.0
-    stable_h = None
+    traits = SolverTraits(has_gain=False, default_h=1.0, stable_h=None, order=1.0)
 
     def __init__(self, *, tau: float, h: float | None = None, gamma: float | None = None) -> None:
         if h is not None and h != 1.0:
@@ -229,18 +332,12 @@ class Newton(Solver):
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._2I = np.eye(J0.shape[0]) * 2.0
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k (2 I − J_k X_k); ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        X = X.dot(self._2I - J.dot(X))
-        self._X = X
-        self._k += 1
-        return X
+        return X.dot(self._2I - J.dot(X))
 
 
-class _Taylor(Solver):
+class _Taylor(_WithOptions):
     """Shared start and history of the Taylor-type rules.
 
     X_{k+1} = −τ X_k J̇_k X_k − h (X_k J_k X_k − X_k) + 3/2 X_k − X_{k−1} + 1/2 X_{k−2}
@@ -251,7 +348,9 @@ class _Taylor(Solver):
     docstring); residual O(τ³).
     """
 
-    stable_h = (0.0, 1.0)
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=2, zd_options=True)
+    _formula = TAYLOR
+    _start = "newton"
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         m, n = J0.shape
@@ -274,10 +373,7 @@ class _Taylor(Solver):
     def _newton_start(self, X: FloatArray, J: FloatArray) -> FloatArray:
         """Steps k = 0, 1: X_{k+1} = X_k (2I − J_k X_k)."""
         Xn = X.dot(self._2I - J.dot(X))
-        k = self._k + 1
-        self._slots[k % 3][...] = Xn
-        self._X = Xn
-        self._k = k
+        self._slots[(self._k + 1) % 3][...] = Xn
         return Xn
 
     def _taylor(self, X: FloatArray, G: FloatArray) -> FloatArray:
@@ -286,10 +382,7 @@ class _Taylor(Solver):
         r = k % 3
         np.subtract(self._cI, G.dot(X), out=self._middle[r])
         Xn = self._ring.dot(self._right[r])
-        k += 1
-        self._slots[k % 3][...] = Xn
-        self._X = Xn
-        self._k = k
+        self._slots[(k + 1) % 3][...] = Xn
         return Xn
 
 
@@ -299,21 +392,17 @@ class TDTZDKnown(_Taylor):
 
     name = "tdtzd-k"
     description = "Taylor-type discrete ZD, Jdot known, Newton start (chapter)"
-    needs_jdot = True
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, needs_jdot=True, history=2, zd_options=True)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
         self._gain = _KnownGain(J0.shape, self.h, self.tau)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with τJ̇_k from ``Jdot`` (Newton for k < 2)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
+        assert Jdot is not None  # checked by step
         if self._k < 2:
             return self._newton_start(X, J)
-        if Jdot is None:
-            raise self._no_jdot()
         return self._taylor(X, self._gain(J, Jdot))
 
 
@@ -328,6 +417,8 @@ class TDTZDUnknown(_Taylor):
 
     name = "tdtzd-u"
     description = "Taylor-type discrete ZD, Jdot by 4-point difference, Newton start (chapter)"
+    traits = SolverTraits(stable_h=(0.0, 1.0), order=3.0, history=3, zd_options=True)
+    _difference = 3
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
@@ -340,11 +431,8 @@ class TDTZDUnknown(_Taylor):
         c = np.array([11.0 / 6.0 + self.h, -3.0, 1.5, -1.0 / 3.0])
         self._coef = [np.array([c[(i - s) % 4] for s in range(4)]) for i in range(4)]
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with the difference estimate of τJ̇_k; ``Jdot`` ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         k = self._k
         i = k & 3
         self._H[i] = J
