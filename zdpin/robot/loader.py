@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from zdpin.errors import ConfigError, RobotFileError, UnknownNameError, ZdpinWarning
+from zdpin.errors import ConfigError, RobotFileError, RobotModelError, UnknownNameError, ZdpinWarning
 from zdpin.robot.catalog import KNOWN_ROBOTS, KnownRobot, _robot_file, example_robot_data_share
 from zdpin.robot.model import TASKS, Robot
-from zdpin.robot.urdf import _build_model, _fill_reference, _parse_q, _reference_from_srdf
+from zdpin.robot.tree import choose_tool_frame
+from zdpin.robot.urdf import UrdfText, _fill_reference, _parse_q, _reference_from_srdf, build_model, read_urdf
 
 
 def load_robot(
@@ -25,27 +26,38 @@ def load_robot(
     lock: Mapping[str, float | None] | Sequence[str] | None = None,
     q_reference: Sequence[float] | np.ndarray | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] = (),
+    xacro_args: Mapping[str, str] | None = None,
 ) -> Robot:
-    """Load an arm by name (:data:`KNOWN_ROBOTS`) or from a URDF path.
+    """Load an arm by name (:data:`KNOWN_ROBOTS`) or from a URDF (or ``.xacro``) path.
+
+    Joint values are in joint terms: one value per joint, a continuous joint as one angle [rad].
 
     Args:
-        robot: A known name (``planar5``, ``panda``, …) or the path of a URDF file.
-        frame: Task frame; the robot's default, or for a plain URDF the last frame of the chain.
+        robot: A known name (``planar5``, ``panda``, …) or the path of a URDF or xacro file.
+        frame: Task frame; default the robot's, or for a plain URDF the tool frame a user would pick
+            (:func:`~zdpin.robot.tree.choose_tool_frame`; ``zdpin inspect`` shows why).
         task: ``planar`` (m = 2), ``position`` (m = 3) or ``pose`` (m = 6); default ``planar`` for the
             planar arms, ``position`` otherwise.
-        lock: Joints to lock: names (at their reference value) or name → value. ``None`` keeps the
-            robot's default locks (e.g. the Panda's fingers); an empty mapping locks nothing.
-        q_reference: Reference configuration of the full (unlocked) model; default from the SRDF or
-            the known robot's entry, else neutral clamped into the limits.
-        package_dirs: Extra folders for ``package://`` URIs.
+        lock: Joints to lock: names (at their reference value) or name → value (continuous joints: an
+            angle). Locking a mimicked joint locks its followers. ``None`` keeps the robot's default locks
+            (e.g. the Panda's fingers); an empty mapping locks nothing.
+        q_reference: Reference configuration: one value per joint that stays unlocked (the robot's
+            ``joint_names``; the rule ``--q0`` follows too), or one per independent joint of the whole
+            URDF, locked ones included (their values are then the lock values unless ``lock`` gives
+            them). Default: an SRDF state, the known robot's entry, else :func:`~zdpin.robot.reference.
+            choose_reference` (zero, the middle of the limits or a search, whichever has full rank).
+        package_dirs: Folders for ``package://`` URIs and xacro's ``$(find pkg)``, searched before the
+            URDF's folder, ``ROS_PACKAGE_PATH`` and ``AMENT_PREFIX_PATH``.
+        xacro_args: ``name → value`` arguments of a xacro file (``--xacro-arg name:=value``).
 
     Returns:
         The :class:`Robot`.
 
     Raises:
         UnknownNameError: unknown robot name, frame or joint name (the message lists those that exist).
-        RobotFileError: missing, empty or malformed URDF.
-        RobotModelError: floating base, or a task frame no joint moves.
+        RobotFileError: missing, empty or malformed URDF (one line naming the element); xacro problems.
+        RobotModelError: floating base, no moving joint, too many joints, a task frame no joint moves,
+            a branched tree with no single tool frame (:class:`~zdpin.robot.tree.AmbiguousFrameError`).
         ConfigError: a configuration of the wrong size or with NaN/inf, an unknown task.
     """
     entry: KnownRobot | None = None
@@ -59,63 +71,45 @@ def load_robot(
             f"unknown robot {robot!r}; known robots: {', '.join(KNOWN_ROBOTS)} (or give the path of a URDF file)"
         )
     else:
-        name = path.stem
-    full = _build_model(path)
-    dirs = [Path(d) for d in package_dirs]
+        name = path.name.split(".")[0]
+    dirs = [Path(d).resolve() for d in package_dirs]
     if entry is None or entry.source == "example-robot-data":
         with contextlib.suppress(RobotFileError):
             dirs.append(example_robot_data_share())
-    dirs.append(path.parent)
+    urdf = read_urdf(path, xacro_args, dirs)
+    full = build_model(urdf)
 
     task = task or (entry.task if entry else "position")
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}; choose one of: {', '.join(TASKS)}")
-    frame = frame or (entry.frame if entry else full.frames[full.nframes - 1].name)
+    if frame:
+        frame_reason = "given"
+    elif entry is not None:
+        frame, frame_reason = entry.frame, f"the default of the named robot {name!r}"
+    else:
+        choice = choose_tool_frame(urdf)
+        frame, frame_reason = choice.frame, choice.reason
 
     # reference configuration of the full model
-    q_full: np.ndarray | None = None
+    q_full = np.asarray(pin.neutral(full))
+    source = ""
+    srdf = _srdf_for(path, entry)
+    lock_map = _lock_map(lock, entry)
+    given_full = False
     if q_reference is not None:
-        q_full = _parse_q(q_reference, full.nq, f"q_reference of {name}")
-    elif entry is not None and entry.srdf is not None:
-        q_full = _reference_from_srdf(full, _robot_file(entry, entry.srdf), entry.reference)
-    from_neutral = q_full is None and (entry is None or entry.q_reference is None)
-    if q_full is None:
-        q_full = np.asarray(pin.neutral(full))
-        if entry is not None and entry.q_reference is not None:
-            _fill_reference(full, q_full, entry)
+        source = "given (q_reference)"
+        given_full = _fill_given(full, q_full, q_reference)
+    elif srdf is not None and (found := _reference_from_srdf(full, urdf, srdf, entry.reference if entry else None)):
+        q_full, source = found[0], f"SRDF state {found[1]!r} of {srdf.name}"
+    elif entry is not None and entry.q_reference is not None:
+        _fill_reference(full, q_full, entry)
+        source = f"the named robot {name!r}'s reference"
 
-    # which joints to lock
-    if lock is None:
-        lock_map: dict[str, float | None] = dict.fromkeys(entry.lock if entry else ())
-    elif isinstance(lock, Mapping):
-        lock_map = dict(lock)
-    else:
-        lock_map = dict.fromkeys(lock)
-    joint_ids = []
-    locked: dict[str, float] = {}
-    moving = [str(n) for n in list(full.names)[1:]]
-    for jname, value in lock_map.items():
-        if not full.existJointName(jname):
-            raise UnknownNameError(f"unknown joint {jname!r} to lock in {path.name}; joints: {', '.join(moving)}")
-        jid = full.getJointId(jname)
-        joint = full.joints[jid]
-        if value is not None:
-            if joint.nq != 1:
-                raise ConfigError(f"joint {jname!r} has {joint.nq} coordinates; lock it by name only")
-            if not math.isfinite(float(value)):
-                raise ConfigError(f"lock value of joint {jname!r} must be finite, got {value}")
-            q_full[joint.idx_q] = float(value)
-        joint_ids.append(jid)
-        locked[jname] = float(q_full[joint.idx_q])
-    if len(joint_ids) == len(moving):
-        raise ConfigError(f"cannot lock every joint of {path.name}: {', '.join(moving)}")
+    joint_ids, locked = _locks(full, urdf, lock_map, q_full, path.name)
     model = pin.buildReducedModel(full, sorted(joint_ids), q_full) if joint_ids else full
 
-    # reference configuration of the reduced model
-    q_ref: np.ndarray | None
-    if from_neutral:
-        q_ref = None  # Robot clamps the neutral configuration into the limits
-    else:
+    q_ref: np.ndarray | None = None
+    if source:
         q_ref = np.empty(model.nq)
         for j in range(1, model.njoints):
             jf = full.getJointId(model.names[j])
@@ -130,14 +124,112 @@ def load_robot(
         locked=locked,
         q_reference=q_ref,
         name=name,
+        urdf=urdf,
+        reference_source=source,
+        frame_reason=frame_reason,
     )
+    if q_reference is not None and not given_full:
+        robot_obj.q_reference = robot_obj.check_q(q_reference, "q_reference")
     missing = robot_obj.missing_meshes()
     if missing:
         shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
         warnings.warn(
             f"{path.name}: {len(missing)} mesh file(s) not found ({shown}); kinematics are unaffected, "
-            "viewers will not show them (add their folder with package_dirs)",
+            "viewers will not show them (add the folder that holds their package with --package-dir DIR, "
+            "package_dirs= in Python, or ROS_PACKAGE_PATH)",
             ZdpinWarning,
             stacklevel=2,
         )
     return robot_obj
+
+
+def _srdf_for(path: Path, entry: KnownRobot | None) -> Path | None:
+    """The SRDF of a known robot, or one beside a plain URDF (``arm.srdf`` or ``../srdf/arm.srdf``)."""
+    if entry is not None:
+        return _robot_file(entry, entry.srdf) if entry.srdf else None
+    stem = path.name.split(".")[0]
+    for candidate in (path.with_name(stem + ".srdf"), path.parent.parent / "srdf" / (stem + ".srdf")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _lock_map(
+    lock: Mapping[str, float | None] | Sequence[str] | None, entry: KnownRobot | None
+) -> dict[str, float | None]:
+    if lock is None:
+        return dict.fromkeys(entry.lock if entry else ())
+    if isinstance(lock, Mapping):
+        return dict(lock)
+    return dict.fromkeys(lock)
+
+
+def _locks(
+    full: pin.Model, urdf: UrdfText, lock_map: Mapping[str, float | None], q_full: np.ndarray, file_name: str
+) -> tuple[list[int], dict[str, float]]:
+    """The joint ids to lock (followers of locked leaders included) and name → locked value (joint terms);
+    writes the lock values into ``q_full``."""
+    moving = [str(full.names[j]) for j in range(1, full.njoints) if full.joints[j].shortname() != "JointModelMimic"]
+    joint_ids: list[int] = []
+    locked: dict[str, float] = {}
+    for jname, value in lock_map.items():
+        if not full.existJointName(jname):
+            raise UnknownNameError(f"unknown joint {jname!r} to lock in {file_name}; joints: {', '.join(moving)}")
+        uj = urdf.joint(jname)
+        if uj.mimic is not None and uj.mimic[0] in lock_map:
+            continue  # locked with its leader
+        if uj.mimic is not None:
+            raise ConfigError(
+                f"joint {jname!r} mimics {uj.mimic[0]!r}: lock {uj.mimic[0]!r} instead (its followers follow)"
+            )
+        jid = full.getJointId(jname)
+        joint = full.joints[jid]
+        if value is not None:
+            v = float(value)
+            if not math.isfinite(v):
+                raise ConfigError(f"lock value of joint {jname!r} must be finite, got {value}")
+            lo, hi = uj.lower, uj.upper
+            if uj.type != "continuous" and lo is not None and hi is not None and not lo <= v <= hi:
+                warnings.warn(
+                    f"--lock {jname}={v:g} lies outside the joint's limits [{lo:g}, {hi:g}]",
+                    ZdpinWarning,
+                    stacklevel=3,
+                )
+            if joint.nq == 2:
+                q_full[joint.idx_q], q_full[joint.idx_q + 1] = math.cos(v), math.sin(v)
+            else:
+                q_full[joint.idx_q] = v
+        if joint.nq == 2:
+            locked[jname] = math.atan2(q_full[joint.idx_q + 1], q_full[joint.idx_q])
+        else:
+            locked[jname] = float(q_full[joint.idx_q])
+        joint_ids.append(jid)
+        for follower in urdf.followers(jname):
+            if full.existJointName(follower):
+                joint_ids.append(full.getJointId(follower))
+                fj = urdf.joint(follower)
+                assert fj.mimic is not None
+                locked[follower] = fj.mimic[1] * locked[jname] + fj.mimic[2]
+    if lock_map and all(n in lock_map for n in moving):
+        raise RobotModelError(f"cannot lock every moving joint of {file_name} ({', '.join(moving)}): nothing would move")
+    return joint_ids, locked
+
+
+def _fill_given(full: pin.Model, q_full: np.ndarray, values: Sequence[float] | np.ndarray) -> bool:
+    """Write a q_reference given for every independent joint of the whole URDF (joint terms) into
+    q_full; ``False`` if it has another size (then it is one value per unlocked joint)."""
+    try:
+        a = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError(f"q_reference must be an array of numbers, got {values!r}") from None
+    independent = [j for j in range(1, full.njoints) if full.joints[j].shortname() != "JointModelMimic"]
+    if a.size != len(independent):
+        return False
+    a = _parse_q(a, a.size, "q_reference")
+    for i, j in enumerate(independent):
+        joint = full.joints[j]
+        if joint.nq == 2:
+            q_full[joint.idx_q], q_full[joint.idx_q + 1] = math.cos(a[i]), math.sin(a[i])
+        else:
+            q_full[joint.idx_q] = a[i]
+    return True

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,7 +11,8 @@ import numpy as np
 import pinocchio as pin
 
 from zdpin.errors import ConfigError, RobotModelError, UnknownNameError
-from zdpin.robot.urdf import _frame_id, _parse_q
+from zdpin.robot.meshes import MeshResolver
+from zdpin.robot.urdf import UrdfText, _frame_id, _parse_q, read_urdf
 
 TASKS: dict[str, tuple[int, ...]] = {
     "planar": (0, 1),
@@ -20,6 +21,7 @@ TASKS: dict[str, tuple[int, ...]] = {
 }
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _FLOATING = {"JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical", "JointModelSphericalZYX"}
+MAX_NV = 256  # Pinocchio's data grows as nv³ (about 55·nv³ bytes): 256 joints take about 1 GB
 
 
 @dataclass
@@ -39,6 +41,13 @@ class Robot:
         locked: Locked joint name → value [rad or m].
         q_reference: Default start configuration (nq).
         name: Robot name.
+        urdf: The URDF as read (joints, mimic relations, mesh references); read from ``urdf_path`` if not given.
+        reference_source: How ``q_reference`` was chosen (``zdpin inspect`` prints it).
+        frame_reason: Why ``frame`` is the task frame (given, the robot's default, or chosen and why).
+
+    Joint values in joint terms: one value per joint of :attr:`joint_names` (the moving, independent
+    joints that are not locked; a continuous joint is one angle). :meth:`q_from_angles` and
+    :meth:`angles` convert to and from Pinocchio's q, where a continuous joint is stored as (cos, sin).
     """
 
     model: pin.Model
@@ -49,8 +58,14 @@ class Robot:
     locked: Mapping[str, float] = field(default_factory=dict)
     q_reference: np.ndarray | None = None
     name: str = ""
+    urdf: UrdfText | None = None
+    reference_source: str = ""
+    frame_reason: str = ""
 
     def __post_init__(self) -> None:
+        if self.urdf is None:
+            self.urdf = read_urdf(self.urdf_path)
+        self.meshes = MeshResolver(self.urdf_path.parent, tuple(self.package_dirs))
         if self.task not in TASKS:
             raise ConfigError(f"unknown task {self.task!r}; choose one of: {', '.join(TASKS)}")
         floating = [
@@ -73,9 +88,22 @@ class Robot:
             )
         self.rows = np.array(TASKS[self.task])
         self.m = len(self.rows)
+        if self.model.nv > MAX_NV:
+            gb = 55 * float(self.model.nv) ** 3 / 1e9
+            raise RobotModelError(
+                f"{self.urdf_path.name} has {self.model.nv} moving joints: too large. Pinocchio's data for it "
+                f"would need about {gb:,.0f} GB (it grows as nv³); zdpin takes at most {MAX_NV} moving joints "
+                "(lock joints to stay under)"
+            )
         self._bind_data()
+        self._independent = [
+            j for j in range(1, self.model.njoints) if self.model.joints[j].shortname() != "JointModelMimic"
+        ]
         if self.q_reference is None:
-            self.q_reference = self._default_reference()
+            from zdpin.robot.reference import choose_reference
+
+            self.q_reference, how, _ = choose_reference(self)
+            self.reference_source = self.reference_source or how
         self.q_reference = self.check_q(self.q_reference, "q_reference")
         J = self.jacobian(self.q_reference)
         if not np.any(J):
@@ -116,8 +144,86 @@ class Robot:
 
     @property
     def joint_names(self) -> list[str]:
-        """Names of the moving joints, in model order."""
-        return [str(n) for n in list(self.model.names)[1:]]
+        """Names of the moving, independent, unlocked joints, in model order: one value each in
+        ``--q0``, ``q_reference`` in joint terms, exports and plots (mimic followers are left out)."""
+        return [str(self.model.names[j]) for j in self._independent]
+
+    @property
+    def coordinate_names(self) -> list[str]:
+        """One name per entry of Pinocchio's q (nq): the joint's name, or ``NAME:cos``, ``NAME:sin`` for
+        a continuous joint."""
+        out: list[str] = []
+        for j in self._independent:
+            name, joint = str(self.model.names[j]), self.model.joints[j]
+            out.extend([f"{name}:cos", f"{name}:sin"] if joint.nq == 2 else [name])
+        return out
+
+    def _continuous(self) -> list[int]:
+        """idx_q of each continuous joint (stored as cos, sin)."""
+        return [self.model.joints[j].idx_q for j in self._independent if self.model.joints[j].nq == 2]
+
+    def q_from_angles(self, values: Sequence[float] | np.ndarray, what: str = "joint values") -> np.ndarray:
+        """Pinocchio's q (nq) from one value per joint of :attr:`joint_names` [rad or m].
+
+        Raises:
+            ConfigError: not nv finite values.
+        """
+        try:
+            size = np.asarray(values, dtype=float).size
+        except (TypeError, ValueError):
+            raise ConfigError(f"{what} must be an array of {self.nv} numbers, got {values!r}") from None
+        if size != self.nv:
+            raise ConfigError(
+                f"{what} must have {self.nv} values, got {size} (one per joint: {', '.join(self.joint_names)})"
+            )
+        a = _parse_q(values, self.nv, what)
+        q = np.empty(self.nq)
+        for j in self._independent:
+            joint = self.model.joints[j]
+            iq, iv = joint.idx_q, joint.idx_v
+            if joint.nq == 2:
+                q[iq], q[iq + 1] = math.cos(a[iv]), math.sin(a[iv])
+            else:
+                q[iq] = a[iv]
+        return q
+
+    def angles(self, q: np.ndarray) -> np.ndarray:
+        """One value per joint of :attr:`joint_names` (nv) [rad or m] from q; stacks (N, nq) too."""
+        return self.joint_angles(q)
+
+    def angle_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper limits per joint of :attr:`joint_names` (nv); ±inf for continuous joints."""
+        lo, hi = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        qlo, qhi = self._limits()
+        for j in self._independent:
+            joint = self.model.joints[j]
+            if joint.nq == 1:
+                lo[joint.idx_v], hi[joint.idx_v] = qlo[joint.idx_q], qhi[joint.idx_q]
+        return lo, hi
+
+    def urdf_joint_values(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Every moving URDF joint's value [rad or m] at q (nq, or a stack (N, nq)): the joints of
+        :attr:`joint_names`, their mimic followers (multiplier · leader + offset) and the locked joints
+        (and followers of locked leaders) at their locked values. What a viewer animates."""
+        a = np.atleast_2d(self.joint_angles(q))
+        n = a.shape[0]
+        by_name = {name: a[:, i] for i, name in enumerate(self.joint_names)}
+        out: dict[str, np.ndarray] = {}
+        assert self.urdf is not None
+        for j in self.urdf.joints:
+            if not j.moves:
+                continue
+            if j.name in by_name:
+                out[j.name] = by_name[j.name]
+            elif j.name in self.locked:
+                out[j.name] = np.full(n, self.locked[j.name])
+            elif j.mimic is not None:
+                lead = by_name.get(j.mimic[0])
+                base = lead if lead is not None else np.full(n, self.locked.get(j.mimic[0], 0.0))
+                out[j.name] = j.mimic[1] * base + j.mimic[2]
+        if np.ndim(q) == 1:
+            return {k: np.asarray(v[0]) for k, v in out.items()}
+        return out
 
     @property
     def frame_names(self) -> list[str]:
@@ -151,22 +257,38 @@ class Robot:
                 hi[i] = self.model.upperPositionLimit[i]
         return lo, hi
 
-    def _default_reference(self) -> np.ndarray:
-        q = pin.neutral(self.model)
-        lo, hi = self._limits()
-        bounded = np.isfinite(lo) & np.isfinite(hi)
-        # neutral outside the limits (e.g. the Panda's joint 4): take the middle of the range
-        outside = bounded & ((q < lo) | (q > hi))
-        q[outside] = 0.5 * (lo[outside] + hi[outside])
-        return np.asarray(q)
-
     def neutral(self) -> np.ndarray:
         """Pinocchio's neutral configuration (nq)."""
         return np.asarray(pin.neutral(self.model))
 
     def check_q(self, q: Sequence[float] | np.ndarray, what: str = "q") -> np.ndarray:
-        """Validate a configuration: size nq, finite. Returns it as a float array."""
-        return _parse_q(q, self.nq, what)
+        """Validate a configuration and return Pinocchio's q (nq).
+
+        Accepts one value per joint of :attr:`joint_names` (nv; continuous joints as one angle) or, where
+        the robot has continuous joints, Pinocchio's own q (nq, with each (cos, sin) pair on the unit circle).
+
+        Raises:
+            ConfigError: another size, NaN or inf, or a (cos, sin) pair off the unit circle.
+        """
+        try:
+            size = np.asarray(q, dtype=float).size
+        except (TypeError, ValueError):
+            raise ConfigError(f"{what} must be an array of {self.nv} numbers, got {q!r}") from None
+        if size == self.nv:
+            return self.q_from_angles(q, what)
+        if size != self.nq:
+            raise ConfigError(
+                f"{what} must have {self.nv} values, got {size} (one per joint: {', '.join(self.joint_names)})"
+            )
+        out = _parse_q(q, self.nq, what)
+        for i in self._continuous():
+            r = math.hypot(out[i], out[i + 1])
+            if abs(r - 1.0) > 1e-6:
+                raise ConfigError(
+                    f"{what}: the (cos, sin) pair of a continuous joint must lie on the unit circle, got "
+                    f"({out[i]}, {out[i + 1]}); give one angle per joint instead ({self.nv} values)"
+                )
+        return out
 
     def check_v(self, v: Sequence[float] | np.ndarray, what: str = "v") -> np.ndarray:
         """Validate a velocity: size nv, finite."""
@@ -184,12 +306,32 @@ class Robot:
         The rows of J are the frame's ``LOCAL_WORLD_ALIGNED`` Jacobian rows of the task: J v is the
         velocity of the frame origin (and, for poses, its world angular velocity).
         """
-        J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, _LWA)
+        try:
+            finite = math.isfinite(q.dot(q))  # one cheap call: NaN or inf anywhere makes q·q non-finite
+            J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, _LWA)
+        except (AttributeError, TypeError, ValueError, RuntimeError):  # a list, a wrong size: say so
+            q = self._as_q(q)
+            finite = True
+            J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, _LWA)
+        if not finite:
+            self._as_q(q)  # raises, naming the values
         if self.m == 6:
             return self._task_value(), J6
         # the task rows are the first m (TASKS): a slice, not a fancy-indexed copy; f is a copy of
         # the live position view (the next forward pass overwrites the view)
         return self._position.copy(), J6[: self.m]
+
+    def _as_q(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """q as a float array of nq, or a ConfigError saying what is wrong."""
+        try:
+            arr = np.asarray(q, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ConfigError(f"q must be an array of nq = {self.nq} numbers, got {q!r}") from None
+        if arr.size != self.nq:
+            raise ConfigError(f"q must be an array of nq = {self.nq} numbers, got {arr.size}")
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(f"q must be finite, got {arr.tolist()}")
+        return arr
 
     def _task_value(self) -> np.ndarray:
         M = self._oMf[self.frame_id]
@@ -198,18 +340,18 @@ class Robot:
         return M.translation[: self.m].copy()
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        """Task value f(q): position (m = 2, 3) or ``[p, log3(R)]`` (m = 6)."""
-        pin.framesForwardKinematics(self.model, self.data, q)
+        """Task value f(q): position (m = 2, 3) or ``[p, log3(R)]`` (m = 6). q: an array (or sequence) of nq."""
+        pin.framesForwardKinematics(self.model, self.data, self._as_q(q))
         return self._task_value()
 
     def placement(self, q: np.ndarray) -> pin.SE3:
         """World placement of the task frame."""
-        pin.framesForwardKinematics(self.model, self.data, q)
+        pin.framesForwardKinematics(self.model, self.data, self._as_q(q))
         return pin.SE3(self.data.oMf[self.frame_id])
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Task Jacobian J(q) (m × nv)."""
-        return self.kinematics(q)[1]
+        return self.kinematics(self._as_q(q))[1]
 
     def jacobian_dot(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Time derivative J̇ of the task Jacobian along the motion (q, v) (m × nv)."""
@@ -261,27 +403,18 @@ class Robot:
     # -- meshes ------------------------------------------------------------------------------------------
 
     def resolve_uri(self, uri: str) -> Path | None:
-        """Resolve a mesh URI (``package://``, ``file://`` or relative) to a file, if it exists."""
-        if uri.startswith("package://"):
-            rel = uri[len("package://") :]
-            for base in self.package_dirs:
-                candidate = base / rel
-                if candidate.is_file():
-                    return candidate
-            return None
-        path = Path(uri[len("file://") :] if uri.startswith("file://") else uri)
-        if not path.is_absolute():
-            path = self.urdf_path.parent / path
-        return path if path.is_file() else None
+        """Resolve a mesh URI (``package://``, ``file://``, absolute or relative to the URDF's folder) to
+        a file, if it exists (:class:`~zdpin.robot.meshes.MeshResolver`, the one resolver zdpin uses)."""
+        return self.meshes.resolve(uri)
 
     def mesh_uris(self) -> list[str]:
-        """Every mesh filename the URDF's visuals name."""
-        root = ET.parse(self.urdf_path).getroot()
-        return [m.get("filename", "") for m in root.iter("mesh") if m.get("filename")]
+        """Every mesh filename of the URDF, visual and collision, each once."""
+        assert self.urdf is not None
+        return list(dict.fromkeys(m.uri for m in self.urdf.meshes))
 
     def missing_meshes(self) -> list[str]:
-        """Mesh URIs of the URDF that do not resolve to a file."""
-        return [uri for uri in self.mesh_uris() if self.resolve_uri(uri) is None]
+        """Mesh URIs of the URDF that do not resolve to a file, each once."""
+        return self.meshes.missing(self.mesh_uris())
 
     def describe(self) -> str:
         """One line: name, DOF, task, frame."""
