@@ -370,7 +370,7 @@ def _reference_from_srdf(
         except (ValueError, RuntimeError):
             return None
     refs = plain.referenceConfigurations
-    names = [str(k) for k in refs.keys()]
+    names = [str(e.key()) for e in refs]
     if state is None:
         state = next((s for s in ("default", "home", "ready", "zero") if s in names), names[0] if names else None)
     if state not in names:
