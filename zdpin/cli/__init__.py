@@ -1,4 +1,4 @@
-"""The ``zdpin`` command line: run, compare, paper, robots, solvers, sweep.
+"""The ``zdpin`` command line: run, compare, paper, inspect, robots, solvers, sweep.
 
 Heavy modules (Pinocchio, Rerun, matplotlib) are imported inside the commands, so
 ``zdpin --help`` starts fast. Every error the library reports becomes one line on stderr and a
@@ -106,6 +106,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             return _cmd_run(args, solvers)
         if args.command == "paper":
             return _cmd_paper(args)
+        if args.command == "inspect":
+            from zdpin.cli.inspect import cmd_inspect
+
+            return cmd_inspect(args)
         if args.command == "robots":
             return _cmd_robots()
         if args.command == "solvers":

@@ -75,7 +75,12 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--frame", help="task frame (default: the robot's tool frame)")
     g.add_argument("--task", choices=["planar", "position", "pose"], help="task kind (default per robot)")
     g.add_argument("--lock", action="append", default=[], metavar="JOINT[=VALUE]", help="lock a joint (repeatable)")
-    g.add_argument("--q0", metavar="V1,V2,...", help="start configuration (default: the robot's reference)")
+    g.add_argument(
+        "--q0", metavar="V1,V2,...", help="start configuration, one value per joint (default: the robot's reference)"
+    )
+    from zdpin.cli.inspect import add_robot_file_args
+
+    add_robot_file_args(g)  # type: ignore[arg-type]
     g = p.add_argument_group("path")
     g.add_argument(
         "--path",
@@ -163,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    from zdpin.cli.inspect import add_inspect_parser
+
+    add_inspect_parser(sub)
     sub.add_parser("robots", help="the named arms")
     sub.add_parser("solvers", help="the pseudoinverse models")
 

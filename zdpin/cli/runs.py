@@ -24,7 +24,10 @@ def _load_robot(args: argparse.Namespace) -> Any:
             name, _, value = item.partition("=")
             lock[name] = float(_floats(value, f"--lock {name}")[0]) if value else None
     q0 = _floats(args.q0, "--q0") if args.q0 else None
-    return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None), q0
+    from zdpin.cli.inspect import robot_file_kwargs
+
+    kw = robot_file_kwargs(args)  # --package-dir, --xacro-arg
+    return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None, **kw), q0
 
 
 def _make_path(args: argparse.Namespace, robot: Any, q0: Any) -> Any:

@@ -20,7 +20,7 @@ from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
 from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, Array, _check_prefix, run_label
 from zdpin.recording._streams import _RUNS, close_recording, default_blueprint, open_recording
-from zdpin.recording._urdf import _JointSet, _package_path, _urdf_joints
+from zdpin.recording._urdf import _JointSet, log_robot
 from zdpin.recording._values import _camera, _flat, _jsonable, _nullspace_norm, _task_positions
 
 if TYPE_CHECKING:
@@ -287,38 +287,7 @@ class Recorder(Sink):
         return f"{self._P.replace('/', '.')}.{what}"
 
     def _log_robot(self, robot: Robot) -> None:
-        P, rec = self._P, self.recording
-        with _package_path(robot):
-            tree = rr.urdf.UrdfTree.from_file_path(robot.urdf_path, frame_prefix=f"{P}/")
-            visuals = (  # under the run's prefix; collision geometry is left out
-                c.with_entity_path(f"/{P}/robot{c.entity_path}")
-                for c in tree.stream(include_joint_transforms=False)
-                if "/collision_geometries" not in c.entity_path
-            )
-            rr.send_chunks(visuals, recording=rec)
-        root = f"{P}/{tree.root_link().name}"
-        # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
-        rec.log(
-            f"{P}/robot/root",
-            rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root),
-            static=True,
-        )
-        model = robot.model
-        animated = []
-        for j in _urdf_joints(tree, f"{P}/"):
-            if j.moves and j.name in robot.joint_names:
-                animated.append(j)
-                self._joint_columns.append(int(model.joints[model.getJointId(j.name)].idx_v))
-                continue
-            # fixed joints ignore the value; locked ones stay at theirs
-            value = float(robot.locked.get(j.name, 0.0))
-            t, q = j.transforms(np.array([value]))
-            rec.log(
-                f"{P}/robot/static/{j.name}",
-                rr.Transform3D(translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child),
-                static=True,
-            )
-        self._joints = _JointSet(animated)
+        self._joints, self._joint_columns = log_robot(self.recording, robot, self._P)
 
     def _log_path(self, info: RunInfo) -> Array:
         duration = info.steps * info.options.tau

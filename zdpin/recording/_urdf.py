@@ -1,18 +1,31 @@
-"""The URDF joint model: each joint's parent→child transform, for the animated robot."""
+"""The robot in a recording: a URDF copy with only verified meshes, and each joint's parent→child
+transform (mimic followers included) for the animated robot.
+
+What a recording may contain: the visual meshes of the URDF that resolve (one resolver,
+:class:`~zdpin.robot.meshes.MeshResolver`) to files that are meshes by extension and by content
+(:func:`~zdpin.robot.meshes.is_mesh_file`). Anything else a URDF names (``file:///etc/passwd``, a text
+file called ``.stl``, textures) is left out, with one warning naming it; collision geometry is never
+recorded.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import math
-import os
+import tempfile
+import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
 
+from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
+from zdpin.robot.meshes import is_mesh_file
 
 if TYPE_CHECKING:
     from zdpin.robot import Robot
@@ -71,6 +84,8 @@ class _Joint:
     xyz: Array
     quat: Array  # of the origin rotation
     axis: Array
+    scale: float = 1.0  # a mimic follower's value is scale · (its column) + offset
+    offset: float = 0.0
 
     @property
     def moves(self) -> bool:
@@ -93,6 +108,9 @@ class _JointSet:
     def __init__(self, joints: Sequence[_Joint]) -> None:
         self.joints = list(joints)
         J = len(self.joints)
+        self.scale = np.array([j.scale for j in joints], dtype=float)
+        self.offset = np.array([j.offset for j in joints], dtype=float)
+        self.affine = bool(np.any(self.scale != 1.0) or np.any(self.offset != 0.0))
         self.xyz = np.array([j.xyz for j in joints]).reshape(J, 3)
         self.A = np.array([j.quat for j in joints]).reshape(J, 4)
         self.B = np.zeros((J, 4))
@@ -110,6 +128,8 @@ class _JointSet:
     def transforms(self, values: Array) -> tuple[Array, Array]:
         """Translations (n, J, 3) and quaternions (n, J, 4; xyzw) at the values (n, J)."""
         n, J = values.shape
+        if self.affine:
+            values = values * self.scale + self.offset
         t = np.broadcast_to(self.xyz, (n, J, 3))
         if self.slides:
             t = t + values[:, :, None] * self.slide
@@ -141,16 +161,82 @@ def _urdf_joints(tree: rr.urdf.UrdfTree, frame_prefix: str) -> list[_Joint]:
 
 
 @contextlib.contextmanager
-def _package_path(robot: Robot) -> Iterator[None]:
-    """Resolve ``package://`` mesh URIs against the robot's package folders (while parsing and
-    streaming a URDF: Rerun reads the meshes lazily)."""
-    old = os.environ.get("ROS_PACKAGE_PATH")
-    dirs = [str(d) for d in robot.package_dirs]
-    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([*dirs, *([old] if old else [])])
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop("ROS_PACKAGE_PATH", None)
-        else:
-            os.environ["ROS_PACKAGE_PATH"] = old
+def _recordable_urdf(robot: Robot) -> Iterator[Path]:
+    """A copy of the robot's URDF for Rerun to read (module docstring): each visual mesh replaced by the
+    absolute path of the verified mesh file it resolves to, every other file reference removed.
+    Warns once, naming the files left out because they are not meshes."""
+    assert robot.urdf is not None
+    root = ET.fromstring(robot.urdf.text)
+    skipped: list[str] = []
+    for link in root.findall("link"):
+        for collision in link.findall("collision"):
+            link.remove(collision)
+        for visual in link.findall("visual"):
+            for mesh in visual.iter("mesh"):
+                uri = mesh.get("filename", "")
+                found = robot.resolve_uri(uri)
+                if found is not None and is_mesh_file(found):
+                    mesh.set("filename", str(found))
+                else:
+                    if found is not None and uri not in skipped:
+                        skipped.append(uri if str(found) in uri else f"{uri} ({found})")
+                    link.remove(visual)  # missing meshes were reported when the robot was loaded
+                    break
+    for parent in root.iter():
+        for texture in parent.findall("texture"):
+            parent.remove(texture)
+    if skipped:
+        warnings.warn(
+            f"the recording leaves out {len(skipped)} file(s) the URDF names that are not meshes: "
+            f"{', '.join(skipped)}",
+            ZdpinWarning,
+            stacklevel=3,
+        )
+    with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
+        path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
+        path.write_text(ET.tostring(root, encoding="unicode"), encoding="utf-8")
+        yield path  # Rerun reads the meshes lazily: keep the copy while streaming
+
+
+def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[_JointSet, list[int]]:
+    """Log the robot's visual meshes and static joint transforms under the run prefix ``P``.
+
+    Returns the animated joints (moving joints of the robot and their mimic followers) and, for each,
+    its column in :meth:`Robot.angles` (a follower uses its leader's, scaled and offset).
+    """
+    with _recordable_urdf(robot) as urdf_file:
+        tree = rr.urdf.UrdfTree.from_file_path(urdf_file, frame_prefix=f"{P}/")
+        visuals = (  # under the run's prefix; collision geometry is left out
+            c.with_entity_path(f"/{P}/robot{c.entity_path}")
+            for c in tree.stream(include_joint_transforms=False)
+            if "/collision_geometries" not in c.entity_path
+        )
+        rr.send_chunks(visuals, recording=rec)
+    root = f"{P}/{tree.root_link().name}"
+    # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
+    rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)
+    column = {name: i for i, name in enumerate(robot.joint_names)}
+    assert robot.urdf is not None
+    mimic = {j.name: j.mimic for j in robot.urdf.joints if j.mimic is not None}
+    animated: list[_Joint] = []
+    columns: list[int] = []
+    for j in _urdf_joints(tree, f"{P}/"):
+        follows = mimic.get(j.name)
+        if j.moves and j.name in column:
+            animated.append(j)
+            columns.append(column[j.name])
+            continue
+        if j.moves and follows is not None and follows[0] in column:
+            j.scale, j.offset = follows[1], follows[2]
+            animated.append(j)
+            columns.append(column[follows[0]])
+            continue
+        # fixed joints ignore the value; locked ones (and followers of locked leaders) stay at theirs
+        value = float(robot.locked.get(j.name, 0.0))
+        t, q = j.transforms(np.array([value]))
+        rec.log(
+            f"{P}/robot/static/{j.name}",
+            rr.Transform3D(translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child),
+            static=True,
+        )
+    return _JointSet(animated), columns

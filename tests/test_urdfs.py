@@ -1,0 +1,204 @@
+"""Public URDFs nobody on the team wrote (tests/data/urdf): the newcomer's first command on each.
+
+``zdpin run --urdf FILE --path circle --duration 2`` with no ``--frame`` and no ``--q0`` must pick a tool
+frame and a start that work, and track the 10 cm circle to within 1 mm.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zdpin.cli import main
+from zdpin.errors import ZdpinWarning
+from zdpin.robot import load_robot
+from zdpin.robot.reference import MARGIN
+from zdpin.robot.tree import AmbiguousFrameError
+
+DATA = Path(__file__).resolve().parent / "data" / "urdf"
+XACRO = DATA / "xacro" / "abb_irb2400_support" / "urdf" / "irb2400.xacro"
+_DRIFT = (
+    "ZD drift on a well-conditioned arm: tdtzd-u's X leaves J_k's pseudoinverse (||JX - I|| = 0.33 at step 837) "
+    "while sigma_min(J) stays above 0.086; issue 14 item 3, fixed on the controller side"
+)
+
+# file, expected default tool frame, xfail reason (None: must pass today)
+ARMS = [
+    ("kuka_iiwa14.urdf", "iiwa_link_ee", None),  # 7 DoF, singular zero configuration
+    ("ur5e.urdf", "tool0", _DRIFT),  # UR-type 6 DoF
+    ("kinova_gen3.urdf", "end_effector_link", None),  # continuous joints; a camera is the last frame
+    ("kinova_gen3_robotiq_2f85.urdf", "end_effector_link", None),  # mimic joints (Robotiq 2F-85)
+    ("open_manipulator.urdf", "end_effector_link", None),  # a prismatic gripper with a mimic jaw
+    ("abb_irb120.urdf", "tool0", None),
+    ("abb_irb2400.urdf", "tool0", None),
+    ("kuka_kr16_2.urdf", "tool0", None),
+    ("sawyer.urdf", "right_hand", None),  # a head chain beside the arm
+    ("xacro/abb_irb2400_support/urdf/irb2400.xacro", "tool0", None),  # xacro with $(find pkg)
+]
+
+
+def _run(tmp_path: Path, *args: str) -> tuple[int, dict]:
+    out = tmp_path / "r.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)  # their meshes are not shipped
+        code = main(["run", *args, "--path", "circle", "--duration", "2", "--no-progress", "--json", str(out)])
+    return code, json.loads(out.read_text()) if out.exists() else {}
+
+
+def _params() -> list:
+    out = []
+    for file, frame, reason in ARMS:
+        marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+        out.append(pytest.param(file, frame, marks=marks, id=file.split("/")[-1]))
+    return out
+
+
+@pytest.mark.parametrize(("file", "frame"), _params())
+def test_newcomers_first_command_tracks_the_circle(tmp_path: Path, file: str, frame: str) -> None:
+    code, rec = _run(tmp_path, "--urdf", str(DATA / file))
+    assert rec["path"]["radius"] == pytest.approx(0.1)
+    assert f"on {frame!r}" in rec["robot"]
+    assert (code, rec["status"]) == (0, "ok"), rec.get("error")
+    assert rec["max_error"] < 1e-3
+
+
+@pytest.mark.parametrize(("file", "frame"), [(f, fr) for f, fr, _ in ARMS])
+def test_default_tool_frame_and_a_reference_with_full_rank(file: str, frame: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        robot = load_robot(DATA / file)
+    assert robot.frame == frame
+    s = np.linalg.svd(robot.jacobian(robot.q_reference), compute_uv=False)
+    assert s[-1] / s[0] >= MARGIN
+    assert robot.reference_source.split(" ")[0] in ("zero", "middle", "search:")
+
+
+def test_the_iiwa_zero_pose_is_singular_so_the_search_chooses() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        robot = load_robot(DATA / "kuka_iiwa14.urdf")
+        again = load_robot(DATA / "kuka_iiwa14.urdf")
+    s = np.linalg.svd(robot.jacobian(robot.q_from_angles(np.zeros(7))), compute_uv=False)
+    assert s[-1] < 1e-9  # straight up: singular
+    assert robot.reference_source.startswith("search: the best-conditioned of 512 seeded samples")
+    assert "zero configuration: σ_min(J) = " in robot.reference_source
+    np.testing.assert_array_equal(again.q_reference, robot.q_reference)
+
+
+# -- branched trees ------------------------------------------------------------------------------------
+
+
+def test_a_humanoid_has_no_single_tool_frame(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(AmbiguousFrameError) as info:
+        load_robot(DATA / "unitree_h1.urdf")
+    tips = sorted(t for v in info.value.candidates.values() for t in v)
+    assert tips == ["left_ankle_link", "left_elbow_link", "right_ankle_link", "right_elbow_link"]
+    msg = str(info.value)
+    assert "branched tree with 4 chains of 5 moving joints" in msg and "--frame" in msg
+    code, _ = _run(tmp_path, "--urdf", str(DATA / "unitree_h1.urdf"))
+    err = capsys.readouterr().err
+    assert code != 0 and "Candidate tip frames: chain 1 (5 joints left_hip_yaw_joint … left_ankle_joint)" in err
+
+
+@pytest.mark.parametrize("frame", ["right_elbow_link", "left_ankle_link"])
+def test_a_humanoid_tracks_with_a_frame_given(tmp_path: Path, frame: str) -> None:
+    code, rec = _run(tmp_path, "--urdf", str(DATA / "unitree_h1.urdf"), "--frame", frame)
+    assert (code, rec["status"]) == (0, "ok") and rec["max_error"] < 1e-3
+
+
+# -- inspect ---------------------------------------------------------------------------------------------
+
+
+def test_inspect_prints_joints_chains_frames_reference_and_meshes(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", "--urdf", str(DATA / "kinova_gen3_robotiq_2f85.urdf")]) == 0
+    out = capsys.readouterr().out
+    assert "joint_1                          continuous  unlimited" in out
+    assert "right_inner_finger_joint" in out and "mimics finger_joint (× -1 + 0)" in out
+    assert "1. 7 joints joint_1 … joint_7: tip frames bracelet_link, end_effector_link" in out
+    assert "default tool frame: end_effector_link  (named like a tool" in out
+    assert "camera_depth_frame (a sensor)" in out
+    assert "reference configuration: search:" in out and "sigma_min(J) = " in out
+    assert "meshes: 18 files named, 0 found, 18 missing" in out
+
+
+def test_inspect_a_branched_tree_lists_the_candidates(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", "--urdf", str(DATA / "unitree_h1.urdf")]) == 0
+    out = capsys.readouterr().out
+    assert "default tool frame: none, the tree is branched" in out and "right_elbow_link" in out
+    assert "reference configuration" not in out
+
+
+def test_inspect_a_named_robot(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", "--robot", "panda"]) == 0
+    out = capsys.readouterr().out
+    assert "default tool frame: panda_hand_tcp" in out
+    assert "reference configuration: SRDF state 'default' of panda.srdf" in out
+    assert "panda_finger_joint2" in out and "mimics panda_finger_joint1" in out
+
+
+# -- xacro -----------------------------------------------------------------------------------------------
+
+
+def test_xacro_without_the_extra_is_one_clear_line(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    monkeypatch.setitem(sys.modules, "xacro", None)
+    assert main(["run", "--urdf", str(XACRO), "--duration", "0.1", "--no-progress"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pip install 'zdpin[xacro]'" in err
+
+
+def test_xacro_args_and_missing_packages(tmp_path: Path) -> None:
+    pytest.importorskip("xacro")
+    from zdpin.errors import ConfigError, RobotFileError
+    from zdpin.robot.xacro import parse_xacro_args
+
+    with pytest.raises(ConfigError, match="--xacro-arg must be NAME:=VALUE, got 'prefix'"):
+        parse_xacro_args(["prefix"])
+    arm = tmp_path / "arm.urdf.xacro"
+    arm.write_text(
+        '<robot name="a" xmlns:xacro="http://ros.org/wiki/xacro"><xacro:arg name="prefix" default=""/>'
+        '<xacro:include filename="$(find abb_irb2400_support)/urdf/irb2400_macro.xacro"/>'
+        '<xacro:abb_irb2400 prefix="$(arg prefix)"/></robot>'
+    )
+    with pytest.raises(RobotFileError, match=r"\$\(find abb_irb2400_support\) found no package.*--package-dir"):
+        load_robot(arm)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        robot = load_robot(arm, package_dirs=[DATA / "xacro"], xacro_args={"prefix": "left_"})
+    assert robot.frame == "left_tool0" and robot.joint_names[0] == "left_joint_1"
+
+
+def test_xacro_arg_on_the_command_line(tmp_path: Path) -> None:
+    pytest.importorskip("xacro")
+    arm = tmp_path / "arm.urdf.xacro"
+    arm.write_text(
+        '<robot name="a" xmlns:xacro="http://ros.org/wiki/xacro"><xacro:arg name="prefix" default=""/>'
+        '<xacro:include filename="$(find abb_irb2400_support)/urdf/irb2400_macro.xacro"/>'
+        '<xacro:abb_irb2400 prefix="$(arg prefix)"/></robot>'
+    )
+    code, rec = _run(
+        tmp_path, "--urdf", str(arm), "--package-dir", str(DATA / "xacro"), "--xacro-arg", "prefix:=r_"
+    )
+    assert code == 0 and "on 'r_tool0'" in rec["robot"]
+
+
+def test_first_command_from_another_folder_in_a_subprocess(tmp_path: Path) -> None:
+    """The installed entry point, a relative URDF path, another working directory."""
+    rel = os.path.relpath(DATA / "kinova_gen3.urdf", tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.run(
+        [sys.executable, "-m", "zdpin", "run", "--urdf", rel, "--path", "circle", "--duration", "0.5", "--no-progress"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "status ok" in proc.stdout and "on 'end_effector_link'" in proc.stdout
