@@ -205,3 +205,207 @@ def test_bad_configuration(planar3: Robot, q: list[float]) -> None:
 def test_all_errors_share_a_base() -> None:
     for cls in (ConfigError, RobotFileError, RobotModelError, UnknownNameError):
         assert issubclass(cls, ZdpinError)
+
+
+# -- any URDF: mimic joints, joint values in joint terms, meshes, hostile files --------------------------
+
+DATA = Path(__file__).resolve().parent / "data" / "urdf"
+GEN3 = DATA / "kinova_gen3.urdf"
+GRIPPER = DATA / "kinova_gen3_robotiq_2f85.urdf"
+
+
+def _quiet_load(*args, **kwargs) -> Robot:
+    import warnings
+
+    from zdpin.errors import ZdpinWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        return load_robot(*args, **kwargs)
+
+
+def _plain_placement(text: str, values: dict[str, float], frame: str) -> pin.SE3:
+    """Placement of ``frame`` on the model without mimic joints, every joint set by name."""
+    plain = pin.buildModelFromXML(text)
+    q = pin.neutral(plain)
+    for name, v in values.items():
+        j = plain.joints[plain.getJointId(name)]
+        if j.nq == 2:
+            q[j.idx_q : j.idx_q + 2] = [math.cos(v), math.sin(v)]
+        else:
+            q[j.idx_q] = v
+    data = plain.createData()
+    pin.framesForwardKinematics(plain, data, q)
+    return data.oMf[plain.getFrameId(frame)]
+
+
+def test_mimic_followers_follow_their_leader() -> None:
+    robot = _quiet_load(GRIPPER)
+    assert (robot.nq, robot.nv) == (12, 8)  # 7 arm joints + the gripper's leader
+    assert "right_inner_finger_joint" not in robot.joint_names and "finger_joint" in robot.joint_names
+    angles = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.45])
+    values = {k: float(v) for k, v in robot.urdf_joint_values(robot.q_from_angles(angles)).items()}
+    assert values["right_inner_finger_joint"] == pytest.approx(-0.45) and values["left_inner_knuckle_joint"] == 0.45
+    robot.fk(robot.q_from_angles(angles))
+    for link in ("left_inner_finger", "right_inner_finger_pad"):
+        got = robot.data.oMf[robot.model.getFrameId(link)]
+        want = _plain_placement(robot.urdf.text, values, link)
+        np.testing.assert_allclose(got.homogeneous, want.homogeneous, atol=1e-12)
+
+
+def test_locking_a_leader_locks_its_followers() -> None:
+    robot = _quiet_load(GRIPPER, lock={"finger_joint": 0.3})
+    assert robot.nv == 7 and robot.locked["right_inner_finger_joint"] == pytest.approx(-0.3)
+    q = robot.q_from_angles(np.full(7, 0.2))
+    robot.fk(q)
+    values = {f"joint_{i}": 0.2 for i in range(1, 8)} | {k: v for k, v in robot.locked.items() if k != "finger_joint"}
+    values["finger_joint"] = 0.3
+    want = _plain_placement(robot.urdf.text, values, "left_inner_finger")
+    np.testing.assert_allclose(
+        robot.data.oMf[robot.model.getFrameId("left_inner_finger")].homogeneous, want.homogeneous, atol=1e-12
+    )
+    with pytest.raises(ConfigError, match="mimics 'finger_joint': lock 'finger_joint' instead"):
+        _quiet_load(GRIPPER, lock=["right_inner_finger_joint"])
+
+
+def test_the_recording_animates_mimic_followers() -> None:
+    import rerun as rr
+
+    from zdpin.recording._urdf import log_robot
+
+    robot = _quiet_load(GRIPPER)
+    rec = rr.RecordingStream("zdpin-test-mimic")
+    rec.memory_recording()
+    joints, columns = log_robot(rec, robot, "runs/t")
+    by_name = {j.name: (j, c) for j, c in zip(joints.joints, columns, strict=True)}
+    follower, col = by_name["right_inner_finger_joint"]
+    assert col == robot.joint_names.index("finger_joint") and follower.scale == -1.0
+    assert len(joints.joints) == 13  # 7 arm joints, the leader and its 5 followers
+
+
+def test_continuous_joints_take_one_angle_each() -> None:
+    robot = _quiet_load(GEN3)
+    assert (robot.nq, robot.nv, len(robot.joint_names)) == (11, 7, 7)
+    assert robot.coordinate_names[:3] == ["joint_1:cos", "joint_1:sin", "joint_2"]
+    a = np.array([0.5, 0.2, -2.5, 1.0, 3.0, -0.4, 0.1])
+    q = robot.check_q(a, "--q0")
+    assert q.shape == (11,)
+    np.testing.assert_allclose(robot.angles(q), a, atol=1e-12)
+    np.testing.assert_array_equal(robot.check_q(q), q)  # Pinocchio's q is still accepted
+    bad = q.copy()
+    bad[:2] = 0.0
+    with pytest.raises(ConfigError, match=r"unit circle, got \(0.0, 0.0\); give one angle per joint instead"):
+        robot.check_q(bad)
+    with pytest.raises(ConfigError, match=r"q0 must have 7 values, got 9 \(one per joint: joint_1, joint_2"):
+        robot.check_q(np.zeros(9), "q0")
+    locked = _quiet_load(GEN3, lock={"joint_1": 0.5})
+    assert locked.locked["joint_1"] == pytest.approx(0.5) and locked.nv == 6
+
+
+def test_q_reference_counts_like_q0() -> None:
+    a = [0.1, -0.3, 0.2, 1.0, 0.4, -0.6, 0.7]
+    robot = _quiet_load(GEN3, q_reference=a)
+    np.testing.assert_allclose(robot.angles(robot.q_reference), a, atol=1e-12)
+    assert robot.reference_source == "given (q_reference)"
+    # with a lock: one value per unlocked joint, or one per joint of the whole URDF
+    six = _quiet_load(GEN3, lock=["joint_7"], q_reference=a[:6])
+    seven = _quiet_load(GEN3, lock=["joint_7"], q_reference=a)
+    np.testing.assert_allclose(six.q_reference, seven.q_reference)
+    assert seven.locked["joint_7"] == pytest.approx(0.7)
+
+
+def test_lock_outside_the_limits_warns() -> None:
+    from zdpin.errors import ZdpinWarning
+
+    with pytest.warns(ZdpinWarning, match=r"--lock joint2=100 lies outside the joint's limits \[-6.28319, 6.28319\]"):
+        load_robot("planar3", lock={"joint2": 100.0})
+
+
+def test_kinematics_of_nan_and_of_lists(planar5: Robot) -> None:
+    with pytest.raises(ConfigError, match="q must be finite"):
+        planar5.kinematics(np.full(5, math.nan))
+    np.testing.assert_allclose(planar5.fk([0.1] * 5), planar5.fk(np.full(5, 0.1)))
+    _f, J = planar5.kinematics([0.1] * 5)  # type: ignore[arg-type]
+    assert J.shape == (2, 5)
+    with pytest.raises(ConfigError, match=r"q must be an array of nq = 5 numbers, got 4"):
+        planar5.fk([0.1] * 4)
+
+
+def _bad(tmp_path: Path, text: str) -> str:
+    p = tmp_path / "bad.urdf"
+    p.write_text(text)
+    with pytest.raises(ZdpinError) as info:
+        load_robot(p)
+    msg = str(info.value)
+    assert "\n" not in msg and ".cpp" not in msg and "urdfdom/" not in msg
+    return msg
+
+
+_TWO = planar_urdf([1.0, 1.0])
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('<robot name="r"/>', "defines no <link>"),
+        (_TWO.replace('<link name="link2">', '<link name="link1">', 1), "defines link 'link1' twice"),
+        (_TWO.replace('xyz="1.0 0.0 0.0"', 'xyz="nan 0.0 0.0"', 1), "must be 3 finite numbers, got 'nan 0.0 0.0'"),
+        (_TWO.replace("</robot>", '<link name="stray"/></robot>'), "has 2 root links (base_link, stray)"),
+        (_TWO.replace('type="revolute"', 'type="fixed"'), "has no moving joint (its 3 joints are all fixed)"),
+        (_TWO.replace('type="revolute"', 'type="twisty"', 1), "has type 'twisty'; URDF joint types are"),
+    ],
+    ids=["empty", "duplicate-link", "nan-origin", "two-roots", "all-fixed", "bad-type"],
+)
+def test_urdf_errors_are_one_line_in_urdf_terms(tmp_path: Path, text: str, expected: str) -> None:
+    assert expected in _bad(tmp_path, text)
+
+
+def test_a_kinematic_loop_names_the_joint(tmp_path: Path) -> None:
+    loop = _TWO.replace(
+        "</robot>",
+        '<joint name="closing" type="revolute"><parent link="base_link"/><child link="link2"/>'
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>',
+    )
+    msg = _bad(tmp_path, loop)
+    assert "kinematic loop" in msg and "'closing'" in msg and "'link2'" in msg
+
+
+def test_a_2000_link_chain_is_refused_before_pinocchio_allocates(tmp_path: Path) -> None:
+    p = tmp_path / "long.urdf"
+    joint = (
+        '<link name="l{i}"/><joint name="j{i}" type="revolute"><parent link="l{p}"/><child link="l{i}"/>'
+        '<origin xyz="0 0 0.01"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+    )
+    p.write_text(
+        '<robot name="long"><link name="l0"/>'
+        + "".join(joint.format(i=i, p=i - 1) for i in range(1, 2001))
+        + "</robot>"
+    )
+    with pytest.raises(RobotModelError, match=r"has 2000 moving joints: too large.*about 440 GB.*at most 256"):
+        load_robot(p)
+
+
+def test_a_huge_comment_is_parsed_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import xml.etree.ElementTree as ET
+
+    big = _TWO.replace("<robot", "<!--" + "x" * 8_000_000 + "-->\n<robot", 1)
+    p = tmp_path / "big.urdf"
+    p.write_text(big)
+    calls: list[int] = []
+    real = ET.fromstring
+
+    def counting(text, *args, **kwargs):
+        if len(text) > 1_000_000:
+            calls.append(len(text))
+        return real(text, *args, **kwargs)
+
+    monkeypatch.setattr(ET, "fromstring", counting)
+    monkeypatch.setattr(ET, "parse", lambda *a, **k: pytest.fail("ET.parse is quadratic on huge comments"))
+    robot = _quiet_load(p, task="planar")
+    assert len(calls) == 1 and robot.nv == 2
+    assert robot.missing_meshes() == [] and len(calls) == 1  # the mesh list reuses the parse
+
+
+def test_xml_entities_are_refused(tmp_path: Path) -> None:
+    text = '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaa">]>' + _TWO.split("?>", 1)[1]
+    assert "declares XML entities" in _bad(tmp_path, text)

@@ -182,9 +182,7 @@ def test_xacro_arg_on_the_command_line(tmp_path: Path) -> None:
         '<xacro:include filename="$(find abb_irb2400_support)/urdf/irb2400_macro.xacro"/>'
         '<xacro:abb_irb2400 prefix="$(arg prefix)"/></robot>'
     )
-    code, rec = _run(
-        tmp_path, "--urdf", str(arm), "--package-dir", str(DATA / "xacro"), "--xacro-arg", "prefix:=r_"
-    )
+    code, rec = _run(tmp_path, "--urdf", str(arm), "--package-dir", str(DATA / "xacro"), "--xacro-arg", "prefix:=r_")
     assert code == 0 and "on 'r_tool0'" in rec["robot"]
 
 

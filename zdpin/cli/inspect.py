@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import warnings
 from pathlib import Path
 from typing import Any
@@ -84,10 +85,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         load_robot(args.robot)  # raises the unknown-name error with the list
         return 2
     dirs = [Path(d).resolve() for d in kw["package_dirs"]]
-    try:
+    with contextlib.suppress(Exception):  # optional: only for package:// of example-robot-data
         dirs.append(example_robot_data_share())
-    except Exception:  # optional: only for package:// of example-robot-data
-        pass
     urdf = read_urdf(path, kw["xacro_args"], dirs)
     full = build_model(urdf)
     moving = [j for j in urdf.joints if j.moves]
@@ -129,8 +128,10 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ZdpinWarning)
             robot = load_robot(source, frame=args.frame, task=args.task, lock=lock, **kw)
-        s = np.linalg.svd(robot.jacobian(robot.q_reference), compute_uv=False)
-        angles = ", ".join(f"{n}={a:.3g}" for n, a in zip(robot.joint_names, robot.angles(robot.q_reference)))
+        q_ref = np.asarray(robot.q_reference, dtype=float)
+        s = np.linalg.svd(robot.jacobian(q_ref), compute_uv=False)
+        values = robot.angles(q_ref)
+        angles = ", ".join(f"{n}={a:.3g}" for n, a in zip(robot.joint_names, values, strict=True))
         print(f"\ntask: {robot.task} on {robot.frame!r} ({robot.frame_reason})")
         print(f"reference configuration: {robot.reference_source}")
         print(f"  {angles}")

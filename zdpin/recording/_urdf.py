@@ -187,8 +187,7 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
             parent.remove(texture)
     if skipped:
         warnings.warn(
-            f"the recording leaves out {len(skipped)} file(s) the URDF names that are not meshes: "
-            f"{', '.join(skipped)}",
+            f"the recording leaves out {len(skipped)} file(s) the URDF names that are not meshes: {', '.join(skipped)}",
             ZdpinWarning,
             stacklevel=3,
         )

@@ -211,7 +211,9 @@ def _locks(
                 assert fj.mimic is not None
                 locked[follower] = fj.mimic[1] * locked[jname] + fj.mimic[2]
     if lock_map and all(n in lock_map for n in moving):
-        raise RobotModelError(f"cannot lock every moving joint of {file_name} ({', '.join(moving)}): nothing would move")
+        raise RobotModelError(
+            f"cannot lock every moving joint of {file_name} ({', '.join(moving)}): nothing would move"
+        )
     return joint_ids, locked
 
 

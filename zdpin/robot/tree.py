@@ -104,12 +104,12 @@ def gripper_joints(urdf: UrdfText) -> set[str]:
     """Moving joints of a gripper: named or moving like a finger, a prismatic ``*gripper*`` joint, or
     a joint with a mimic follower on the same parent link (two jaws driven together)."""
     out = set()
+    paired = {(f.mimic[0], f.parent) for f in urdf.joints if f.mimic is not None}
     for j in urdf.joints:
         if not j.moves:
             continue
-        if _FINGER.search(j.name) or _FINGER.search(j.child) or (j.type == "prismatic" and "gripper" in j.name.lower()):
-            out.add(j.name)
-        elif any(f.mimic is not None and f.mimic[0] == j.name and f.parent == j.parent for f in urdf.joints):
+        named = _FINGER.search(j.name) or _FINGER.search(j.child)
+        if named or (j.type == "prismatic" and "gripper" in j.name.lower()) or (j.name, j.parent) in paired:
             out.add(j.name)
     return out
 

@@ -307,9 +307,7 @@ def _check_tree(joints: Sequence[UrdfJoint], links: Sequence[str], name: str) ->
             )
 
 
-def read_urdf(
-    path: Path, xacro_args: Mapping[str, str] | None = None, package_dirs: Sequence[Path] = ()
-) -> UrdfText:
+def read_urdf(path: Path, xacro_args: Mapping[str, str] | None = None, package_dirs: Sequence[Path] = ()) -> UrdfText:
     """Read a URDF (or a ``.xacro`` file, expanded with the ``xacro`` extra) and check it.
 
     Raises:
