@@ -200,3 +200,130 @@ def test_first_command_from_another_folder_in_a_subprocess(tmp_path: Path) -> No
     )
     assert proc.returncode == 0, proc.stderr
     assert "status ok" in proc.stdout and "on 'end_effector_link'" in proc.stdout
+
+
+# -- meshes ------------------------------------------------------------------------------------------------
+
+STL = DATA / "meshes" / "link_5.stl"
+
+
+def _arm(visuals: dict[str, str], collision: str | None = None) -> str:
+    """A two-joint arm whose links show the given mesh URIs (and one collision mesh on link1)."""
+
+    def link(name: str) -> str:
+        vis = f'<visual><geometry><mesh filename="{visuals[name]}"/></geometry></visual>' if name in visuals else ""
+        col = f'<collision><geometry><mesh filename="{collision}"/></geometry></collision>' if collision else ""
+        return f'<link name="{name}">{vis}{col if name == "link1" else ""}</link>'
+
+    joint = (
+        '<joint name="{n}" type="revolute"><parent link="{p}"/><child link="{c}"/><origin xyz="{x} 0 0"/>'
+        '<axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="5"/></joint>'
+    )
+    return (
+        '<robot name="arm">'
+        + "".join(link(n) for n in ("base_link", "link1", "link2", "tool0"))
+        + joint.format(n="joint1", p="base_link", c="link1", x=0.0)
+        + joint.format(n="joint2", p="link1", c="link2", x=0.5)
+        + '<joint name="tool_joint" type="fixed"><parent link="link2"/><child link="tool0"/>'
+        '<origin xyz="0.5 0 0"/></joint></robot>'
+    )
+
+
+def _mesh_entities(rrd: Path) -> set[str]:
+    import rerun as rr
+
+    out = set()
+    for chunk in rr.chunk.RrdReader(rrd).stream():
+        if "/visual_geometries/" in chunk.entity_path and "Asset3D:blob" in chunk.to_record_batch().schema.names:
+            out.add(chunk.entity_path.split("/visual_geometries/")[1].split("/")[0])  # the link
+    return out
+
+
+def test_only_real_meshes_go_into_a_recording_made_from_another_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "robots" / "meshes").mkdir(parents=True)
+    (tmp_path / "robots" / "meshes" / "link_5.stl").write_bytes(STL.read_bytes())
+    pkg = tmp_path / "pkgs" / "demo_description" / "meshes"
+    pkg.mkdir(parents=True)
+    (pkg / "link_5.stl").write_bytes(STL.read_bytes())
+    fake = tmp_path / "notes.stl"
+    fake.write_text("solid? no: hello secret-token-42\n")
+    arm = tmp_path / "robots" / "arm" / "arm.urdf"
+    arm.parent.mkdir()
+    arm.write_text(
+        _arm(
+            {
+                "base_link": str(fake),  # an absolute path to a file that is not a mesh
+                "link1": "../meshes/link_5.stl",  # relative to the URDF's folder
+                "link2": "package://demo_description/meshes/link_5.stl",  # through --package-dir
+                "tool0": "file:///etc/passwd",
+            }
+        )
+    )
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    args = ["run", "--urdf", os.path.relpath(arm), "--package-dir", os.path.relpath(tmp_path / "pkgs")]
+    code = main([*args, "--task", "planar", "--duration", "0.2", "--no-progress", "--save", "out.rrd"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "not found" not in err  # every file resolves; two of them are not meshes
+    assert "leaves out 2 file(s) the URDF names that are not meshes" in err
+    assert str(fake) in err and "file:///etc/passwd" in err
+    assert _mesh_entities(elsewhere / "out.rrd") == {"link1", "link2"}
+    data = (elsewhere / "out.rrd").read_bytes()
+    assert b"secret-token-42" not in data and b"root:x:0" not in data
+
+
+def test_is_mesh_file_checks_extension_and_content(tmp_path: Path) -> None:
+    from zdpin.robot.meshes import is_mesh_file
+
+    assert is_mesh_file(STL)
+    cases = {
+        "ascii.stl": b"solid t\nfacet normal 0 0 1\nendsolid t\n",
+        "cube.obj": b"# cube\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        "s.dae": b'<?xml version="1.0"?><COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema"/>',
+        "s.gltf": b'{"asset": {"version": "2.0"}}',
+    }
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+        assert is_mesh_file(tmp_path / name), name
+    glb = b"glTF" + (2).to_bytes(4, "little") + (20).to_bytes(4, "little") + b"\0" * 8
+    (tmp_path / "s.glb").write_bytes(glb)
+    assert is_mesh_file(tmp_path / "s.glb")
+    bad = {"passwd.stl": b"root:x:0:0:root:/root:/bin/bash\n", "x.dae": b"<html/>", "x.obj": b"hello world\n"}
+    for name, data in bad.items():
+        (tmp_path / name).write_bytes(data)
+        assert not is_mesh_file(tmp_path / name), name
+    assert not is_mesh_file(Path("/etc/passwd"))
+    (tmp_path / "mesh.txt").write_bytes(STL.read_bytes())
+    assert not is_mesh_file(tmp_path / "mesh.txt")  # the content is right, the extension is not
+
+
+def test_one_warning_lists_each_missing_mesh_once(tmp_path: Path) -> None:
+    arm = tmp_path / "arm.urdf"
+    arm.write_text(_arm({"link1": "package://nowhere/a.stl", "link2": "b.stl"}, collision="package://nowhere/a.stl"))
+    with pytest.warns(ZdpinWarning) as caught:
+        load_robot(arm)
+    texts = [str(w.message) for w in caught if "mesh" in str(w.message)]
+    assert len(texts) == 1
+    assert "2 mesh file(s) not found (package://nowhere/a.stl, b.stl)" in texts[0] and "--package-dir" in texts[0]
+
+
+@pytest.mark.parametrize("variable", ["ROS_PACKAGE_PATH", "AMENT_PREFIX_PATH"])
+def test_packages_found_through_the_environment_do_not_warn(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, variable: str
+) -> None:
+    root = tmp_path / ("share" if variable == "AMENT_PREFIX_PATH" else "src")
+    (root / "demo" / "meshes").mkdir(parents=True)
+    (root / "demo" / "meshes" / "m.stl").write_bytes(STL.read_bytes())
+    arm = tmp_path / "elsewhere" / "arm.urdf"
+    arm.parent.mkdir()
+    arm.write_text(_arm({"link1": "package://demo/meshes/m.stl"}))
+    monkeypatch.setenv(variable, str(tmp_path if variable == "AMENT_PREFIX_PATH" else root))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ZdpinWarning)
+        robot = load_robot(arm)
+    assert robot.resolve_uri("package://demo/meshes/m.stl") == (root / "demo" / "meshes" / "m.stl").resolve()
