@@ -25,14 +25,15 @@ from zdpin.robot.tree import AmbiguousFrameError
 DATA = Path(__file__).resolve().parent / "data" / "urdf"
 XACRO = DATA / "xacro" / "abb_irb2400_support" / "urdf" / "irb2400.xacro"
 _DRIFT = (
-    "ZD drift on a well-conditioned arm: tdtzd-u's X leaves J_k's pseudoinverse (||JX - I|| = 0.33 at step 837) "
-    "while sigma_min(J) stays above 0.086; issue 14 item 3, fixed on the controller side"
+    "ZD drift on a well-conditioned arm: from the UR5e's zero configuration (sigma_min/sigma_max = 0.15) tdtzd-u's "
+    "X leaves J_k's pseudoinverse (||JX - I|| = 0.33, stop at step 837) while sigma_min(J) stays above 0.086; "
+    "issue 14 item 3, the controller side"
 )
 
 # file, expected default tool frame, xfail reason (None: must pass today)
 ARMS = [
     ("kuka_iiwa14.urdf", "iiwa_link_ee", None),  # 7 DoF, singular zero configuration
-    ("ur5e.urdf", "tool0", _DRIFT),  # UR-type 6 DoF
+    ("ur5e.urdf", "tool0", None),  # UR-type 6 DoF
     ("kinova_gen3.urdf", "end_effector_link", None),  # continuous joints; a camera is the last frame
     ("kinova_gen3_robotiq_2f85.urdf", "end_effector_link", None),  # mimic joints (Robotiq 2F-85)
     ("open_manipulator.urdf", "end_effector_link", None),  # a prismatic gripper with a mimic jaw
@@ -67,6 +68,12 @@ def test_newcomers_first_command_tracks_the_circle(tmp_path: Path, file: str, fr
     assert f"on {frame!r}" in rec["robot"]
     assert (code, rec["status"]) == (0, "ok"), rec.get("error")
     assert rec["max_error"] < 1e-3
+
+
+@pytest.mark.xfail(strict=True, reason=_DRIFT)
+def test_the_ur5e_from_its_zero_configuration(tmp_path: Path) -> None:
+    code, rec = _run(tmp_path, "--urdf", str(DATA / "ur5e.urdf"), "--q0", "0,0,0,0,0,0")
+    assert (code, rec["status"]) == (0, "ok") and rec["max_error"] < 1e-3
 
 
 @pytest.mark.parametrize(("file", "frame"), [(f, fr) for f, fr, _ in ARMS])
@@ -327,3 +334,14 @@ def test_packages_found_through_the_environment_do_not_warn(
         warnings.simplefilter("error", ZdpinWarning)
         robot = load_robot(arm)
     assert robot.resolve_uri("package://demo/meshes/m.stl") == (root / "demo" / "meshes" / "m.stl").resolve()
+
+
+def test_q0_and_lock_in_joint_terms_on_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gen3 = str(DATA / "kinova_gen3.urdf")
+    code, rec = _run(tmp_path, "--urdf", gen3, "--q0", "0.1,-0.3,0.2,1.0,0.4,-0.6,0.7")  # 7 joints, 7 values
+    assert (code, rec["status"]) == (0, "ok") and rec["max_error"] < 1e-3
+    code, rec = _run(tmp_path, "--urdf", gen3, "--lock", "joint_7=0.5")  # a continuous joint, one angle
+    assert code == 0 and rec["settings"]["locked"] == {"joint_7": 0.5}
+    capsys.readouterr()
+    code, _ = _run(tmp_path, "--urdf", gen3, "--q0", "1,0,0,0,0,0,0,0,0,0,0,0")
+    assert code == 2 and "--q0 must have 7 values, got 12 (one per joint: joint_1, joint_2" in capsys.readouterr().err

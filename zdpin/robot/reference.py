@@ -20,7 +20,7 @@ import numpy as np
 if TYPE_CHECKING:
     from zdpin.robot.model import Robot
 
-MARGIN = 0.05  # σ_min/σ_max at least this (a condition number of at most 20)
+MARGIN = 0.2  # σ_min/σ_max at least this (a condition number of at most 5)
 SAMPLES = 512
 SEED = 0
 
