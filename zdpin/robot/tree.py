@@ -33,7 +33,7 @@ _SENSOR = re.compile(
     re.I,
 )
 _HELPER = re.compile(r"collision|(^|_)sc($|_)|_sc_|(^|_)inertia|dummy|virtual|(^|_)fake", re.I)
-_FINGER = re.compile(r"finger|knuckle|(^|_)pad($|_)|jaw|thumb|(^|_)tip($|_)|claw|phalan|(^|_)nail", re.I)
+_FINGER = re.compile(r"finger|knuckle|(^|_)pad($|_)|jaw|thumb|claw|phalan|(^|_)nail", re.I)
 
 
 class AmbiguousFrameError(RobotModelError):
