@@ -409,3 +409,24 @@ def test_a_huge_comment_is_parsed_once(tmp_path: Path, monkeypatch: pytest.Monke
 def test_xml_entities_are_refused(tmp_path: Path) -> None:
     text = '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaa">]>' + _TWO.split("?>", 1)[1]
     assert "declares XML entities" in _bad(tmp_path, text)
+
+
+def test_mimic_joints_pinocchio_cannot_model_move_independently(tmp_path: Path) -> None:
+    from zdpin.errors import ZdpinWarning
+
+    joint = (
+        '<joint name="{n}" type="revolute"><parent link="{p}"/><child link="{c}"/><origin xyz="0.5 0 0"/>'
+        '<axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="5"/>{m}</joint>'
+    )
+    text = (
+        '<robot name="r"><link name="base"/><link name="a"/><link name="x"/><link name="b"/><link name="tool0"/>'
+        + joint.format(n="follower", p="base", c="a", m='<mimic joint="leader"/>')  # before its leader
+        + joint.format(n="shoulder", p="base", c="x", m="")
+        + joint.format(n="leader", p="x", c="b", m="")
+        + '<joint name="t" type="fixed"><parent link="b"/><child link="tool0"/></joint></robot>'
+    )
+    p = tmp_path / "order.urdf"
+    p.write_text(text)
+    with pytest.warns(ZdpinWarning, match="cannot model its mimic joints .*they move as independent joints"):
+        robot = load_robot(p, task="planar")
+    assert robot.nv == 3 and robot.frame == "tool0"

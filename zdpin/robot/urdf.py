@@ -336,18 +336,35 @@ def build_model(urdf: UrdfText) -> pin.Model:
     if not any(j.moves for j in urdf.joints):
         count = f"its {len(urdf.joints)} joints are all fixed" if urdf.joints else "it has no joint"
         raise RobotModelError(f"{urdf.file_name} has no moving joint ({count}): there is nothing to control")
-    with _captured_stderr() as err:
-        try:
-            model = pin.buildModelFromXML(urdf.text, True)
-        except (ValueError, RuntimeError) as exc:
-            failure: Exception | None = exc
-        else:
-            failure = None
+    model, failure, err = _pin_build(urdf.text, mimic=True)
+    if failure is not None and "mimic" in str(failure).lower():
+        plain, plain_failure, _ = _pin_build(urdf.text, mimic=False)
+        if plain_failure is None:
+            import warnings
+
+            from zdpin.errors import ZdpinWarning
+
+            warnings.warn(
+                f"{urdf.file_name}: Pinocchio cannot model its mimic joints ({str(failure).strip()[:120]}); "
+                "they move as independent joints here",
+                ZdpinWarning,
+                stacklevel=3,
+            )
+            return plain
     if failure is not None:
         lines = [s for s in [*err, str(failure)] if s]
         detail = next((s for s in " ".join(lines).splitlines() if s.strip()), "")
         raise RobotFileError(f"cannot build a model from URDF {urdf.path}: {detail[:300]}") from failure
     return model
+
+
+def _pin_build(text: str, mimic: bool) -> tuple[pin.Model, Exception | None, list[str]]:
+    with _captured_stderr() as err:
+        try:
+            return pin.buildModelFromXML(text, mimic), None, err
+        except (ValueError, RuntimeError) as exc:
+            failure = exc
+    return pin.Model(), failure, err
 
 
 def _build_model(path: Path) -> pin.Model:
