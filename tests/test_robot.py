@@ -430,3 +430,16 @@ def test_mimic_joints_pinocchio_cannot_model_move_independently(tmp_path: Path) 
     with pytest.warns(ZdpinWarning, match="cannot model its mimic joints .*they move as independent joints"):
         robot = load_robot(p, task="planar")
     assert robot.nv == 3 and robot.frame == "tool0"
+
+
+def test_an_implicit_world_link_is_accepted(tmp_path: Path) -> None:
+    text = _TWO.replace(
+        '<link name="base_link">',
+        '<joint name="world_joint" type="fixed"><parent link="world"/><child link="base_link"/></joint>\n'
+        '  <link name="base_link">',
+        1,
+    )
+    p = tmp_path / "gazebo.urdf"
+    p.write_text(text)
+    robot = load_robot(p, task="planar", q_reference=[0.3, 0.6])
+    assert robot.urdf is not None and robot.urdf.root == "world" and robot.frame == "end_effector"

@@ -189,15 +189,24 @@ def parse_urdf_text(data: bytes | str, path: Path) -> UrdfText:
                     meshes.append(MeshRef(uri, lname, kind))
     if not links:
         raise RobotFileError(f"{name} defines no <link>: a URDF needs at least one link")
+    rewrite = False
+    if "world" not in links and any(
+        (p := j.find("parent")) is not None and p.get("link") == "world" for j in root.findall("joint")
+    ):  # Gazebo and Drake files attach the root to an implicit "world" link
+        root.insert(0, ET.Element("link", {"name": "world"}))
+        links.insert(0, "world")
+        rewrite = True
     joints = [_parse_joint(el, name, links) for el in root.findall("joint")]
     _check_tree(joints, links, name)
     children = {j.child for j in joints}
     root_link = next(lk for lk in links if lk not in children)
-    if root.get("name"):
-        text = raw.decode("utf-8", "replace") if isinstance(data, bytes) else data
-    else:  # urdfdom refuses a nameless <robot> (xacro output often is): name it after the file
+    if not root.get("name"):  # urdfdom refuses a nameless <robot> (xacro output often is): name it after the file
         root.set("name", path.name.split(".")[0])
+        rewrite = True
+    if rewrite:
         text = ET.tostring(root, encoding="unicode")
+    else:
+        text = raw.decode("utf-8", "replace") if isinstance(data, bytes) else data
     return UrdfText(path, text, str(root.get("name")), tuple(links), tuple(joints), tuple(meshes), root_link)
 
 
