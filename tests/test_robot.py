@@ -443,3 +443,55 @@ def test_an_implicit_world_link_is_accepted(tmp_path: Path) -> None:
     p.write_text(text)
     robot = load_robot(p, task="planar", q_reference=[0.3, 0.6])
     assert robot.urdf is not None and robot.urdf.root == "world" and robot.frame == "end_effector"
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_random_trees_load_or_fail_in_one_line(tmp_path: Path, seed: int) -> None:
+    """Random link trees (branches, loops, fixed and mimic joints, odd names, file references):
+    either a Robot whose default frame a joint moves, or one ZdpinError line."""
+    import warnings
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 12))
+    names = [
+        "base",
+        *[str(rng.choice(["link", "tool0", "camera", "finger", "ee", "flange"])) + f"_{i}" for i in range(n)],
+    ]
+    parts = [f'<robot name="r{seed}">']
+    uris = ["meshes/a.stl", "file:///etc/passwd", "package://nowhere/b.dae", "/tmp/none.obj"]
+    for lk in names:
+        mesh = (
+            f'<visual><geometry><mesh filename="{rng.choice(uris)}"/></geometry></visual>' if rng.random() < 0.3 else ""
+        )
+        parts.append(f'<link name="{lk}">{mesh}</link>')
+    for i in range(1, n + 1):
+        parent = int(rng.integers(0, i)) if rng.random() > 0.05 else int(rng.integers(0, n + 1))  # a loop, rarely
+        kind = str(rng.choice(["revolute", "continuous", "prismatic", "fixed"], p=[0.5, 0.15, 0.1, 0.25]))
+        mimic = f'<mimic joint="j{int(rng.integers(1, i))}"/>' if i > 1 and rng.random() < 0.15 else ""
+        parts.append(
+            f'<joint name="j{i}" type="{kind}"><parent link="{names[parent]}"/><child link="{names[i]}"/>'
+            f'<origin xyz="0.3 0 0.1"/><axis xyz="0 {rng.integers(0, 2)} 1"/>'
+            f'<limit lower="-2" upper="2" effort="1" velocity="1"/>{mimic}</joint>'
+        )
+    parts.append("</robot>")
+    p = tmp_path / "random.urdf"
+    p.write_text("".join(parts))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            robot = load_robot(p)
+    except ZdpinError as exc:
+        assert "\n" not in str(exc) and str(exc)
+        return
+    assert robot.model.frames[robot.frame_id].parentJoint != 0
+    assert robot.frame.split("_")[0] not in ("camera", "finger")
+    assert robot.check_q(robot.q_reference).shape == (robot.nq,)
+
+
+def test_a_one_joint_arm_has_a_two_dimensional_jacobian(tmp_path: Path) -> None:
+    p = tmp_path / "one.urdf"
+    p.write_text(planar_urdf([1.0]))
+    robot = load_robot(p, task="planar", q_reference=[0.4])
+    _f, J = robot.kinematics(robot.q_reference)
+    assert J.shape == (2, 1) and robot.jacobian_dot(robot.q_reference, np.ones(1)).shape == (2, 1)
+    np.testing.assert_allclose(J[:, 0], [-math.sin(0.4), math.cos(0.4)], atol=1e-12)

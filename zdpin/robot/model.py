@@ -315,6 +315,8 @@ class Robot:
             J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, _LWA)
         if not finite:
             self._as_q(q)  # raises, naming the values
+        if J6.ndim == 1:  # eigenpy returns a 6 × 1 matrix as a vector (one moving joint)
+            J6 = J6.reshape(6, 1)
         if self.m == 6:
             return self._task_value(), J6
         # the task rows are the first m (TASKS): a slice, not a fancy-indexed copy; f is a copy of
@@ -358,7 +360,7 @@ class Robot:
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, v)
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
         dJ = pin.getFrameJacobianTimeVariation(self.model, self.data, self.frame_id, _LWA)
-        return dJ[self.rows]
+        return dJ.reshape(6, -1)[self.rows]
 
     def task_error(self, r_d: np.ndarray, f: np.ndarray) -> np.ndarray:
         """Task error ε = r_d ⊖ f: a difference for positions, ``[Δp, log3(R_d Rᵀ)]`` for poses."""
