@@ -345,3 +345,10 @@ def test_q0_and_lock_in_joint_terms_on_the_command_line(tmp_path: Path, capsys: 
     capsys.readouterr()
     code, _ = _run(tmp_path, "--urdf", gen3, "--q0", "1,0,0,0,0,0,0,0,0,0,0,0")
     assert code == 2 and "--q0 must have 7 values, got 12 (one per joint: joint_1, joint_2" in capsys.readouterr().err
+
+
+def test_inspect_prints_the_tree(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", "--urdf", str(DATA / "sawyer.urdf")]) == 0
+    out = capsys.readouterr().out
+    assert "      right_j0 (revolute) → right_l0\n        head_pan (revolute) → head\n" in out
+    assert "2. right_j0 → head_pan: tip frames head, screen" in out

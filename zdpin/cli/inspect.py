@@ -56,6 +56,9 @@ def robot_file_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+_TREE_LINES = 60
+
+
 def _limits(j: Any) -> str:
     if j.type == "continuous":
         return "unlimited"
@@ -104,6 +107,24 @@ def cmd_inspect(args: argparse.Namespace) -> int:
             extra.append("gripper")
         note = f"  {'; '.join(extra)}" if extra else ""
         print(f"  {j.name:<32} {j.type:<11} {_limits(j):<22}{note}")
+    print("\ntree (link, then each joint → child link):")
+    kids: dict[str, list[Any]] = {}
+    for j in urdf.joints:
+        kids.setdefault(j.parent, []).append(j)
+    into = {j.child: j for j in urdf.joints}
+    lines: list[str] = [f"  {urdf.root}"]
+    stack = [(urdf.root, 1)]
+    while stack and len(lines) <= _TREE_LINES:
+        link, depth = stack.pop()
+        for j in reversed(kids.get(link, [])):
+            stack.append((j.child, depth + 1))
+        if link != urdf.root:
+            joint = into[link]
+            lines.append(f"  {'  ' * (depth - 1)}{joint.name} ({joint.type}) → {link}")
+    for line in lines[:_TREE_LINES]:
+        print(line)
+    if len(urdf.links) > _TREE_LINES:
+        print(f"  … {len(urdf.links) - _TREE_LINES} more links")
     print("\nchains of moving joints (gripper joints and mimic followers not counted), longest first:")
     found = chains(urdf)
     for i, c in enumerate(found[:12]):
