@@ -103,7 +103,7 @@ def load_robot(
         q_full, source = found[0], f"SRDF state {found[1]!r} of {srdf.name}"
     elif entry is not None and entry.q_reference is not None:
         _fill_reference(full, q_full, entry)
-        source = f"the named robot {name!r}'s reference"
+        source = f"the reference of the named robot {name!r}"
 
     joint_ids, locked = _locks(full, urdf, lock_map, q_full, path.name)
     model = pin.buildReducedModel(full, sorted(joint_ids), q_full) if joint_ids else full
