@@ -352,3 +352,35 @@ def test_inspect_prints_the_tree(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "      right_j0 (revolute) → right_l0\n        head_pan (revolute) → head\n" in out
     assert "2. right_j0 → head_pan: tip frames head, screen" in out
+
+
+@pytest.mark.parametrize(
+    ("relative", "frame"),
+    [
+        ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),  # prismatic fingers, mimic
+        ("z1_description/urdf/z1.urdf", "gripperStator"),  # a revolute gripper joint at the end
+        ("so_arm_description/urdf/so101.urdf", "gripper_frame_link"),  # gripper_link is the wrist's child
+        ("talos_data/robots/talos_left_arm.urdf", "gripper_left_base_link"),  # behind a force-torque sensor
+        ("tiago_description/robots/tiago.urdf", "hand_tool_link"),  # a mobile base, a head, a hand
+        ("ur_description/urdf/ur10_robot.urdf", "tool0"),
+    ],
+)
+def test_default_frames_of_example_robot_data_files_given_as_paths(relative: str, frame: str) -> None:
+    from zdpin.robot import example_robot_data_share
+
+    path = example_robot_data_share() / "example-robot-data" / "robots" / relative
+    assert _quiet(path).frame == frame
+
+
+def test_an_srdf_state_beside_a_plain_urdf_must_pass_the_rank_test() -> None:
+    from zdpin.robot import example_robot_data_share
+
+    robot = _quiet(example_robot_data_share() / "example-robot-data" / "robots" / "z1_description/urdf/z1.urdf")
+    assert robot.reference_source.startswith("middle of the joint limits")
+    assert "SRDF state 'home' of z1.srdf: σ_min(J) = 0.056, σ_min/σ_max = 0.13 < 0.2" in robot.reference_source
+
+
+def _quiet(path: Path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        return load_robot(path)

@@ -71,7 +71,7 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("robot and task")
     src = g.add_mutually_exclusive_group()
     src.add_argument("--robot", default="planar5", help="a named arm (see `zdpin robots`; default %(default)s)")
-    src.add_argument("--urdf", metavar="PATH", help="any URDF file")
+    src.add_argument("--urdf", metavar="PATH", help="any URDF (or .xacro) file")
     g.add_argument("--frame", help="task frame (default: the robot's tool frame)")
     g.add_argument("--task", choices=["planar", "position", "pose"], help="task kind (default per robot)")
     g.add_argument("--lock", action="append", default=[], metavar="JOINT[=VALUE]", help="lock a joint (repeatable)")

@@ -130,6 +130,13 @@ def load_robot(
     )
     if q_reference is not None and not given_full:
         robot_obj.q_reference = robot_obj.check_q(q_reference, "q_reference")
+    elif entry is None and source.startswith("SRDF") and robot_obj.q_reference is not None:
+        # a plain URDF's SRDF state is tried first, under the same full-rank test as the others
+        from zdpin.robot.reference import choose_reference
+
+        robot_obj.q_reference, robot_obj.reference_source, _ = choose_reference(
+            robot_obj, first=(source, robot_obj.q_reference)
+        )
     missing = robot_obj.missing_meshes()
     if missing:
         shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")

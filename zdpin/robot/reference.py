@@ -1,7 +1,8 @@
 """A reference configuration that works: one where J has full rank with margin.
 
-Where no SRDF state or known entry names a start, :func:`choose_reference` tries, in order:
+Where no known entry names a start, :func:`choose_reference` tries, in order:
 
+0. an SRDF state beside a plain URDF, if it passes the test below;
 1. the zero configuration (every joint angle 0), if it lies inside the limits and
    σ_min(J) ≥ :data:`MARGIN` · σ_max(J) there;
 2. the middle of the joint limits (0 for joints without limits), under the same test;
@@ -36,13 +37,22 @@ def _inside(robot: Robot, angles: np.ndarray) -> bool:
     return bool(np.all(angles >= lo - 1e-12) and np.all(angles <= hi + 1e-12))
 
 
-def choose_reference(robot: Robot) -> tuple[np.ndarray, str, float]:
-    """The reference configuration (nq), how it was chosen, and σ_min(J) there (module docstring)."""
+def choose_reference(robot: Robot, first: tuple[str, np.ndarray] | None = None) -> tuple[np.ndarray, str, float]:
+    """The reference configuration (nq), how it was chosen, and σ_min(J) there (module docstring).
+
+    Args:
+        robot: The robot (its task frame and task kind decide J).
+        first: ``(label, q)`` to try before the zero configuration, under the same test (an SRDF state
+            of a plain URDF).
+    """
     lo, hi = robot.angle_limits()
     bounded = np.isfinite(lo) & np.isfinite(hi)
     mid = np.where(bounded, 0.5 * (np.where(bounded, lo, 0) + np.where(bounded, hi, 0)), 0.0)
     tried: list[str] = []
-    for label, angles in (("zero configuration", np.zeros(robot.nv)), ("middle of the joint limits", mid)):
+    candidates = [("zero configuration", np.zeros(robot.nv)), ("middle of the joint limits", mid)]
+    if first is not None:
+        candidates.insert(0, (first[0], robot.angles(robot.check_q(first[1]))))
+    for label, angles in candidates:
         if not _inside(robot, angles):
             tried.append(f"{label}: outside the limits")
             continue

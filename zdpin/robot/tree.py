@@ -27,13 +27,17 @@ _TOOL_PATTERNS = [
     r"gripper",
     r"hand",
 ]
+_MOUNT_RANK = 6  # from "gripper" on: the nearest frame of the pattern wins
 _SENSOR = re.compile(
     r"camera|depth|color|rgb|optical|imu|laser|lidar|sonar|sensor|kinect|realsense|(^|_)ir(_|$)|(^|_)ft(_|$)|"
     r"mocap|head_cam|_cam(_|$)|^cam_",
     re.I,
 )
 _HELPER = re.compile(r"collision|(^|_)sc($|_)|_sc_|(^|_)inertia|dummy|virtual|(^|_)fake", re.I)
-_FINGER = re.compile(r"finger|knuckle|(^|_)pad($|_)|jaw|thumb|claw|phalan|(^|_)nail", re.I)
+_FINGER = re.compile(
+    r"finger|knuckle|(^|_)pad($|_)|jaw|thumb|claw|phalan|(^|_)nail|(^|_)(index|middle|ring|little|pinky|mrl)(_|$)",
+    re.I,
+)
 
 
 class AmbiguousFrameError(RobotModelError):
@@ -101,16 +105,24 @@ def _children(urdf: UrdfText) -> dict[str, list[UrdfJoint]]:
 
 
 def gripper_joints(urdf: UrdfText) -> set[str]:
-    """Moving joints of a gripper: named or moving like a finger, a prismatic ``*gripper*`` joint, or
-    a joint with a mimic follower on the same parent link (two jaws driven together)."""
+    """Moving joints of a gripper or hand: named or moving like a finger; a joint with a mimic follower
+    on the same parent link (two jaws driven together); or a joint named ``*gripper*`` below which only
+    gripper joints move."""
     out = set()
     paired = {(f.mimic[0], f.parent) for f in urdf.joints if f.mimic is not None}
+    kids = _children(urdf)
     for j in urdf.joints:
-        if not j.moves:
-            continue
-        named = _FINGER.search(j.name) or _FINGER.search(j.child)
-        if named or (j.type == "prismatic" and "gripper" in j.name.lower()) or (j.name, j.parent) in paired:
+        if j.moves and (_FINGER.search(j.name) or _FINGER.search(j.child) or (j.name, j.parent) in paired):
             out.add(j.name)
+    for j in urdf.joints:
+        if j.moves and j.name not in out and "gripper" in j.name.lower():
+            below, stack = [], [j.child]
+            while stack:
+                for k in kids.get(stack.pop(), []):
+                    below.append(k)
+                    stack.append(k.child)
+            if all(not k.moves or k.mimic is not None or k.name in out for k in below):
+                out.add(j.name)
     return out
 
 
@@ -135,15 +147,17 @@ def chains(urdf: UrdfText) -> list[Chain]:
         return False
 
     def tips_after(link: str) -> list[str]:
-        """Frames reached from ``link`` through fixed joints, nearest first, never through an excluded one."""
+        """Frames reached from ``link`` through fixed joints, nearest first (through a sensor too, e.g. a
+        force-torque sensor before the gripper, but an excluded frame is not listed)."""
         found: list[str] = [link] if excluded_reason(link) is None else []
         frontier = [link]
         while frontier:
             nxt = []
             for lk in frontier:
                 for j in kids.get(lk, []):
-                    if not j.moves and excluded_reason(j.child) is None:
-                        found.append(j.child)
+                    if not j.moves:
+                        if excluded_reason(j.child) is None:
+                            found.append(j.child)
                         nxt.append(j.child)
             frontier = nxt
         return found
@@ -175,7 +189,9 @@ def _best_tip(chain: Chain) -> tuple[str, str] | None:
     """The chain's tool-like frame (and why), else its leaf link; ``None`` if it has no usable frame."""
     ranked = [(r, i, t) for i, t in enumerate(chain.tips) if (r := _tool_rank(t)) is not None]
     if ranked:
-        r, _, tip = min(ranked, key=lambda x: (x[0], -x[1]))  # best pattern; among equals the farthest
+        # best pattern; among equals the farthest (a tcp beyond the flange), but a gripper's or hand's own
+        # frame is its mount, the nearest (its other links are its parts)
+        r, _, tip = min(ranked, key=lambda x: (x[0], x[1] if x[0] >= _MOUNT_RANK else -x[1]))
         return tip, f"named like a tool ({_TOOL_PATTERNS[r]!r}) at the end of the longest chain"
     if chain.tips:
         return chain.tips[-1], "the leaf link of the longest chain (no frame there is named like a tool)"
