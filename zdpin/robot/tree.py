@@ -28,6 +28,7 @@ _TOOL_PATTERNS = [
     r"hand",
 ]
 _MOUNT_RANK = 6  # from "gripper" on: the nearest frame of the pattern wins
+_FRAME_WORD = re.compile(r"frame|center|centre|point", re.I)
 _SENSOR = re.compile(
     r"camera|depth|color|rgb|optical|imu|laser|lidar|sonar|sensor|kinect|realsense|(^|_)ir(_|$)|(^|_)ft(_|$)|"
     r"mocap|head_cam|_cam(_|$)|^cam_",
@@ -189,9 +190,13 @@ def _best_tip(chain: Chain) -> tuple[str, str] | None:
     """The chain's tool-like frame (and why), else its leaf link; ``None`` if it has no usable frame."""
     ranked = [(r, i, t) for i, t in enumerate(chain.tips) if (r := _tool_rank(t)) is not None]
     if ranked:
-        # best pattern; among equals the farthest (a tcp beyond the flange), but a gripper's or hand's own
-        # frame is its mount, the nearest (its other links are its parts)
-        r, _, tip = min(ranked, key=lambda x: (x[0], x[1] if x[0] >= _MOUNT_RANK else -x[1]))
+        # best pattern; then a name that says it is a frame (gripper_frame_link, *_center); then the
+        # farthest (a tcp beyond the flange), but for a gripper or hand the nearest, its mount (its
+        # other links are its parts)
+        def key(x: tuple[int, int, str]) -> tuple[int, bool, int]:
+            return (x[0], not _FRAME_WORD.search(x[2]), x[1] if x[0] >= _MOUNT_RANK else -x[1])
+
+        r, _, tip = min(ranked, key=key)
         return tip, f"named like a tool ({_TOOL_PATTERNS[r]!r}) at the end of the longest chain"
     if chain.tips:
         return chain.tips[-1], "the leaf link of the longest chain (no frame there is named like a tool)"
