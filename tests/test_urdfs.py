@@ -384,3 +384,13 @@ def _quiet(path: Path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
         return load_robot(path)
+
+
+def test_inspect_names_files_that_are_not_meshes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "m.stl").write_bytes(STL.read_bytes())
+    arm = tmp_path / "arm.urdf"
+    arm.write_text(_arm({"link1": "m.stl", "link2": "file:///etc/passwd", "tool0": "gone.obj"}))
+    assert main(["inspect", "--urdf", str(arm)]) == 0
+    out = capsys.readouterr().out
+    assert "meshes: 3 files named, 2 found, 1 missing" in out and "missing: gone.obj" in out
+    assert "not a mesh (left out of recordings): file:///etc/passwd" in out
