@@ -36,7 +36,7 @@ from zdpin.recording import (
     show_notebook,
 )
 from zdpin.recording._read import _runs_and_views
-from zdpin.recording._urdf import _JointSet, _urdf_joints
+from zdpin.recording._urdf import JointSet, _urdf_joints
 from zdpin.robot import Robot
 
 PREFIX = "runs/tdtzd-u"
@@ -293,7 +293,7 @@ def test_joint_set_matches_rerun_urdf_transforms(panda: Robot, rng: np.random.Ge
     tree = rr.urdf.UrdfTree.from_file_path(panda.urdf_path)
     joints = _urdf_joints(tree, "")
     values = rng.uniform(-0.02, 0.02, size=(6, len(joints)))
-    t, q = _JointSet(joints).transforms(values)
+    t, q = JointSet(joints).transforms(values)
     for i, (j, uj) in enumerate(zip(joints, tree.joints(), strict=True)):
         for k in range(values.shape[0]):
             ref = uj.compute_transform(values[k, i], clamp=False)

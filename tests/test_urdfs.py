@@ -24,11 +24,6 @@ from zdpin.robot.tree import AmbiguousFrameError
 
 DATA = Path(__file__).resolve().parent / "data" / "urdf"
 XACRO = DATA / "xacro" / "abb_irb2400_support" / "urdf" / "irb2400.xacro"
-_DRIFT = (
-    "ZD drift on a well-conditioned arm: from the UR5e's zero configuration (sigma_min/sigma_max = 0.15) tdtzd-u's "
-    "X leaves J_k's pseudoinverse (||JX - I|| = 0.33, stop at step 837) while sigma_min(J) stays above 0.086; "
-    "issue 14 item 3, the controller side"
-)
 
 # file, expected default tool frame, xfail reason (None: must pass today)
 ARMS = [
@@ -70,8 +65,8 @@ def test_newcomers_first_command_tracks_the_circle(tmp_path: Path, file: str, fr
     assert rec["max_error"] < 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason=_DRIFT)
 def test_the_ur5e_from_its_zero_configuration(tmp_path: Path) -> None:
+    """From its stretched zero pose the chapter models' X drifts off J+; re-anchoring brings it back."""
     code, rec = _run(tmp_path, "--urdf", str(DATA / "ur5e.urdf"), "--q0", "0,0,0,0,0,0")
     assert (code, rec["status"]) == (0, "ok") and rec["max_error"] < 1e-3
 
