@@ -1,7 +1,9 @@
 """Result files: JSON records and per-step time series (.npz, .csv, .mat), written atomically.
 
-Every file is written to a temporary file in the target folder and renamed over the target, so a
-crash never leaves a half-written file where a complete one stood.
+Every file is written to a temporary file in the target's folder and renamed over the target, so a
+crash never leaves a half-written file where a complete one stood. Outputs are regular files only:
+a path naming a device, a FIFO, a socket or a folder is refused, and a symbolic link is written
+*through*: its target is replaced atomically and the link stays (:func:`output_target`).
 """
 
 from __future__ import annotations
@@ -10,62 +12,193 @@ import contextlib
 import json
 import math
 import os
+import stat
+import sys
 import tempfile
-from collections.abc import Iterator
+import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
 from zdpin.control import RunResult
-from zdpin.errors import ConfigError
+from zdpin.errors import ConfigError, ZdpinError, ZdpinWarning
 
 EXPORT_FORMATS = (".npz", ".csv", ".mat")
 
+_KINDS = {
+    stat.S_IFCHR: "a character device",
+    stat.S_IFBLK: "a block device",
+    stat.S_IFIFO: "a FIFO (named pipe)",
+    stat.S_IFSOCK: "a socket",
+    stat.S_IFDIR: "a directory",
+}
 
-def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
-    """Fail early (before a run) when ``path`` cannot be written: its folder is missing or read-only."""
-    p = Path(path)
-    folder = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise ConfigError(f"{what} path {p} is a directory, expected a file")
+
+class OutputPathError(ConfigError):
+    """An output path that cannot take a regular file: empty, a device, a folder, a missing folder."""
+
+
+class OutputWriteError(ZdpinError, OSError):
+    """An output that could not be written (disk full, file too large, I/O error); names the file."""
+
+
+def _kind(mode: int) -> str | None:
+    """What a file of this mode is, when it is not a regular file."""
+    return None if stat.S_ISREG(mode) else _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+
+
+def _resolve(path: Path, what: str) -> Path:
+    """The file ``path`` names once every symbolic link is followed (it may not exist yet)."""
+    target = Path(os.path.realpath(path))
+    try:
+        target.lstat()
+    except FileNotFoundError:
+        return target
+    except OSError as exc:
+        raise OutputPathError(f"{what} {path}: {exc.strerror or exc}") from None
+    if target.is_symlink():  # realpath stops at a loop
+        raise OutputPathError(f"{what} {path} is a loop of symbolic links; give a regular file")
+    return target
+
+
+def output_target(path: str | os.PathLike[str], what: str = "output", *, notice: bool = False) -> Path:
+    """The regular file an output named ``path`` is written to; fails early when it cannot be.
+
+    Refused: an empty name, a directory, a device, a FIFO or socket, a missing folder, a folder that
+    is not writable. A symbolic link (also a dangling one, or a chain) is followed to its target,
+    which is where the file goes (replaced atomically; the link stays).
+
+    Args:
+        path: The output path as given.
+        what: What the path is for, in messages (e.g. ``--json``).
+        notice: Warn (:class:`~zdpin.errors.ZdpinWarning`) when ``path`` is a symbolic link, naming
+            the target written.
+
+    Returns:
+        The absolute path of the file that will be written.
+
+    Raises:
+        OutputPathError: the path cannot take a regular file; the message says why.
+    """
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise OutputPathError(f"{what}: empty file name; give a file path")
+    p = Path(text)
+    target = _resolve(p, what)
+    if target.exists():
+        kind = _kind(target.stat().st_mode)
+        if kind is not None:
+            via = f" (the target of the symbolic link {p})" if target != Path(os.path.abspath(p)) else ""
+            raise OutputPathError(f"{what} {target}{via} is {kind}; zdpin writes regular files only")
+    folder = target.parent
     if not folder.is_dir():
-        raise ConfigError(f"cannot write {what} {p}: folder {folder} does not exist")
+        raise OutputPathError(f"cannot write {what} {p}: folder {folder} does not exist")
     try:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".zdpin-check-"):
             pass
     except OSError as exc:
-        raise ConfigError(f"cannot write {what} {p}: {exc.strerror or exc}") from exc
-    return p
+        raise OutputPathError(f"cannot write {what} {p}: {exc.strerror or exc}") from exc
+    if notice and p.is_symlink():
+        warnings.warn(f"{what} {p} is a symbolic link: writing to its target {target}", ZdpinWarning, stacklevel=2)
+    return target
+
+
+def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
+    """Fail early (before a run) when ``path`` cannot be written; the target (see :func:`output_target`)."""
+    return output_target(path, what)
 
 
 def check_writable_dir(path: str | os.PathLike[str], what: str = "output folder") -> Path:
     """Create ``path`` if needed and check that files can be written in it."""
+    if not str(os.fspath(path)).strip():
+        raise OutputPathError(f"{what}: empty folder name; give a folder path")
     p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{what} {p} exists and is not a folder")
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError(f"cannot create {what} {p}: {exc.strerror or exc}") from exc
-    check_writable(p / "probe", what)
+        raise OutputPathError(f"cannot create {what} {p}: {exc.strerror or exc}") from exc
+    output_target(p / "probe", what)
     return p
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return str(exc) or type(exc).__name__
 
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path``; on success rename it over ``path``."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".", prefix=f".{target.name}.")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a result file gets the usual permissions
+    """Open a temporary file beside the target of ``path``; on success rename it over the target.
+
+    A symbolic link is written through (its target is replaced, the link stays); a device, FIFO,
+    socket or folder is refused. The file keeps the permissions of the file it replaces.
+
+    Raises:
+        OutputPathError: the path cannot take a regular file.
+        OutputWriteError: writing failed (disk full, ...); the target is left as it was.
+    """
+    target = _resolve(Path(path), "output")
+    old_mode = None
+    with contextlib.suppress(FileNotFoundError):
+        st = target.stat()
+        kind = _kind(st.st_mode)
+        if kind is not None:
+            raise OutputPathError(f"output {target} is {kind}; zdpin writes regular files only")
+        old_mode = stat.S_IMODE(st.st_mode)
     try:
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.")
+    except OSError as exc:
+        raise OutputWriteError(f"cannot write {path}: {_reason(exc)}") from exc
+    if old_mode is None:
+        umask = os.umask(0)
+        os.umask(umask)
+        old_mode = 0o666 & ~umask  # mkstemp makes 0600; a result file gets the usual permissions
+    try:
+        os.chmod(tmp, old_mode)
         with os.fdopen(fd, mode, encoding=None if "b" in mode else "utf-8") as fh:
             yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, ZdpinError):
+            raise OutputWriteError(f"cannot write {path}: {_reason(exc)}") from exc
         raise
+
+
+class OutputAttempts:
+    """Attempt every output of a command even when one fails; one line per failure.
+
+    >>> outputs = OutputAttempts()
+    >>> with outputs.attempt("--json", "r.json"):
+    ...     write_json("r.json", {})  # doctest: +SKIP
+    """
+
+    def __init__(self) -> None:
+        self.failures: list[str] = []
+
+    @contextlib.contextmanager
+    def attempt(self, what: str, path: Any) -> Iterator[None]:
+        """Run the block that writes one output; a failure is recorded, not raised."""
+        try:
+            yield
+        except (OSError, RuntimeError, ZdpinError) as exc:  # RuntimeError: Rerun's file writer
+            text = _reason(exc)
+            named = isinstance(exc, OutputWriteError) or path is None or str(path) in text
+            self.failures.append(text if named else f"cannot write {what} {path}: {text}")
+
+    def report(self, status: int, failed: int = 1) -> int:
+        """Print the failures (one line each) and return ``status``, or ``failed`` if it was 0."""
+        for line in self.failures:
+            print(f"zdpin: error: {line}", file=sys.stderr)
+        return failed if self.failures and status == 0 else status
 
 
 def _json_default(obj: Any) -> Any:
@@ -118,7 +251,11 @@ def timeseries(result: RunResult) -> dict[str, np.ndarray]:
 
 
 def export_timeseries(result: RunResult, path: str | os.PathLike[str]) -> Path:
-    """Write the run's per-step time series as ``.npz``, ``.csv`` or ``.mat`` (by the suffix)."""
+    """Write the run's per-step time series as ``.npz``, ``.csv`` or ``.mat`` (by the suffix).
+
+    Every format holds every column also for a run of 0 or 1 samples (a run that failed at its
+    first step): the CSV then has its header and no row or one.
+    """
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix not in EXPORT_FORMATS:
@@ -138,10 +275,27 @@ def export_timeseries(result: RunResult, path: str | os.PathLike[str]) -> Path:
         names: list[str] = []
         blocks = []
         for name, v in cols.items():
-            arr = v.reshape(v.shape[0], -1)
+            arr = v.reshape(v.shape[0], int(np.prod(v.shape[1:], dtype=int)))  # also for 0 rows
             names += [name] if arr.shape[1] == 1 and v.ndim == 1 else [f"{name}_{i}" for i in range(arr.shape[1])]
             blocks.append(arr)
         table = np.hstack(blocks) if blocks else np.empty((0, 0))
         with atomic_open(p) as fh:
             np.savetxt(fh, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     return p
+
+
+def export_path(path: str | os.PathLike[str], solver: str) -> Path:
+    """The export file of one solver of several: ``cx.csv`` → ``cx-<solver>.csv``."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}-{solver}{p.suffix}")
+
+
+def export_runs(
+    results: Sequence[tuple[str, RunResult]], path: str | os.PathLike[str], per_solver: bool = False
+) -> list[Path]:
+    """Export one run to ``path``, or (``per_solver``, ``compare``) one file per solver (:func:`export_path`)."""
+    if not per_solver:
+        if len(results) != 1:
+            raise ConfigError(f"one export file {path} for {len(results)} runs: export them per solver")
+        return [export_timeseries(results[0][1], path)]
+    return [export_timeseries(result, export_path(path, name)) for name, result in results]

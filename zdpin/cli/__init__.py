@@ -34,6 +34,8 @@ from zdpin.cli.parser import _Parser as _Parser
 from zdpin.cli.parser import _positive_float as _positive_float
 from zdpin.cli.parser import _UsageError as _UsageError
 from zdpin.cli.parser import build_parser as build_parser
+from zdpin.cli.parser import check_args as check_args
+from zdpin.cli.parser import solver_list as solver_list
 from zdpin.cli.runs import _check_outputs as _check_outputs
 from zdpin.cli.runs import _cmd_run as _cmd_run
 from zdpin.cli.runs import _compare_table as _compare_table
@@ -97,12 +99,41 @@ def _show_warning(message: Warning | str, category: type[Warning], *args: Any, *
     print(f"zdpin: warning: {message}", file=sys.stderr)
 
 
+_OUTPUT_FILES = {"run": ("json", "export", "save"), "compare": ("json", "export", "save"), "paper": ("json",)}
+
+
+def _resolve_outputs(args: argparse.Namespace) -> None:
+    """Check every output file before anything runs; a symbolic link becomes its target (with a notice).
+
+    The output options then name the regular files that will be written, so a later atomic
+    replace goes to the link's target and the link stays.
+    """
+    from zdpin.io import export_path, output_target
+
+    targets: dict[str, str] = {}
+    for dest in _OUTPUT_FILES.get(args.command, ()):
+        value = getattr(args, dest, None)
+        if value is None:
+            continue
+        if dest == "export" and args.command == "compare":  # one file per solver, named after the option
+            for name in solver_list(args.solvers):
+                output_target(export_path(value, name), f"--export (for {name})", notice=True)
+            continue
+        target = str(output_target(value, f"--{dest}", notice=True))
+        if target in targets:
+            raise _UsageError(f"--{targets[target]} and --{dest} both write {target}: give each its own file")
+        targets[target] = dest
+        setattr(args, dest, target)
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     from zdpin.errors import ConfigError, UnknownNameError, ZdpinError
 
     try:
+        check_args(args)
+        _resolve_outputs(args)
         if args.command in ("run", "compare"):
-            solvers = [args.solver] if args.command == "run" else [s for s in args.solvers.split(",") if s]
+            solvers = [args.solver] if args.command == "run" else solver_list(args.solvers)
             return _cmd_run(args, solvers)
         if args.command == "paper":
             return _cmd_paper(args)
@@ -120,9 +151,10 @@ def _dispatch(args: argparse.Namespace) -> int:
     except ZdpinError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        print("zdpin: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", None)  # SIGTERM/SIGHUP handled as an interrupt: 128 + its number
+        print(f"zdpin: {exc}" if signum else "zdpin: interrupted", file=sys.stderr)
+        return 128 + signum if signum else EXIT_INTERRUPTED
     except OSError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_FAILED

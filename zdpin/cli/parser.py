@@ -44,12 +44,45 @@ _positive_float = _number(strict=True)
 _nonneg_float = _number(strict=False)
 
 
+def _name(kind: str) -> Any:
+    """An argparse type: a non-empty file or folder name (``--json ""`` is an error, not "no JSON")."""
+
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"empty {kind} name; give a {kind} path (or leave the option out)")
+        return text
+
+    return parse
+
+
+_file = _name("file")
+_folder = _name("folder")
+
+
+class _Given(argparse.Action):
+    """Store the value and remember that the option was given (its default is not "given")."""
+
+    def __call__(
+        self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option: Any = None
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        namespace.given = {*getattr(namespace, "given", ()), self.dest}
+
+
+def given(args: argparse.Namespace, dest: str) -> bool:
+    """Whether an option was given on the command line (not left at its default)."""
+    return dest in getattr(args, "given", ()) or (dest not in _TRACKED and getattr(args, dest, None) is not None)
+
+
+_TRACKED = ("plane", "bind")  # options with a non-None default, tracked by _Given
+
+
 # -- arguments ---------------------------------------------------------------------------------------
 
 
 def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun recording to FILE.rrd") -> None:
     g = p.add_argument_group("Rerun output")
-    g.add_argument("--save", metavar="FILE", help=save_help)
+    g.add_argument("--save", metavar="FILE", type=_file, help=save_help)
     g.add_argument("--spawn", action="store_true", help="spawn the native Rerun viewer")
     g.add_argument(
         "--connect",
@@ -62,6 +95,7 @@ def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Reru
     g.add_argument(
         "--bind",
         default="127.0.0.1",
+        action=_Given,
         metavar="ADDR",
         help="address the web viewer and gRPC proxy listen on (default %(default)s; others warn)",
     )
@@ -83,11 +117,23 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         choices=["square", "circle", "line", "lissajous", "figure8"],
         help="desired path, placed at the start (default %(default)s)",
     )
-    g.add_argument("--side", type=_positive_float, help="square side [m]")
-    g.add_argument("--radius", type=_positive_float, help="circle radius [m]")
-    g.add_argument("--size", type=_positive_float, help="line length or Lissajous amplitude [m]")
-    g.add_argument("--period", type=_positive_float, help="period of the path [s] (default: --duration)")
-    g.add_argument("--plane", default="xy", choices=["xy", "xz", "yz"], help="plane of the path (3-D tasks)")
+    g.add_argument("--side", type=_positive_float, help="square side [m] (--path square)")
+    g.add_argument("--radius", type=_positive_float, help="circle radius [m] (--path circle)")
+    g.add_argument(
+        "--size",
+        type=_positive_float,
+        help="line length or Lissajous amplitude [m] (for a square or circle: its side or radius)",
+    )
+    g.add_argument(
+        "--period", type=_positive_float, help="period of a periodic path [s] (default: --duration; not for a line)"
+    )
+    g.add_argument(
+        "--plane",
+        default="xy",
+        action=_Given,
+        choices=["xy", "xz", "yz"],
+        help="plane of the path (3-D tasks; a planar task moves in xy)",
+    )
     g = p.add_argument_group("loop")
     g.add_argument("--duration", type=_positive_float, default=10.0, help="T [s] (default %(default)s)")
     g.add_argument("--tau", type=_positive_float, default=1e-3, help="sampling period τ [s] (default %(default)s)")
@@ -120,8 +166,13 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         help="scale commands to the URDF joint velocity limits (default %(default)s)",
     )
     g = p.add_argument_group("outputs")
-    g.add_argument("--json", metavar="FILE", help="write the run record as JSON")
-    g.add_argument("--export", metavar="FILE", help="write the per-step time series (.npz, .csv or .mat)")
+    g.add_argument("--json", metavar="FILE", type=_file, help="write the run record as JSON")
+    g.add_argument(
+        "--export",
+        metavar="FILE",
+        type=_file,
+        help="write the per-step time series (.npz, .csv or .mat; compare: FILE-SOLVER.csv per solver)",
+    )
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_viewer_args(p)
 
@@ -152,9 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_task_args(p)
 
     p = sub.add_parser("paper", help="reproduce the chapter's scenarios S1 and S2")
-    p.add_argument("--json", metavar="FILE", help="write the records as JSON")
-    p.add_argument("--save", metavar="DIR", help="write one .rrd per scenario into DIR")
-    p.add_argument("--plots", metavar="DIR", help="write the chapter-style PNG figures into DIR")
+    p.add_argument("--json", metavar="FILE", type=_file, help="write the records as JSON")
+    p.add_argument("--save", metavar="DIR", type=_folder, help="write one .rrd per scenario into DIR")
+    p.add_argument("--plots", metavar="DIR", type=_folder, help="write the chapter-style PNG figures into DIR")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument(
         "--explain",
@@ -167,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("solvers", help="the pseudoinverse models")
 
     p = sub.add_parser("sweep", help="a parameter sweep over a grid (see `zdpin sweep --help`)")
-    p.add_argument("grid", nargs="?", help="grid file (TOML or JSON)")
+    p.add_argument("grid", nargs="?", type=_file, help="grid file (TOML or JSON)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,...", help="a grid axis (repeatable)")
     p.add_argument(
         "--backend",
@@ -189,6 +240,79 @@ def build_parser() -> argparse.ArgumentParser:
         "matching (repeatable: all must match)",
     )
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
-    p.add_argument("--out", metavar="DIR", default="sweep-out", help="output folder (default %(default)s)")
+    p.add_argument(
+        "--out", metavar="DIR", type=_folder, default="sweep-out", help="output folder (default %(default)s)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+# -- options that do not apply -------------------------------------------------------------------------
+
+#: Solvers that ``zdpin run``/``compare`` build without --h or --gamma (no gain, or Newton's fixed h = 1).
+GAINLESS_SOLVERS = ("newton", "pinv", "dls")
+#: The size option of each path and what it is; --size is the generic one.
+_SIZE_OPTION = {"square": ("side", "the square's side"), "circle": ("radius", "the circle's radius")}
+
+
+def solver_list(text: str) -> list[str]:
+    """The names of ``--solvers``: comma-separated, none empty, none twice."""
+    names = [s.strip() for s in text.split(",")]
+    if not any(names):
+        raise _UsageError(f"--solvers {text!r} names no solver; give comma-separated names (see `zdpin solvers`)")
+    if "" in names:
+        raise _UsageError(f"--solvers {text!r} has an empty name; give comma-separated names (see `zdpin solvers`)")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise _UsageError(f"--solvers {text!r} names {', '.join(twice)} more than once")
+    return names
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Fail on options that would be silently dropped: given, but not applying to what else was given.
+
+    Raises:
+        _UsageError: naming the option, what it applies to and what was given instead.
+    """
+    if args.command in ("run", "compare"):
+        _check_task_args(args)
+    if args.command == "sweep" and args.workers is not None and args.backend == "inline":
+        raise _UsageError("--workers does not apply to --backend inline (one point after the other in this process)")
+
+
+def _check_task_args(args: argparse.Namespace) -> None:
+    for option, path in (("side", "square"), ("radius", "circle")):
+        if given(args, option) and args.path != path:
+            other = _SIZE_OPTION.get(args.path, ("size", f"the {args.path}'s size"))
+            raise _UsageError(
+                f"--{option} applies to --path {path} only; for --path {args.path} give --{other[0]} ({other[1]})"
+            )
+        if given(args, option) and given(args, "size"):
+            raise _UsageError(f"--{option} and --size both set {_SIZE_OPTION[path][1]}: give one")
+    if given(args, "period") and args.path == "line":
+        raise _UsageError("--period does not apply to --path line (a line runs once over --duration)")
+    if given(args, "bind") and not args.serve:
+        raise _UsageError(f"--bind {args.bind} applies to --serve only (the address the web viewer listens on)")
+    if args.spawn and args.connect is not None:
+        raise _UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
+    names = [args.solver] if args.command == "run" else solver_list(args.solvers)
+    gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
+    if gain and all(n in GAINLESS_SOLVERS for n in names):
+        raise _UsageError(
+            f"--{gain} does not apply to {', '.join(names)}: "
+            f"{'it takes' if len(names) == 1 else 'they take'} no ZD gain "
+            f"({', '.join(GAINLESS_SOLVERS)} run without one)"
+        )
+
+
+def check_task_options(args: argparse.Namespace, robot: Any) -> None:
+    """Options that do not apply to the loaded robot's task (``--plane`` on a planar task).
+
+    Raises:
+        _UsageError: naming the option and the task.
+    """
+    if given(args, "plane") and robot.task == "planar":
+        raise _UsageError(
+            f"--plane {args.plane} does not apply to the planar task of {robot.name} (it moves in its xy plane); "
+            "leave --plane out, or use --task position"
+        )

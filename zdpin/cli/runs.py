@@ -125,13 +125,20 @@ def _summary_lines(result: Any) -> list[str]:
 
 def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     from zdpin.control import run
-    from zdpin.io import export_timeseries, write_json
+    from zdpin.io import OutputAttempts, export_runs, write_json
     from zdpin.solvers import make_solver
 
     _check_outputs(args)
     robot, q0 = _load_robot(args)
     path, q = _make_path(args, robot, q0)
     opts = _options(args, robot)
+    # -- robust branch: options that do not apply to this robot, and the task checked before any run
+    from zdpin.cli.parser import check_task_options
+    from zdpin.preflight import check_task
+
+    check_task_options(args, robot)
+    check_task(robot, path, opts.tau, opts.duration, q)
+    # --
     kw = _solver_kw(args)
     made = [make_solver(name, tau=opts.tau, **({} if name in ("newton", "pinv", "dls") else kw)) for name in solvers]
     nullspace = _nullspace(args, robot)
@@ -165,15 +172,20 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
                 continue
             results.append((solver.name, res))
     finally:
+        outputs = OutputAttempts()  # robust branch: every output attempted, one line per failure
         if rec is not None:
             from zdpin.recording import close_recording
 
-            close_recording(rec)
+            with outputs.attempt("--save", args.save):
+                close_recording(rec)
         records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
         if args.json and records:
-            write_json(args.json, records[0] if args.command == "run" else records)
-        if args.export and results and args.command == "run":
-            export_timeseries(results[0][1], args.export)
+            with outputs.attempt("--json", args.json):
+                write_json(args.json, records[0] if args.command == "run" else records)
+        if args.export and results:
+            with outputs.attempt("--export", args.export):
+                export_runs(results, args.export, per_solver=args.command == "compare")
+        status = outputs.report(status)
     print(robot.describe())
     if args.command == "run":
         for name, res in results:

@@ -98,8 +98,28 @@ def _process(tasks: Sequence[Task], n: int) -> Iterator[Outcome]:
             for fut in done:
                 exc = fut.exception()
                 yield index[fut], exc if exc is not None else fut.result()
+    except BaseException:  # interrupted, terminated, or the caller stopped: do not wait for the points
+        stop_workers(pool)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def stop_workers(pool: ProcessPoolExecutor, timeout: float = 5.0) -> None:
+    """Terminate the worker processes of ``pool`` (SIGTERM, then SIGKILL after ``timeout`` s).
+
+    An interrupted sweep stops its points at once: their rows are lost and run next time.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.join(timeout)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(timeout)
 
 
 def _distributed() -> Any:

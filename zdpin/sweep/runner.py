@@ -2,21 +2,25 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import threading
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.sweep.backends import check_backend, execute
-from zdpin.sweep.grid import Grid, Point, point_key
+from zdpin.sweep.grid import PARAM_NAMES, Grid, Point, point_key
 from zdpin.sweep.store import ResultStore
 from zdpin.sweep.worker import COLUMN_KINDS, COLUMNS, check_point
 
 GridLike = Grid | Mapping[str, Any] | Sequence[Mapping[str, Any]]
+_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
 
 
 @dataclass
@@ -88,7 +92,8 @@ def run_sweep(
 
     Raises:
         ConfigError, UnknownNameError: a bad grid, backend or output folder — before any point runs.
-        KeyboardInterrupt: after writing the tables of the points finished so far.
+        KeyboardInterrupt: after writing the tables of the points finished so far (Ctrl-C); also
+            :class:`Terminated` for SIGTERM and SIGHUP. The process backend's workers are stopped.
     """
     t0 = time.perf_counter()
     g = as_grid(grid)
@@ -97,7 +102,7 @@ def run_sweep(
     for p in {(p["robot"], p["frame"], p["task"], str(p["q0"])): p for p in points}.values():
         check_point(p)
     store = ResultStore(out) if out is not None else None
-    done = store.load() if store is not None and resume else {}
+    done = store.load(COLUMN_KINDS, _belongs) if store is not None and resume else {}
     keys = [point_key(p) for p in points]
     todo = [(k, p) for k, p in zip(keys, points, strict=True) if k not in done]
     tasks = [(p, _recording(store, k, p, g, record)) for k, p in todo]
@@ -105,6 +110,8 @@ def run_sweep(
     result = SweepResult(rows=[], skipped=len(rows), out=store.folder if store else None)
     bar = _bar(len(points), len(rows), progress)
     failed = sum(r["status"] != "ok" for r in rows.values())
+    signals = contextlib.ExitStack()
+    signals.enter_context(terminate_as_interrupt())
     try:
         for i, outcome in execute(tasks, backend, address, workers):
             if isinstance(outcome, BaseException):
@@ -137,7 +144,54 @@ def run_sweep(
         if store is not None:
             result.files = store.write_tables(result.rows, COLUMNS, kinds=COLUMN_KINDS)
         result.wall_time_s = time.perf_counter() - t0
+        signals.close()
     return result
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP during a sweep, handled like Ctrl-C (the tables of the points done are written).
+
+    Attributes:
+        signum: The signal number (the command exits with 128 + signum).
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"terminated by {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt(signums: Sequence[int] = _TERMINATING) -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` (once; later ones are ignored).
+
+    Only in the main thread (elsewhere Python cannot set handlers: the block runs unchanged).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised = False
+
+    def handler(signum: int, frame: Any) -> None:
+        nonlocal raised
+        if not raised:  # a second signal while the tables are written must not cut them short
+            raised = True
+            raise Terminated(signum)
+
+    previous = {s: signal.signal(s, handler) for s in signums}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _belongs(row: Mapping[str, Any]) -> str | None:
+    """Why a logged row is not the row of its key's point (``None``: it is): its parameters hash to its key."""
+    try:
+        key = point_key({k: row[k] for k in PARAM_NAMES})
+    except (TypeError, ValueError) as exc:
+        return f"its parameters do not make a point key: {exc}"
+    return None if key == row["key"] else f"its parameters give key {key}, not {row['key']}"
 
 
 def _recording(store: ResultStore | None, key: str, point: Point, grid: Grid, record: bool | None) -> str | None:

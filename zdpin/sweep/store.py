@@ -14,7 +14,7 @@ import json
 import math
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,8 +88,16 @@ class ResultStore:
         self.folder = check_writable_dir(folder, "sweep output folder")
         self.log = self.folder / LOG_NAME
 
-    def load(self) -> dict[str, dict[str, Any]]:
-        """The rows of the log by key (the last one of a key wins); drops a torn last line."""
+    def load(
+        self, kinds: Mapping[str, str] | None = None, check: Callable[[Mapping[str, Any]], str | None] | None = None
+    ) -> dict[str, dict[str, Any]]:
+        """The rows of the log by key (the last one of a key wins); drops a torn last line.
+
+        Every line is validated: a line that is not a JSON object with a ``key``, or (with ``kinds``)
+        whose columns are missing or of the wrong type (:func:`row_problem`), or that ``check``
+        rejects (a reason, or ``None`` for a good row), is skipped with a warning naming the line
+        and why: its point has no row, so it runs again.
+        """
         rows: dict[str, dict[str, Any]] = {}
         if not self.log.is_file():
             return rows
@@ -105,12 +113,24 @@ class ResultStore:
                 row = json.loads(line)
             except json.JSONDecodeError:
                 row = None
-            if not isinstance(row, dict) or "key" not in row:
+            if not isinstance(row, dict) or not isinstance(row.get("key"), str):
                 warnings.warn(
                     f"{self.log}: line {number} is not a result row; ignored",
                     ZdpinWarning,
                     stacklevel=2,
                 )
+                continue
+            problem = row_problem(row, kinds) if kinds is not None else None
+            if problem is None and check is not None:
+                problem = check(row)
+            if problem is not None:
+                warnings.warn(
+                    f"{self.log}: line {number} (key {row['key']}) is not a valid result row ({problem}); "
+                    "ignored, the point runs again",
+                    ZdpinWarning,
+                    stacklevel=2,
+                )
+                rows.pop(row["key"], None)  # an earlier good row of the key is superseded: run it again
                 continue
             rows[row["key"]] = row
         return rows
@@ -139,6 +159,46 @@ class ResultStore:
         if pq is not None:
             written.append(pq)
         return written
+
+
+STATUSES = ("ok", "diverged", "singular", "failed")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def row_problem(row: Mapping[str, Any], kinds: Mapping[str, str]) -> str | None:
+    """Why ``row`` is not a valid table row of these column kinds (``None``: it is).
+
+    Every column must be present; ``str`` columns hold a string or null, ``int`` an integer,
+    ``float`` a number or null (NaN included), ``vector`` a list of numbers or null; ``key`` is a
+    string and ``status`` one of :data:`STATUSES`. Timing columns aside, nothing else is trusted.
+    """
+    missing = [name for name in kinds if name not in row]
+    if missing:
+        return f"missing {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}"
+    for name, kind in kinds.items():
+        v = row[name]
+        if kind == "int":
+            ok = isinstance(v, int) and not isinstance(v, bool) and v >= 0
+            want = "an integer >= 0"
+        elif kind == "float":
+            ok = v is None or _is_number(v)
+            want = "a number or null"
+        elif kind == "vector":
+            ok = v is None or (isinstance(v, list) and all(_is_number(x) for x in v))
+            want = "a list of numbers or null"
+        else:
+            ok = v is None or isinstance(v, str)
+            want = "a string or null"
+        if not ok:
+            return f"{name} must be {want}, got {v!r}"[:200]
+    if not isinstance(row.get("key"), str):
+        return f"key must be a string, got {row.get('key')!r}"
+    if row.get("status") not in STATUSES:
+        return f"status must be one of {', '.join(STATUSES)}, got {row.get('status')!r}"
+    return None
 
 
 def comparable(row: Mapping[str, Any], drop: Sequence[str] = ()) -> dict[str, Any]:

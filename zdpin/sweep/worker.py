@@ -24,6 +24,7 @@ import numpy as np
 
 from zdpin.control import RunInfo, RunOptions, RunResult, Sink, StepBlock, run
 from zdpin.errors import ZdpinWarning
+from zdpin.preflight import check_task
 from zdpin.robot import Robot, load_robot
 from zdpin.sweep.grid import PARAM_NAMES, PARAMS, point_key
 
@@ -187,6 +188,7 @@ def run_point(point: Mapping[str, Any], record: str | None = None) -> dict[str, 
             q0: Any = robot.q_reference if point["q0"] is None else point["q0"]
             q = robot.check_q(q0, "q0")
             path = _path(point, robot, q)
+            check_task(robot, path, point["tau"], point["duration"], q)  # blame the task, not the solver
             opts = RunOptions(
                 tau=point["tau"],
                 duration=point["duration"],
