@@ -63,6 +63,23 @@ def _resolve(path: Path, what: str) -> Path:
     return target
 
 
+def _regular_target(path: str | os.PathLike[str], what: str) -> Path:
+    """The file ``path`` names, links followed; refused when empty or when it exists and is not a regular file."""
+    text = str(os.fspath(path))
+    if not text.strip():
+        raise OutputPathError(f"{what}: empty file name {text!r}; give a file path")
+    p = Path(text)
+    target = _resolve(p, what)
+    if target.exists():
+        kind = _kind(target.stat().st_mode)
+        if kind is not None:
+            via = f" (the target of the symbolic link {p})" if target != Path(os.path.abspath(p)) else ""
+            raise OutputPathError(f"{what} {target}{via} is {kind}; zdpin writes regular files only")
+    if not target.parent.is_dir():
+        raise OutputPathError(f"cannot write {what} {p}: folder {target.parent} does not exist")
+    return target
+
+
 def output_target(path: str | os.PathLike[str], what: str = "output", *, notice: bool = False) -> Path:
     """The regular file an output named ``path`` is written to; fails early when it cannot be.
 
@@ -82,19 +99,9 @@ def output_target(path: str | os.PathLike[str], what: str = "output", *, notice:
     Raises:
         OutputPathError: the path cannot take a regular file; the message says why.
     """
-    text = os.fspath(path)
-    if not str(text).strip():
-        raise OutputPathError(f"{what}: empty file name; give a file path")
-    p = Path(text)
-    target = _resolve(p, what)
-    if target.exists():
-        kind = _kind(target.stat().st_mode)
-        if kind is not None:
-            via = f" (the target of the symbolic link {p})" if target != Path(os.path.abspath(p)) else ""
-            raise OutputPathError(f"{what} {target}{via} is {kind}; zdpin writes regular files only")
+    p = Path(os.fspath(path))
+    target = _regular_target(path, what)
     folder = target.parent
-    if not folder.is_dir():
-        raise OutputPathError(f"cannot write {what} {p}: folder {folder} does not exist")
     try:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".zdpin-check-"):
             pass
@@ -142,14 +149,10 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
         OutputPathError: the path cannot take a regular file.
         OutputWriteError: writing failed (disk full, ...); the target is left as it was.
     """
-    target = _resolve(Path(path), "output")
+    target = _regular_target(path, "output")
     old_mode = None
     with contextlib.suppress(FileNotFoundError):
-        st = target.stat()
-        kind = _kind(st.st_mode)
-        if kind is not None:
-            raise OutputPathError(f"output {target} is {kind}; zdpin writes regular files only")
-        old_mode = stat.S_IMODE(st.st_mode)
+        old_mode = stat.S_IMODE(target.stat().st_mode)
     try:
         fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.")
     except OSError as exc:

@@ -109,10 +109,16 @@ def check_start(robot: Robot, q0: Any) -> np.ndarray:
     """Fail when J(q_0) is rank-deficient; return q_0 checked (nq).
 
     Raises:
+        TaskError: the task has more rows than the arm has joints.
         SingularStartError: the start is singular; ``structural`` when no configuration helps
             (the task frame is moved by too few joints, or in too few directions).
     """
     q = robot.check_q(q0, "q0")
+    if robot.m > robot.nv:
+        raise TaskError(
+            f"the task has m = {robot.m} rows but the arm only nv = {robot.nv} joints: no configuration can follow "
+            f"a {robot.task} path; use a smaller task (--task) or unlock joints"
+        )
     deficient, sigma_min = _rank_deficient(robot.jacobian(q))
     if not deficient:
         return q

@@ -19,7 +19,7 @@ from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepB
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
 from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, Array, _check_prefix, run_label
-from zdpin.recording._streams import _RUNS, close_recording, default_blueprint, open_recording
+from zdpin.recording._streams import _RUNS, close_recording, default_blueprint, flush_recording, open_recording
 from zdpin.recording._urdf import _JointSet, _package_path, _urdf_joints
 from zdpin.recording._values import _camera, _flat, _jsonable, _nullspace_norm, _task_positions
 
@@ -261,7 +261,7 @@ class Recorder(Sink):
             if self.close_at_end:
                 self.close()
             else:
-                self.recording.flush()
+                flush_recording(self.recording)  # a failed write is reported when the recording closes
 
     def close(self) -> None:
         """Flush the recording and close its sinks (the file is complete afterwards)."""

@@ -44,6 +44,7 @@ def open_recording(
     serve: bool = False,
     bind: str = "127.0.0.1",
     web_port: int | None = None,
+    grpc_port: int | None = None,
     recording_name: str | None = None,
 ) -> rr.RecordingStream:
     """A new recording stream (its own recording id) with the chosen outputs, any combination.
@@ -63,7 +64,8 @@ def open_recording(
         bind: IP address the web viewer and the proxy listen on with ``serve``: loopback by
             default; any other address warns, since it exposes the recording to the network. Ports
             already in use are a ConfigError.
-        web_port: Port of the web viewer with ``serve`` (9090 by default; the proxy uses 9876).
+        web_port: Port of the web viewer with ``serve`` (9090 by default).
+        grpc_port: Port of its gRPC proxy with ``serve`` (9876 by default).
         recording_name: Name shown in the viewer.
 
     Without any output the data stays buffered in memory until a sink is attached.
@@ -90,7 +92,7 @@ def open_recording(
             problems.append(f"cannot stream to {what} at {url}: {reason}")
             warnings.warn(f"{problems[-1]}; the other outputs are still written", ZdpinWarning, stacklevel=2)
     if serve:
-        sinks.append(rr.GrpcSink(_start_web_viewer(rec.get_recording_id(), bind, web_port or 9090)))
+        sinks.append(rr.GrpcSink(_start_web_viewer(rec.get_recording_id(), bind, web_port or 9090, grpc_port or 9876)))
     if sinks:
         rec.set_sinks(*sinks)
     if recording_name:
@@ -317,6 +319,15 @@ def _die_with_parent() -> dict[str, Any]:
     return {"preexec_fn": preexec}
 
 
+def flush_recording(recording: rr.RecordingStream) -> None:
+    """Flush a recording; a failure (disk full, ...) is kept and raised by :func:`close_recording`."""
+    try:
+        recording.flush()
+    except RuntimeError as exc:  # Rerun's file writer: "No space left on device", "File too large", ...
+        save, problems = _OUTPUTS.setdefault(recording.get_recording_id(), (None, []))
+        problems.append(f"cannot write the recording {save}: {exc}" if save else f"cannot send the recording: {exc}")
+
+
 def close_recording(recording: rr.RecordingStream) -> None:
     """Flush a recording and close its sinks: the ``.rrd`` file is complete afterwards.
 
@@ -325,14 +336,13 @@ def close_recording(recording: rr.RecordingStream) -> None:
             reached; the message names the file or the URL. The other sinks are closed all the same.
     """
     rid = recording.get_recording_id()
-    save, problems = _OUTPUTS.pop(rid, (None, []))
     try:
-        recording.flush()
-    except RuntimeError as exc:  # Rerun's file writer: "No space left on device", "File too large", ...
-        problems.append(f"cannot write the recording {save}: {exc}" if save else f"cannot send the recording: {exc}")
+        flush_recording(recording)
     finally:
         recording.disconnect()
         _RUNS.pop(rid, None)
+    _, problems = _OUTPUTS.pop(rid, (None, []))
+    problems = list(dict.fromkeys(problems))  # the same failure seen by two flushes, once
     if problems:
         from zdpin.io import OutputWriteError
 
