@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from zdpin.cli import main
 from zdpin.recording import runs_in
@@ -245,3 +251,227 @@ def test_subprocess_entry_points(tmp_path: Path) -> None:
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "zdpin", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "paper" in proc.stdout
+
+
+# -- issue 18: options that do not apply (item 17), the class: CLI option combinations ---------------------
+
+_PLANES = {"xy": ((1, 0, 0), (0, 1, 0)), "xz": ((1, 0, 0), (0, 0, 1)), "yz": ((0, 1, 0), (0, 0, 1))}
+_ROBOTS: dict[str, object] = {}
+
+
+def _robot(name: str) -> object:
+    from zdpin.robot import load_robot
+
+    if name not in _ROBOTS:
+        _ROBOTS[name] = load_robot(name)
+    return _ROBOTS[name]
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    robot=st.sampled_from(["planar5", "panda"]),
+    kind=st.sampled_from(["square", "circle", "line", "lissajous", "figure8"]),
+    side=st.none() | st.sampled_from([0.05, 0.3]),
+    radius=st.none() | st.sampled_from([0.02, 0.15]),
+    size=st.none() | st.sampled_from([0.04, 0.25]),
+    period=st.none() | st.sampled_from([0.7, 3.0]),
+    plane=st.none() | st.sampled_from(["xy", "xz", "yz"]),
+    bind=st.none() | st.just("127.0.0.1"),
+    gain=st.none() | st.sampled_from(["--h", "--gamma"]),
+    solver=st.sampled_from(["tdtzd-u", "newton", "pinv"]),
+    spawn_connect=st.booleans(),
+)
+def test_no_option_is_silently_dropped(
+    robot: str,
+    kind: str,
+    side: float | None,
+    radius: float | None,
+    size: float | None,
+    period: float | None,
+    plane: str | None,
+    bind: str | None,
+    gain: str | None,
+    solver: str,
+    spawn_connect: bool,
+) -> None:
+    """Property: every option given either shows in the path and solver that the run gets, or the command
+    fails with an error naming it (``--path circle --side 0.5`` used to keep the radius at 0.1)."""
+    from zdpin.cli import _make_path, build_parser, check_args
+    from zdpin.cli.parser import GAINLESS_SOLVERS, _UsageError, check_task_options
+
+    argv = ["run", "--robot", robot, "--path", kind, "--solver", solver]
+    given_opts = {"side": side, "radius": radius, "size": size, "period": period, "plane": plane, "bind": bind}
+    for name, value in given_opts.items():
+        if value is not None:
+            argv += [f"--{name}", str(value)]
+    if gain:
+        argv += [gain, "0.3" if gain == "--h" else "300"]
+    if spawn_connect:
+        argv += ["--spawn", "--connect"]
+    args = build_parser().parse_args(argv)
+    arm = _robot(robot)
+    try:
+        check_args(args)
+        check_task_options(args, arm)
+    except _UsageError as exc:
+        named = [f"--{n}" for n, v in given_opts.items() if v is not None] + ([gain] if gain else [])
+        named += ["--spawn"] if spawn_connect else []
+        assert any(opt in str(exc) for opt in named), (argv, str(exc))
+        return
+    path, _ = _make_path(args, arm, None)
+    shape = getattr(path, "position", path)
+    length = {"square": "side", "circle": "radius", "lissajous": "a", "figure8": "a"}
+    want = side if kind == "square" and side else radius if kind == "circle" and radius else size
+    if want is not None:
+        got = getattr(shape, length[kind]) if kind in length else np.linalg.norm(shape.points[-1] - shape.points[0])
+        assert got == pytest.approx(want), argv
+    if period is not None:
+        assert shape.period == period, argv
+    if plane is not None:
+        assert shape.dim == 3, argv  # a planar task refuses --plane
+        u = (
+            shape.u
+            if kind != "line"
+            else (shape.points[-1] - shape.points[0]) / np.linalg.norm(shape.points[-1] - shape.points[0])
+        )
+        np.testing.assert_allclose(u, _PLANES[plane][0], atol=1e-12)
+        if kind != "line":
+            np.testing.assert_allclose(shape.w, _PLANES[plane][1], atol=1e-12)
+    assert bind is None, argv  # --bind without --serve is refused
+    assert not spawn_connect, argv
+    if gain:
+        assert solver not in GAINLESS_SOLVERS, argv
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["run", "--path", "circle", "--side", "0.5"], "--side applies to --path square only"),
+        (["run", "--robot", "planar3", "--plane", "xz"], "--plane xz does not apply to the planar task"),
+        (["run", "--json", ""], "argument --json: empty file name"),
+        (["run", "--save", ""], "argument --save: empty file name"),
+        (["run", "--solver", "pinv", "--gamma", "10"], "--gamma does not apply to pinv"),
+        (["run", "--path", "line", "--period", "2"], "--period does not apply to --path line"),
+        (["run", "--bind", "0.0.0.0"], "--bind 0.0.0.0 applies to --serve only"),
+        (["paper", "--save", ""], "argument --save: empty folder name"),
+        (["sweep", "--param", "solver=pinv", "--backend", "inline", "--workers", "2"], "--workers does not apply"),
+        (["sweep", "--param", "solver=pinv", "--out", ""], "argument --out: empty folder name"),
+    ],
+)
+def test_options_that_do_not_apply(argv: list[str], words: str, capsys: pytest.CaptureFixture[str]) -> None:
+    got, _, err = _run([*argv, "--no-progress"], capsys)
+    assert got == 2 and len(err.strip().splitlines()) == 1 and words in err, err
+
+
+# -- issue 18: viewers (items 5, 8, 12, 13, 14, 24) ----------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_connect_to_nothing_listening(tmp_path: Path) -> None:
+    """Item 5: bounded in time, one error naming the URL, and the JSON still written."""
+    js = tmp_path / "r.json"
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    proc = subprocess.run(
+        [sys.executable, "-m", "zdpin", "run", *SHORT, "--connect", url, "--json", str(js)],
+        capture_output=True,
+        text=True,
+        timeout=60,  # it hung for over 400 s
+    )
+    assert proc.returncode == 1, proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("zdpin: error:")]
+    assert len(errors) == 1 and url in errors[0] and "nothing listening" in errors[0], proc.stderr
+    assert json.loads(js.read_text())["status"] == "ok"
+
+
+@pytest.mark.parametrize(
+    "url",
+    ["not a url", "http://127.0.0.1:9876", "rerun+http://127.0.0.1/proxy", "rerun+http://127.0.0.1:9876/x", ""],
+)
+def test_connect_url_is_validated(url: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Item 8: a bad URL says which form is expected (it was a RuntimeError: invalid endpoint)."""
+    got, _, err = _run(["run", *SHORT, "--connect", url], capsys)
+    assert got == 2 and "rerun+http://HOST:PORT/proxy" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_spawn_without_a_display(tmp_path: Path) -> None:
+    """Item 12: no display: say so at once (it printed "spawn() call ignored" and hung)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "zdpin", "run", *SHORT, "--spawn"], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert proc.returncode == 2 and "no display" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("bind", ["999.1.1.1", "localhost:80", "example", ""])
+def test_bind_is_validated_first(bind: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Item 24: a bad address is an error before anything else (no "anyone can read" warning)."""
+    got, _, err = _run(["run", *SHORT, "--serve", "--bind", bind], capsys)
+    assert got == 2 and "is not an IP address" in err and "anyone" not in err, err
+
+
+def test_serve_refuses_ports_in_use() -> None:
+    """Item 13: a port already listened on is detected (a second server seemed to start, its data went
+    to the first)."""
+    from zdpin.errors import ConfigError
+    from zdpin.recording import open_recording
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(ConfigError, match=f"port {port} on 127.0.0.1 is already in use"):
+            open_recording(serve=True, web_port=_free_port(), grpc_port=port)
+        with pytest.raises(ConfigError, match=f"port {port} on 127.0.0.1 is already in use"):
+            open_recording(serve=True, web_port=port, grpc_port=_free_port())
+
+
+_SERVE_SCRIPT = """
+import sys
+from zdpin.recording import open_recording, wait_for_viewers
+rec = open_recording(serve=True, web_port=int(sys.argv[1]), grpc_port=int(sys.argv[2]))
+print("ready", flush=True)
+wait_for_viewers(rec)
+"""
+
+
+def _children(pid: int) -> list[int]:
+    text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    return [int(x) for x in text.split()]
+
+
+def _gone(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return True
+    return state == "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
+def test_served_viewer_dies_with_zdpin(sig: str) -> None:
+    """Item 14: the rerun server, a child, does not outlive zdpin, whatever the signal (SIGKILL included)."""
+    web, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SERVE_SCRIPT, str(web), str(grpc)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready", proc.stderr
+        servers = _children(proc.pid)
+        assert servers, "no server child"
+        proc.send_signal(getattr(signal, sig))
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 20
+        while not all(_gone(p) for p in servers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert all(_gone(p) for p in servers), f"server {servers} outlived zdpin after {sig}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for p in _children(proc.pid) if proc.poll() is None else []:
+            os.kill(p, signal.SIGKILL)

@@ -150,7 +150,9 @@ WRITERS: dict[str, Callable[[str], Any]] = {"write_json": _json_writer, "atomic_
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(kind=st.sampled_from(KINDS), writer=st.sampled_from(sorted(WRITERS)), check_first=st.booleans())
-def test_every_kind_of_output_path(tmp_path_factory: pytest.TempPathFactory, kind: str, writer: str, check_first: bool) -> None:
+def test_every_kind_of_output_path(
+    tmp_path_factory: pytest.TempPathFactory, kind: str, writer: str, check_first: bool
+) -> None:
     """A path either takes a regular file (a symlink's target, replaced; the link kept) or is refused by name.
 
     Whatever happens, no device, FIFO, folder or symlink is replaced, and no temporary file is left.

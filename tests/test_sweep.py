@@ -3,15 +3,23 @@ the derived views (fitted slopes, stability map) and ``zdpin sweep``."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import signal
+import subprocess
+import sys
+import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from zdpin.cli import main
-from zdpin.errors import ConfigError, UnknownNameError
+from zdpin.errors import ConfigError, UnknownNameError, ZdpinWarning
 from zdpin.sweep import (
     COLUMN_KINDS,
     COLUMNS,
@@ -371,3 +379,130 @@ def test_cli_record_option_selects_points() -> None:
     assert [(p["solver"], p["tau"]) for p in grid.points() if grid.records(p)] == [("tdtzd-u", 1e-3)]
     everything = grid_from_args(None, ["solver=newton,tdtzd-u"], ["all"])
     assert all(everything.records(p) for p in everything.points())
+
+
+# -- issue 18: resumed rows are validated (item 11), the class: sweep resume rows ----------------------------
+
+TWO = {"solver": ["newton", "pinv"], "tau": 1e-2, "duration": 0.2}
+
+
+def test_resume_skips_and_warns_on_bad_rows(tmp_path: Path) -> None:
+    """A log line with only a real key (was KeyError: 'status') or ``"steps": "x"`` (was ArrowInvalid) is
+    skipped with a warning naming the line; its point runs again and the tables are complete."""
+    first = run_sweep(TWO, tmp_path, backend="inline")
+    good = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    keys = [r["key"] for r in good]
+    lines = [json.dumps({"key": keys[0]}), json.dumps({**good[1], "steps": "x"})]
+    (tmp_path / "results.jsonl").write_text("\n".join(lines) + "\n")
+    with pytest.warns(ZdpinWarning) as caught:
+        again = run_sweep(TWO, tmp_path, backend="inline")
+    text = " ".join(str(w.message) for w in caught)
+    assert "line 1" in text and "missing" in text and "line 2" in text and "steps must be" in text, text
+    assert again.skipped == 0 and again.ran == 2
+    assert table(again.rows) == table(first.rows)
+    assert len(json.loads((tmp_path / "results.json").read_text())) == 2
+
+
+def test_resume_rejects_a_row_whose_parameters_are_not_its_key(tmp_path: Path) -> None:
+    run_sweep(TWO, tmp_path, backend="inline")
+    rows = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    rows[0]["tau"] = 0.5  # the row says it ran another point than its key
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    with pytest.warns(ZdpinWarning, match="its parameters give key"):
+        again = run_sweep(TWO, tmp_path, backend="inline")
+    assert again.skipped == 1 and again.ran == 1 and all(r["tau"] == 1e-2 for r in again.rows)
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-3, 3) | st.floats(allow_nan=True) | st.text(max_size=3),
+    lambda inner: st.lists(inner, max_size=2) | st.dictionaries(st.text(max_size=2), inner, max_size=2),
+    max_leaves=4,
+)
+
+
+@pytest.fixture(scope="module")
+def logged_rows(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
+    folder = tmp_path_factory.mktemp("logged")
+    run_sweep(TWO, folder, backend="inline")
+    return [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_resumed_rows_property(
+    tmp_path_factory: pytest.TempPathFactory, logged_rows: list[dict[str, Any]], data: Any
+) -> None:
+    """Property: whatever a log line holds (a column dropped, or replaced by any JSON value), loading it
+    never raises; a row kept is valid for every column, and the tables can be written from it."""
+    from zdpin.sweep.store import row_problem
+
+    row = dict(data.draw(st.sampled_from(logged_rows)))
+    column = data.draw(st.sampled_from(sorted(row)))
+    if data.draw(st.booleans()):
+        del row[column]
+    else:
+        row[column] = data.draw(_JSON)
+    folder = tmp_path_factory.mktemp("fuzz")
+    store = ResultStore(folder)
+    store.log.write_text(json.dumps(row, allow_nan=True) + "\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        loaded = store.load(COLUMN_KINDS)
+    if loaded:
+        (kept,) = loaded.values()
+        assert row_problem(kept, COLUMN_KINDS) is None
+        store.write_tables(list(loaded.values()), COLUMNS, kinds=COLUMN_KINDS)  # pyarrow takes it
+    else:
+        assert any(issubclass(w.category, ZdpinWarning) for w in caught)
+
+
+# -- issue 18: SIGTERM during a process-pool sweep (item 15) -------------------------------------------------
+
+
+def _descendants(pid: int) -> set[int]:
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            with contextlib.suppress(OSError):
+                kids = [int(x) for x in (task / "children").read_text().split()]
+                todo += [k for k in kids if k not in out]
+                out.update(kids)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_writes_the_tables_and_stops_the_workers(tmp_path: Path) -> None:
+    """The tables hold the points done; no worker (nor the resource tracker) survives to hold the pipes:
+    ``communicate()`` returns (it hung for 12 minutes)."""
+    argv = [sys.executable, "-m", "zdpin", "sweep", "--param", "solver=newton,pinv,tdtzd-u,edtzd-u"]
+    argv += ["--param", "tau=1e-3,5e-4,2.5e-4", "--param", "duration=20", "--workers", "2"]
+    argv += ["--out", str(tmp_path), "--no-progress"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = tmp_path / "results.jsonl"
+    deadline = time.monotonic() + 120
+    while not (log.is_file() and log.read_text().count("\n") >= 1) and proc.poll() is None:
+        assert time.monotonic() < deadline, "no point finished in 120 s"
+        time.sleep(0.05)
+    workers = _descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "terminated by SIGTERM" in err and "Traceback" not in err, err
+    done = [json.loads(line) for line in log.read_text().splitlines()]
+    assert 1 <= len(done) < 12
+    table_rows = json.loads((tmp_path / "results.json").read_text())
+    assert sorted(r["key"] for r in table_rows) == sorted(r["key"] for r in done)
+    assert (tmp_path / "results.csv").read_text().count("\n") == len(done) + 1
+    deadline = time.monotonic() + 20
+    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in workers if _alive(p)], "workers outlived the sweep"

@@ -55,6 +55,12 @@ def _name(kind: str) -> Any:
     return parse
 
 
+def _url(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty URL; expected rerun+http://HOST:PORT/proxy")
+    return text
+
+
 _file = _name("file")
 _folder = _name("folder")
 
@@ -88,6 +94,7 @@ def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Reru
         "--connect",
         nargs="?",
         const="rerun+http://127.0.0.1:9876/proxy",
+        type=_url,
         metavar="URL",
         help="stream to a running viewer (default %(const)s)",
     )
