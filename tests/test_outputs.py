@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
+import io
 import json
 import os
 import stat
@@ -75,43 +77,43 @@ KINDS = (
 GOOD = {"missing", "regular", "link", "link-chain", "link-dangling"}
 
 
-def _make(kind: str, d: Path) -> tuple[str, Path | None]:
+def _make(kind: str, d: Path, ext: str = ".out") -> tuple[str, Path | None]:
     """Create a path of ``kind`` in ``d``; return the path as given and the file that must end up written."""
-    target = d / "target.out"
+    target = d / f"target{ext}"
     if kind == "missing":
-        return str(d / "new.out"), d / "new.out"
+        return str(d / f"new{ext}"), d / f"new{ext}"
     if kind == "regular":
-        (d / "old.out").write_text("old")
-        return str(d / "old.out"), d / "old.out"
+        (d / f"old{ext}").write_text("old")
+        return str(d / f"old{ext}"), d / f"old{ext}"
     if kind == "no-folder":
-        return str(d / "nope" / "x.out"), None
+        return str(d / "nope" / f"x{ext}"), None
     if kind == "folder":
-        (d / "dir.out").mkdir()
-        return str(d / "dir.out"), None
+        (d / f"dir{ext}").mkdir()
+        return str(d / f"dir{ext}"), None
     if kind == "device":
         return str(_device(d)), None
     if kind == "fifo":
-        os.mkfifo(d / "pipe.out")
-        return str(d / "pipe.out"), None
+        os.mkfifo(d / f"pipe{ext}")
+        return str(d / f"pipe{ext}"), None
     if kind == "empty":
         return "", None
     if kind == "blank":
         return "   ", None
-    link = d / "link.out"
+    link = d / f"link{ext}"
     if kind == "link":
         target.write_text("old")
         link.symlink_to(target)
         return str(link), target
     if kind == "link-chain":
         target.write_text("old")
-        (d / "middle.out").symlink_to(target)
-        link.symlink_to(d / "middle.out")
+        (d / f"middle{ext}").symlink_to(target)
+        link.symlink_to(d / f"middle{ext}")
         return str(link), target
     if kind == "link-dangling":
         link.symlink_to(target)
         return str(link), target
     if kind == "link-dangling-folder":
-        link.symlink_to(d / "nope" / "t.out")
+        link.symlink_to(d / "nope" / f"t{ext}")
         return str(link), None
     if kind == "link-folder":
         (d / "dir").mkdir()
@@ -121,8 +123,8 @@ def _make(kind: str, d: Path) -> tuple[str, Path | None]:
         link.symlink_to(_device(d))
         return str(link), None
     if kind == "link-loop":
-        link.symlink_to(d / "loop2.out")
-        (d / "loop2.out").symlink_to(link)
+        link.symlink_to(d / f"loop2{ext}")
+        (d / f"loop2{ext}").symlink_to(link)
         return str(link), None
     raise AssertionError(kind)
 
@@ -145,10 +147,31 @@ def _atomic_writer(path: str) -> Any:
         fh.write("new\n")
 
 
-WRITERS: dict[str, Callable[[str], Any]] = {"write_json": _json_writer, "atomic_open": _atomic_writer}
+def _cli(option: str) -> Callable[[str], Any]:
+    """A writer that is the command line: ``zdpin run ... OPTION path`` (a bad path: exit 2, no run)."""
+
+    def write(path: str) -> None:
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(["run", "--duration", "0.01", "--no-progress", option, path])
+        if code == 2:
+            raise OutputPathError(err.getvalue())
+        assert code == 0, err.getvalue()
+
+    return write
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+#: Each writer and the file suffix it needs.
+WRITERS: dict[str, tuple[Callable[[str], Any], str]] = {
+    "write_json": (_json_writer, ".json"),
+    "atomic_open": (_atomic_writer, ".out"),
+    "cli --json": (_cli("--json"), ".json"),
+    "cli --export": (_cli("--export"), ".csv"),
+    "cli --save": (_cli("--save"), ".rrd"),
+}
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(kind=st.sampled_from(KINDS), writer=st.sampled_from(sorted(WRITERS)), check_first=st.booleans())
 def test_every_kind_of_output_path(
     tmp_path_factory: pytest.TempPathFactory, kind: str, writer: str, check_first: bool
@@ -158,12 +181,13 @@ def test_every_kind_of_output_path(
     Whatever happens, no device, FIFO, folder or symlink is replaced, and no temporary file is left.
     """
     d = tmp_path_factory.mktemp("out")
-    given_path, expected = _make(kind, d)
+    write, ext = WRITERS[writer]
+    given_path, expected = _make(kind, d, ext)
     before = _snapshot(d)
     try:
         if check_first:
             assert output_target(given_path, "--json") == (expected.resolve() if expected else None)
-        WRITERS[writer](given_path)
+        write(given_path)
     except OutputPathError as exc:
         assert kind not in GOOD, f"{kind}: refused: {exc}"
         assert (given_path.strip() and given_path in str(exc)) or "empty" in str(exc) or str(d) in str(exc)
@@ -171,7 +195,7 @@ def test_every_kind_of_output_path(
         return
     assert kind in GOOD, f"{kind}: {given_path} was written"
     assert expected is not None and stat.S_ISREG(expected.lstat().st_mode)
-    assert expected.read_text() != "old"
+    assert expected.read_bytes() not in (b"old", b"")
     after = _snapshot(d)
     for name, entry in before.items():  # every entry keeps its type, every symlink points where it did
         assert after[name] == entry, name

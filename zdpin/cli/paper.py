@@ -9,7 +9,7 @@ from typing import Any
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from zdpin.io import check_writable, check_writable_dir, write_json
+    from zdpin.io import OutputAttempts, check_writable, check_writable_dir, write_json
     from zdpin.scenarios import SCENARIOS, results_table, run_scenario
 
     save_dir = check_writable_dir(args.save, "--save folder") if args.save else None
@@ -17,6 +17,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     if args.json:
         check_writable(args.json, "--json")
     all_results = []
+    outputs = OutputAttempts()  # a recording that fails (disk full) does not stop the others or the JSON
     for name in SCENARIOS:
         rec = None
         if save_dir is not None:
@@ -35,7 +36,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             if rec is not None:
                 from zdpin.recording import close_recording
 
-                close_recording(rec)
+                with outputs.attempt("--save", save_dir / f"{name}.rrd" if save_dir else None):
+                    close_recording(rec)
         all_results.extend(results)
         if plot_dir is not None:
             _paper_plots(name, results, plot_dir)
@@ -49,12 +51,13 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         print(results_table(studies, markdown=args.markdown))
         records = records + [{**r, "study": True} for r in studies]
     if args.json:
-        write_json(args.json, records)
+        with outputs.attempt("--json", args.json):
+            write_json(args.json, records)
     if save_dir is not None:
         print(f"recordings: {', '.join(str(save_dir / f'{n}.rrd') for n in SCENARIOS)}")
     if plot_dir is not None:
         print(f"figures: {plot_dir}/")
-    return 0
+    return outputs.report(0)
 
 
 def _paper_plots(name: str, results: Sequence[Any], out: Path) -> None:
