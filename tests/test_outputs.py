@@ -388,3 +388,39 @@ def test_symlink_notice_is_a_zdpin_warning(tmp_path: Path) -> None:
     (tmp_path / "l.json").symlink_to(tmp_path / "t.json")
     with pytest.warns(ZdpinWarning, match="symbolic link"):
         assert output_target(tmp_path / "l.json", "--json", notice=True) == (tmp_path / "t.json").resolve()
+
+
+@pytest.mark.parametrize("name", ["results.jsonl", "results.csv", "results.parquet"])
+def test_sweep_output_files_are_checked_before_any_point(
+    tmp_path: Path, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sweep folder whose log or table is a device fails at once (the log was appended into it)."""
+    dev = _device(tmp_path, name)
+    code = main(["sweep", "--param", "solver=pinv", "--param", "duration=0.1", "--out", str(tmp_path), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "regular files only" in err and name in err, err
+    assert _is_special(dev) and sorted(p.name for p in tmp_path.iterdir()) == [name]
+
+
+def test_paper_files_are_checked_before_running(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    dev = _device(tmp_path, "S2.rrd")
+    code = main(["paper", "--save", str(tmp_path), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "S2.rrd" in err and "regular files only" in err, err
+    assert _is_special(dev) and not (tmp_path / "S1.rrd").exists()
+
+
+def test_compare_export_and_json_on_one_file_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        [
+            "compare",
+            "--solvers",
+            "pinv,newton",
+            *SHORT,
+            "--json",
+            str(tmp_path / "c-pinv.csv"),
+            "--export",
+            str(tmp_path / "c.csv"),
+        ]
+    )
+    assert code == 2 and "both write" in capsys.readouterr().err

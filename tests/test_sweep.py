@@ -506,3 +506,24 @@ def test_sigterm_writes_the_tables_and_stops_the_workers(tmp_path: Path) -> None
     while any(_alive(p) for p in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not [p for p in workers if _alive(p)], "workers outlived the sweep"
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
+def test_signal_gate_raises_then_holds() -> None:
+    """SIGTERM/SIGHUP raise Terminated; once held (the tables being written) they wait for the block's end."""
+    import os
+
+    from zdpin.sweep.runner import Terminated, terminate_as_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Terminated) as info, terminate_as_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # interrupted by the handler at once
+    assert info.value.signum == signal.SIGTERM
+    done = []
+    with pytest.raises(Terminated) as info, terminate_as_interrupt() as gate:
+        gate.hold()
+        os.kill(os.getpid(), signal.SIGHUP)
+        done.append("tables written")  # not cut short
+    assert done == ["tables written"] and info.value.signum == signal.SIGHUP
+    assert signal.getsignal(signal.SIGTERM) == before

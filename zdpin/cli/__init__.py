@@ -117,7 +117,10 @@ def _resolve_outputs(args: argparse.Namespace) -> None:
             continue
         if dest == "export" and args.command == "compare":  # one file per solver, named after the option
             for name in solver_list(args.solvers):
-                output_target(export_path(value, name), f"--export (for {name})", notice=True)
+                target = str(output_target(export_path(value, name), f"--export (for {name})", notice=True))
+                if target in targets:
+                    raise _UsageError(f"--{targets[target]} and --export both write {target}: give each its own file")
+                targets[target] = dest
             continue
         target = str(output_target(value, f"--{dest}", notice=True))
         if target in targets:

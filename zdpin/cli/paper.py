@@ -7,15 +7,26 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+#: The figures ``paper --plots DIR`` writes, by scenario.
+PLOTS = {
+    "S1": ("S1_fig1.3_joints.png", "S1_fig1.4_motion.png", "S1_fig1.5_errors.png"),
+    "S2": ("S2_fig1.6_errors.png", "S2_motion.png"),
+}
+
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from zdpin.io import OutputAttempts, check_writable, check_writable_dir, write_json
+    from zdpin.io import OutputAttempts, check_writable, check_writable_dir, output_target, write_json
     from zdpin.scenarios import SCENARIOS, results_table, run_scenario
 
     save_dir = check_writable_dir(args.save, "--save folder") if args.save else None
     plot_dir = check_writable_dir(args.plots, "--plots folder") if args.plots else None
     if args.json:
         check_writable(args.json, "--json")
+    files = [("--save", save_dir, [f"{n}.rrd" for n in SCENARIOS]), ("--plots", plot_dir, sum(PLOTS.values(), ()))]
+    for option, folder, names in files:  # every file is a regular file (or a link to one) before anything runs
+        if folder is not None:
+            for file in names:
+                output_target(folder / file, option, notice=True)
     all_results = []
     outputs = OutputAttempts()  # a recording that fails (disk full) does not stop the others or the JSON
     for name in SCENARIOS:
@@ -67,22 +78,22 @@ def _paper_plots(name: str, results: Sequence[Any], out: Path) -> None:
         main = next(r for r in results if r.spec.solver == "tdtzd-u")
         plots.save(
             plots.joint_figure(main.result, "S1, tdtzd-u: joint angles and velocities (Fig. 1.3)"),
-            out / "S1_fig1.3_joints.png",
+            out / PLOTS["S1"][0],
         )
         plots.save(
             plots.motion_figure(main.result, main.robot, title="S1, tdtzd-u: motion and error (Fig. 1.4)"),
-            out / "S1_fig1.4_motion.png",
+            out / PLOTS["S1"][1],
         )
         runs = [(r.spec.solver, r.result) for r in results if r.spec.solver != "tdtzd-u"]
         plots.save(
             plots.error_figure(runs, "S1: Euler-type models and Newton iteration (Fig. 1.5)"),
-            out / "S1_fig1.5_errors.png",
+            out / PLOTS["S1"][2],
         )
     else:
         runs = [(f"{r.spec.solver}, tau={r.spec.tau:g} s", r.result) for r in results]
-        plots.save(plots.error_figure(runs, "S2: three-link arm, h = 1 (Fig. 1.6)"), out / "S2_fig1.6_errors.png")
+        plots.save(plots.error_figure(runs, "S2: three-link arm, h = 1 (Fig. 1.6)"), out / PLOTS["S2"][0])
         main = results[-1]
         plots.save(
             plots.motion_figure(main.result, main.robot, title=f"S2, {main.spec.solver}: motion and error"),
-            out / "S2_motion.png",
+            out / PLOTS["S2"][1],
         )

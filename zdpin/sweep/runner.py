@@ -111,7 +111,7 @@ def run_sweep(
     bar = _bar(len(points), len(rows), progress)
     failed = sum(r["status"] != "ok" for r in rows.values())
     signals = contextlib.ExitStack()
-    signals.enter_context(terminate_as_interrupt())
+    gate = signals.enter_context(terminate_as_interrupt())
     try:
         for i, outcome in execute(tasks, backend, address, workers):
             if isinstance(outcome, BaseException):
@@ -137,6 +137,7 @@ def run_sweep(
                 bar.update(1)
                 bar.set_postfix(failed=failed, refresh=False)
     finally:
+        gate.hold()  # a signal from here on waits until the tables are written
         if bar is not None:
             bar.close()
         result.rows = [rows[k] for k in keys if k in rows]
@@ -160,29 +161,45 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
-@contextlib.contextmanager
-def terminate_as_interrupt(signums: Sequence[int] = _TERMINATING) -> Iterator[None]:
-    """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` (once; later ones are ignored).
+class SignalGate:
+    """While open, SIGTERM and SIGHUP raise :class:`Terminated`; once :meth:`hold` is called they are
+    only remembered, and :meth:`close` raises the first one (after the tables are written)."""
 
+    def __init__(self) -> None:
+        self.held = False
+        self.pending: int | None = None
+
+    def handler(self, signum: int, frame: Any) -> None:
+        if self.held or self.pending is not None:  # nothing may cut the tables short
+            self.pending = self.pending or signum
+            return
+        self.pending = signum
+        raise Terminated(signum)
+
+    def hold(self) -> None:
+        """From now on, remember a signal instead of raising it."""
+        self.held = True
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt(signums: Sequence[int] = _TERMINATING) -> Iterator[SignalGate]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` (see :class:`SignalGate`).
+
+    A signal held by :meth:`SignalGate.hold` and not raised yet is raised when the block ends.
     Only in the main thread (elsewhere Python cannot set handlers: the block runs unchanged).
     """
+    gate = SignalGate()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield gate
         return
-    raised = False
-
-    def handler(signum: int, frame: Any) -> None:
-        nonlocal raised
-        if not raised:  # a second signal while the tables are written must not cut them short
-            raised = True
-            raise Terminated(signum)
-
-    previous = {s: signal.signal(s, handler) for s in signums}
+    previous = {s: signal.signal(s, gate.handler) for s in signums}
     try:
-        yield
+        yield gate
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+    if gate.held and gate.pending is not None:  # reached only when the block ended without an exception
+        raise Terminated(gate.pending)
 
 
 def _belongs(row: Mapping[str, Any]) -> str | None:

@@ -19,9 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from zdpin.errors import ZdpinWarning
-from zdpin.io import atomic_open, check_writable_dir, write_json
+from zdpin.io import atomic_open, check_writable_dir, output_target, write_json
 
 LOG_NAME = "results.jsonl"
+TABLE_FORMATS = ("csv", "json", "parquet")
 
 
 def _cell(value: Any) -> Any:
@@ -86,7 +87,9 @@ class ResultStore:
 
     def __init__(self, folder: str | os.PathLike[str]) -> None:
         self.folder = check_writable_dir(folder, "sweep output folder")
-        self.log = self.folder / LOG_NAME
+        for name in (LOG_NAME, *(f"results.{ext}" for ext in TABLE_FORMATS)):  # regular files, before any point runs
+            output_target(self.folder / name, "sweep output")
+        self.log = output_target(self.folder / LOG_NAME, "sweep log")
 
     def load(
         self, kinds: Mapping[str, str] | None = None, check: Callable[[Mapping[str, Any]], str | None] | None = None
