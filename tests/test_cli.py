@@ -431,17 +431,30 @@ def test_serve_refuses_ports_in_use() -> None:
 
 
 _SERVE_SCRIPT = """
-import sys
+import sys, time
 from zdpin.recording import open_recording, wait_for_viewers
 rec = open_recording(serve=True, web_port=int(sys.argv[1]), grpc_port=int(sys.argv[2]))
 print("ready", flush=True)
+if sys.argv[3] == "running":
+    time.sleep(120)  # busy, as during the run: no handler of ours is installed
 wait_for_viewers(rec)
 """
 
 
 def _children(pid: int) -> list[int]:
-    text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
-    return [int(x) for x in text.split()]
+    """Every descendant of ``pid`` (children, their children, ...)."""
+    out: list[int] = []
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            try:
+                kids = [int(x) for x in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            out += kids
+            todo += kids
+    return out
 
 
 def _gone(pid: int) -> bool:
@@ -453,12 +466,16 @@ def _gone(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("phase", ["running", "waiting"])
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
-def test_served_viewer_dies_with_zdpin(sig: str) -> None:
-    """Item 14: the rerun server, a child, does not outlive zdpin, whatever the signal (SIGKILL included)."""
+def test_served_viewer_dies_with_zdpin(sig: str, phase: str) -> None:
+    """Item 14: the rerun server, a child, does not outlive zdpin, whatever the signal (SIGKILL included),
+    during the run or while serving afterwards."""
     web, grpc = _free_port(), _free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SERVE_SCRIPT, str(web), str(grpc)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        [sys.executable, "-c", _SERVE_SCRIPT, str(web), str(grpc), phase],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready", proc.stderr

@@ -219,8 +219,9 @@ def _start_web_viewer(recording_id: str, bind: str, web_port: int, grpc_port: in
                     + ("`rerun --serve-web` exited" if proc.returncode else "it did not start within 15 s")
                 ) from None
             time.sleep(0.1)
-    proxy = f"rerun+http://{host}:{grpc_port}/proxy"
-    url = f"http://{host}:{web_port}/?url={proxy}"
+    netloc = f"[{host}]" if ":" in host else host  # an IPv6 address in a URL is bracketed
+    proxy = f"rerun+http://{netloc}:{grpc_port}/proxy"
+    url = f"http://{netloc}:{web_port}/?url={proxy}"
     _SERVERS[recording_id] = (proc, url)
     print(f"zdpin: web viewer at {url}", file=sys.stderr)
     return proxy
