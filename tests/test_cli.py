@@ -477,6 +477,7 @@ def test_served_viewer_dies_with_zdpin(sig: str, phase: str) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
+    servers: list[int] = []
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready", proc.stderr
         servers = _children(proc.pid)
@@ -487,8 +488,11 @@ def test_served_viewer_dies_with_zdpin(sig: str, phase: str) -> None:
         while not all(_gone(p) for p in servers) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert all(_gone(p) for p in servers), f"server {servers} outlived zdpin after {sig}"
-    finally:
+    finally:  # a failed test leaves nothing running: the processes it started, by their ids
+        servers += _children(proc.pid) if proc.poll() is None else []
         if proc.poll() is None:
             proc.kill()
-        for p in _children(proc.pid) if proc.poll() is None else []:
-            os.kill(p, signal.SIGKILL)
+            proc.wait(timeout=30)
+        for p in servers:
+            if not _gone(p):
+                os.kill(p, signal.SIGKILL)
