@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -487,32 +488,41 @@ def test_sigterm_writes_the_tables_and_stops_the_workers(tmp_path: Path) -> None
     argv += ["--param", "tau=1e-3,5e-4,2.5e-4", "--param", "duration=20", "--workers", "2"]
     argv += ["--out", str(tmp_path), "--no-progress"]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log = tmp_path / "results.jsonl"
-    deadline = time.monotonic() + 120
-    while not (log.is_file() and log.read_text().count("\n") >= 1) and proc.poll() is None:
-        assert time.monotonic() < deadline, "no point finished in 120 s"
-        time.sleep(0.05)
-    workers = _descendants(proc.pid)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert "terminated by SIGTERM" in err and "Traceback" not in err, err
-    done = [json.loads(line) for line in log.read_text().splitlines()]
-    assert 1 <= len(done) < 12
-    table_rows = json.loads((tmp_path / "results.json").read_text())
-    assert sorted(r["key"] for r in table_rows) == sorted(r["key"] for r in done)
-    assert (tmp_path / "results.csv").read_text().count("\n") == len(done) + 1
-    deadline = time.monotonic() + 20
-    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not [p for p in workers if _alive(p)], "workers outlived the sweep"
+    workers: set[int] = set()
+    try:
+        log = tmp_path / "results.jsonl"
+        deadline = time.monotonic() + 120
+        while not (log.is_file() and log.read_text().count("\n") >= 1) and proc.poll() is None:
+            assert time.monotonic() < deadline, "no point finished in 120 s"
+            time.sleep(0.05)
+        workers = _descendants(proc.pid)
+        assert len(workers) >= 2, workers  # the two pool workers (and the resource tracker)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 128 + signal.SIGTERM, err
+        assert "terminated by SIGTERM" in err and "Traceback" not in err, err
+        done = [json.loads(line) for line in log.read_text().splitlines()]
+        assert 1 <= len(done) < 12
+        table_rows = json.loads((tmp_path / "results.json").read_text())
+        assert sorted(r["key"] for r in table_rows) == sorted(r["key"] for r in done)
+        assert (tmp_path / "results.csv").read_text().count("\n") == len(done) + 1
+        deadline = time.monotonic() + 20
+        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [p for p in workers if _alive(p)], "workers outlived the sweep"
+    finally:  # a failed test leaves nothing running: the processes it started, by their ids
+        workers |= _descendants(proc.pid) if proc.poll() is None else set()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+        for p in workers:
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
 def test_signal_gate_raises_then_holds() -> None:
     """SIGTERM/SIGHUP raise Terminated; once held (the tables being written) they wait for the block's end."""
-    import os
-
     from zdpin.sweep.runner import Terminated, terminate_as_interrupt
 
     before = signal.getsignal(signal.SIGTERM)
