@@ -73,7 +73,7 @@ def _regular_target(path: str | os.PathLike[str], what: str) -> Path:
     if target.exists():
         kind = _kind(target.stat().st_mode)
         if kind is not None:
-            via = f" (the target of the symbolic link {p})" if target != Path(os.path.abspath(p)) else ""
+            via = f" (the target of the symbolic link {p})" if p.is_symlink() else ""
             raise OutputPathError(f"{what} {target}{via} is {kind}; zdpin writes regular files only")
     if not target.parent.is_dir():
         raise OutputPathError(f"cannot write {what} {p}: folder {target.parent} does not exist")
