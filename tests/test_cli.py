@@ -496,3 +496,12 @@ def test_served_viewer_dies_with_zdpin(sig: str, phase: str) -> None:
         for p in servers:
             if not _gone(p):
                 os.kill(p, signal.SIGKILL)
+
+
+def test_a_gain_that_applies_to_some_solvers_warns(capsys: pytest.CaptureFixture[str]) -> None:
+    """``compare --h`` with gainless solvers among them: it runs, and says which solvers the gain skips."""
+    got, _, err = _run(
+        ["compare", "--solvers", "tdtzd-u,newton", "--h", "0.4", "--duration", "0.1", "--no-progress"], capsys
+    )
+    assert got == 0, err
+    assert "warning: --h applies to tdtzd-u only: newton run without a ZD gain" in err, err

@@ -231,7 +231,7 @@ def test_two_outputs_on_one_file_are_refused(tmp_path: Path, capsys: pytest.Capt
     target = tmp_path / "r.json"
     (tmp_path / "alias.json").symlink_to(target)
     code = main(["run", *SHORT, "--json", str(target), "--save", str(tmp_path / "alias.json")])
-    assert code == 2 and "both write" in capsys.readouterr().err
+    assert code == 2 and "both name" in capsys.readouterr().err
 
 
 # -- full disks (item 7) -----------------------------------------------------------------------------------
@@ -423,4 +423,14 @@ def test_compare_export_and_json_on_one_file_are_refused(tmp_path: Path, capsys:
             str(tmp_path / "c.csv"),
         ]
     )
-    assert code == 2 and "both write" in capsys.readouterr().err
+    assert code == 2 and "both name" in capsys.readouterr().err
+
+
+def test_an_output_never_overwrites_the_urdf(
+    tmp_path: Path, planar5: Robot, capsys: pytest.CaptureFixture[str]
+) -> None:
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(planar5.urdf_path.read_text())
+    code = main(["run", "--urdf", str(urdf), *SHORT, "--json", str(urdf)])
+    assert code == 2 and "--urdf and --json both name" in capsys.readouterr().err
+    assert urdf.read_text() == planar5.urdf_path.read_text()

@@ -15,6 +15,7 @@ The package, one module per part:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -111,6 +112,8 @@ def _resolve_outputs(args: argparse.Namespace) -> None:
     from zdpin.io import export_path, output_target
 
     targets: dict[str, str] = {}
+    if getattr(args, "urdf", None):  # an input is never an output
+        targets[os.path.realpath(args.urdf)] = "urdf"
     for dest in _OUTPUT_FILES.get(args.command, ()):
         value = getattr(args, dest, None)
         if value is None:
@@ -119,12 +122,12 @@ def _resolve_outputs(args: argparse.Namespace) -> None:
             for name in solver_list(args.solvers):
                 target = str(output_target(export_path(value, name), f"--export (for {name})", notice=True))
                 if target in targets:
-                    raise _UsageError(f"--{targets[target]} and --export both write {target}: give each its own file")
+                    raise _UsageError(f"--{targets[target]} and --export both name {target}: give each its own file")
                 targets[target] = dest
             continue
         target = str(output_target(value, f"--{dest}", notice=True))
         if target in targets:
-            raise _UsageError(f"--{targets[target]} and --{dest} both write {target}: give each its own file")
+            raise _UsageError(f"--{targets[target]} and --{dest} both name {target}: give each its own file")
         targets[target] = dest
         setattr(args, dest, target)
 

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import warnings
 from typing import Any
+
+from zdpin.errors import ZdpinWarning
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
@@ -304,6 +307,14 @@ def _check_task_args(args: argparse.Namespace) -> None:
         raise _UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
+    without = [n for n in names if n in GAINLESS_SOLVERS]
+    if gain and without and len(without) < len(names):
+        warnings.warn(
+            f"--{gain} applies to {', '.join(n for n in names if n not in without)} only: "
+            f"{', '.join(without)} run without a ZD gain",
+            ZdpinWarning,
+            stacklevel=2,
+        )
     if gain and all(n in GAINLESS_SOLVERS for n in names):
         raise _UsageError(
             f"--{gain} does not apply to {', '.join(names)}: "
