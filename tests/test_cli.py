@@ -297,7 +297,7 @@ def test_no_option_is_silently_dropped(
     """Property: every option given either shows in the path and solver that the run gets, or the command
     fails with an error naming it (``--path circle --side 0.5`` used to keep the radius at 0.1)."""
     from zdpin.cli import _make_path, build_parser, check_args
-    from zdpin.cli.parser import GAINLESS_SOLVERS, _UsageError, check_task_options
+    from zdpin.cli.parser import _UsageError, check_task_options, takes_gain
 
     argv = ["run", "--robot", robot, "--path", kind, "--solver", solver]
     given_opts = {"side": side, "radius": radius, "size": size, "period": period, "plane": plane, "bind": bind}
@@ -340,7 +340,7 @@ def test_no_option_is_silently_dropped(
     assert bind is None, argv  # --bind without --serve is refused
     assert not spawn_connect, argv
     if gain:
-        assert solver not in GAINLESS_SOLVERS, argv
+        assert takes_gain(solver), argv
 
 
 @pytest.mark.parametrize(

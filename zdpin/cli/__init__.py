@@ -157,10 +157,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     except ZdpinError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signum", None)  # SIGTERM/SIGHUP handled as an interrupt: 128 + its number
-        print(f"zdpin: {exc}" if signum else "zdpin: interrupted", file=sys.stderr)
-        return 128 + signum if signum else EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:  # SIGTERM/SIGHUP handled as an interrupt carry their exit code
+        print(f"zdpin: {str(exc) or 'interrupted'}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", EXIT_INTERRUPTED))
     except OSError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_FAILED

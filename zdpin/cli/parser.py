@@ -259,8 +259,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 # -- options that do not apply -------------------------------------------------------------------------
 
-#: Solvers that ``zdpin run``/``compare`` build without --h or --gamma (no gain, or Newton's fixed h = 1).
-GAINLESS_SOLVERS = ("newton", "pinv", "dls")
+def takes_gain(name: str) -> bool:
+    """Whether ``zdpin run``/``compare`` give solver ``name`` the --h or --gamma of the command line.
+
+    Its ``has_gain`` trait where solvers declare one; else: a default h that is a number, Newton
+    aside (its h = 1 is the iteration itself). Raises UnknownNameError for an unknown name.
+    """
+    import math
+
+    from zdpin.solvers import solver_class
+
+    cls = solver_class(name)
+    trait = getattr(getattr(cls, "traits", None), "has_gain", getattr(cls, "has_gain", None))
+    if isinstance(trait, bool):
+        return trait
+    return not math.isnan(getattr(cls, "default_h", math.nan)) and name != "newton"
+
+
+def gainless_solvers() -> list[str]:
+    """The registered solvers that run without a ZD gain."""
+    from zdpin.solvers import solver_names
+
+    return [n for n in solver_names() if not takes_gain(n)]
 #: The size option of each path and what it is; --size is the generic one.
 _SIZE_OPTION = {"square": ("side", "the square's side"), "circle": ("radius", "the circle's radius")}
 
@@ -307,7 +327,7 @@ def _check_task_args(args: argparse.Namespace) -> None:
         raise _UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
-    without = [n for n in names if n in GAINLESS_SOLVERS]
+    without = [n for n in names if not takes_gain(n)] if gain else []
     if gain and without and len(without) < len(names):
         warnings.warn(
             f"--{gain} applies to {', '.join(n for n in names if n not in without)} only: "
@@ -315,11 +335,11 @@ def _check_task_args(args: argparse.Namespace) -> None:
             ZdpinWarning,
             stacklevel=2,
         )
-    if gain and all(n in GAINLESS_SOLVERS for n in names):
+    if gain and len(without) == len(names):
         raise _UsageError(
             f"--{gain} does not apply to {', '.join(names)}: "
             f"{'it takes' if len(names) == 1 else 'they take'} no ZD gain "
-            f"({', '.join(GAINLESS_SOLVERS)} run without one)"
+            f"({', '.join(gainless_solvers())} run without one)"
         )
 
 

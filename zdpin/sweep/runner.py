@@ -153,12 +153,17 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM or SIGHUP during a sweep, handled like Ctrl-C (the tables of the points done are written).
 
     Attributes:
-        signum: The signal number (the command exits with 128 + signum).
+        signum: The signal number; the command exits with :attr:`exit_code` = 128 + signum.
     """
 
     def __init__(self, signum: int) -> None:
         super().__init__(f"terminated by {signal.Signals(signum).name}")
         self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number, as a shell reports a process ended by it."""
+        return 128 + self.signum
 
 
 class SignalGate:
