@@ -177,6 +177,13 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     robot, q0 = _load_robot(args)
     path, q = _make_path(args, robot, q0)
     opts = _options(args, robot)
+    # -- robust branch: options that do not apply to this robot, and the task checked before any run
+    from zdpin.cli.parser import check_task_options
+    from zdpin.preflight import check_task
+
+    check_task_options(args, robot)
+    check_task(robot, path, opts.tau, opts.duration, q)
+    # --
     kw = _solver_kw(args)
     made = [make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {})) for name in solvers]
     nullspace = _nullspace(args, robot)
@@ -214,9 +221,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
         stopped = exc
     finally:
         pending.insist = False  # the outputs are written even if the user presses Ctrl-C again
-        unwritten = _write_outputs(args, robot, path, rec, results)
-    if unwritten:
-        status = status or EXIT_FAILED
+        status = _write_outputs(args, robot, path, rec, results, status)
     try:
         pending.check()  # a signal that came while the last outputs were written
     except KeyboardInterrupt as exc:
@@ -245,41 +250,36 @@ def _report_stop(stopped: BaseException, during: str) -> int:
     return EXIT_FAILED
 
 
-def _write_outputs(args: argparse.Namespace, robot: Any, path: Any, rec: Any, results: list[tuple[str, Any]]) -> int:
+def _write_outputs(
+    args: argparse.Namespace, robot: Any, path: Any, rec: Any, results: list[tuple[str, Any]], status: int
+) -> int:
     """Close the recording and move it to ``--save``; write the JSON and the export (each attempted).
 
     Returns:
-        The number of outputs that could not be written (each said on stderr).
+        ``status``, or :data:`EXIT_FAILED` if it was 0 and an output could not be written (each
+        failure said on stderr in one line).
     """
-    from zdpin.io import export_timeseries, write_json
+    from zdpin.io import OutputAttempts, export_runs, write_json
 
     for _, res in results:
         if res.status == "running":  # stopped before it began
             res.status, res.error = "interrupted", res.error or "stopped before the first step"
-    errors: list[str] = []
+    outputs = OutputAttempts()
     if rec is not None:
         from zdpin.recording import close_recording
 
-        try:
+        with outputs.attempt("--save", args.save):
             close_recording(rec)
             if args.save:
                 os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link
-        except OSError as exc:
-            errors.append(f"cannot write the recording {args.save}: {exc.strerror or exc}")
     records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
-    try:
-        if args.json and records:
+    if args.json and records:
+        with outputs.attempt("--json", args.json):
             write_json(args.json, records[0] if args.command == "run" else records)
-    except OSError as exc:
-        errors.append(f"cannot write {args.json}: {exc.strerror or exc}")
-    try:
-        if args.export and results and args.command == "run":
-            export_timeseries(results[0][1], args.export)
-    except OSError as exc:
-        errors.append(f"cannot write {args.export}: {exc.strerror or exc}")
-    for e in errors:
-        print(f"zdpin: error: {e}", file=sys.stderr)
-    return len(errors)
+    if args.export and results:
+        with outputs.attempt("--export", args.export):
+            export_runs(results, args.export, per_solver=args.command == "compare")
+    return outputs.report(status, EXIT_FAILED)
 
 
 def _compare_table(results: Sequence[tuple[str, Any]]) -> str:

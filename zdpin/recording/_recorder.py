@@ -21,7 +21,7 @@ from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
 from zdpin.recording._common import APPLICATION_ID, MARGINS, STEP, TIME, Array, check_prefix, run_label
 from zdpin.recording._runs import close, is_closed, recorded_runs
-from zdpin.recording._streams import default_blueprint, open_recording
+from zdpin.recording._streams import default_blueprint, flush_recording, open_recording
 from zdpin.recording._urdf import JointSet, log_robot
 from zdpin.recording._values import camera, flat, jsonable, nullspace_norm, task_positions
 
@@ -313,7 +313,7 @@ class Recorder(Sink):
             if self.close_at_end:
                 self.close()
             else:
-                self.recording.flush()
+                flush_recording(self.recording)  # a failed write is reported when the recording closes
 
     def close(self) -> None:
         """Flush the recording and close its sinks (the file is complete afterwards)."""
