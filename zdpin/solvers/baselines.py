@@ -1,4 +1,4 @@
-"""Baselines and the library's own models (beyond the chapter, SPEC §2).
+"""Baselines and the library's own models (beyond the chapter; see ``docs/theory.md#models``).
 
 - ``pinv``: X_k = J_k⁺ by SVD, the conventional baseline (chapter).
 - ``dls``: damped least squares X_k = J_kᵀ (J_k J_kᵀ + λ² I)⁻¹ (beyond the chapter).
@@ -15,8 +15,12 @@ from typing import cast
 
 import numpy as np
 
+from zdpin.activations import Activation
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.solvers.base import FloatArray, Solver, _positive_finite, register
+from zdpin.noise import Noise
+from zdpin.solvers.base import FloatArray, Solver, SolverTraits, _positive_finite, register
+from zdpin.solvers.formulas import EULER
+from zdpin.solvers.options import check_zd_options, zd_options
 
 __all__ = ["DLS", "GD", "Pinv", "ZDMPKnown", "ZDMPUnknown"]
 
@@ -28,15 +32,10 @@ class _Direct(Solver):
     signature but have no effect, and default to NaN.
     """
 
-    default_h = math.nan
-    stable_h = None
+    traits = SolverTraits(has_gain=False, default_h=math.nan, stable_h=None, fixed_point="exact")
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """No-op: returns the current estimate (the one from the last :meth:`estimate`)."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        self._k += 1
         return X
 
 
@@ -70,6 +69,7 @@ class DLS(_Direct):
 
     name = "dls"
     description = "damped least squares J^T (J J^T + damping^2 I)^-1 (beyond the chapter)"
+    traits = SolverTraits(has_gain=False, default_h=math.nan, stable_h=None, fixed_point="damped")
 
     def __init__(
         self,
@@ -114,7 +114,7 @@ class GD(Solver):
 
     name = "gd"
     description = "gradient dynamics on ||X J J^T - J^T||^2, no Jdot, lags (beyond the chapter)"
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=None, fixed_point="Moore-Penrose")
 
     def __init__(
         self,
@@ -144,11 +144,8 @@ class GD(Solver):
                     stacklevel=3,
                 )
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One gradient step; ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         A = J.dot(J.T)
         E = X.dot(A)
         E -= J.T
@@ -157,10 +154,7 @@ class GD(Solver):
         if self.normalize:
             h = h / float(np.vdot(A, A))
         EA *= h
-        X = X - EA
-        self._X = X
-        self._k += 1
-        return X
+        return X - EA
 
 
 class _ZDMP(Solver):
@@ -173,13 +167,48 @@ class _ZDMP(Solver):
     solved as (J Jᵀ) X_{k+1}ᵀ = S X_kᵀ + D + h J (one m×m solve, S symmetric). Then
     E_{k+1} ≈ (1 − h) E_k: stable for 0 < h < 2; both ‖X J Jᵀ − Jᵀ‖ and ‖J X − I‖ are O(τ²),
     and for fixed J it converges to J⁺ itself.
+
+    With the ZD options (:mod:`zdpin.solvers.options`) the h-term h E_k becomes
+    h φ(E_k) + h₂ Σ_{i≤k} E_i − τN_k (N of shape n×m), so that E_{k+1} = E_k − h φ(E_k) − … exactly
+    as in the design Ė = −γ φ(E) − λ∫E + N.
+
+    Args:
+        tau: Sampling period τ [s].
+        h: Step size h = τγ [-] (default 0.3).
+        gamma: ZD gain γ [1/s] instead of h.
+        activation: φ applied to E, e.g. ``"power:3"`` (default linear).
+        integral: h₂ of the integration-enhanced term (default 0: off), inside its stable interval.
+        noise: Additive noise in the dynamics, e.g. ``"constant:0.5"``.
     """
 
-    stable_h = (0.0, 2.0)
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", zd_options=True)
+
+    def __init__(
+        self,
+        *,
+        tau: float,
+        h: float | None = None,
+        gamma: float | None = None,
+        activation: str | Activation | None = None,
+        integral: float | None = None,
+        noise: str | Noise | None = None,
+    ) -> None:
+        super().__init__(tau=tau, h=h, gamma=gamma)
+        self.options = zd_options(activation, integral, noise)
+        check_zd_options(self.name, EULER, self.h, self.options, refuse=False)
+        self._plain = self.options.plain
+
+    def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
+        self._S = np.zeros_like(X0)  # Σ_{i≤k} E_i
+        self.last_noise = None
+        if self.options.noise is not None:
+            self.options.noise.reset()
 
     def _mp_step(self, X: FloatArray, J: FloatArray, D: FloatArray) -> FloatArray:
         A = J.dot(J.T)
         M = D.dot(J.T)
+        if not self._plain:
+            return self._mp_step_with_options(X, J, D, A, M)
         S = A * (1.0 - self.step_size.h)
         S -= M
         S -= M.T
@@ -187,8 +216,24 @@ class _ZDMP(Solver):
         R += D
         R += J * self.step_size.h
         Xn: FloatArray = np.linalg.solve(A, R).T
-        self._X = Xn
-        self._k += 1
+        return Xn
+
+    def _mp_step_with_options(
+        self, X: FloatArray, J: FloatArray, D: FloatArray, A: FloatArray, M: FloatArray
+    ) -> FloatArray:
+        opts = self.options
+        E = X.dot(A) - J.T
+        rhs = X.dot(A - M - M.T)  # X_{k+1} A = X_k (A − D Jᵀ − J Dᵀ) + Dᵀ − h φ(E) − h₂ ΣE + τN
+        rhs += D.T
+        rhs -= self.step_size.h * opts.activation(E)
+        if opts.integral:
+            self._S += E
+            rhs -= opts.integral * self._S
+        if opts.noise is not None:
+            N = opts.noise.sample(self._k * self.step_size.tau, E.shape)
+            self.last_noise = N
+            rhs += self.step_size.tau * N
+        Xn: FloatArray = np.linalg.solve(A, rhs.T).T
         return Xn
 
 
@@ -198,15 +243,11 @@ class ZDMPKnown(_ZDMP):
 
     name = "zd-mp-k"
     description = "ZD on E = X J J^T - J^T, tracks J^+, Jdot known (beyond the chapter)"
-    needs_jdot = True
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", needs_jdot=True, zd_options=True)
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One Euler step of the E-dynamics with D = τJ̇_k."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
-        if Jdot is None:
-            raise self._no_jdot()
+        assert Jdot is not None  # checked by step
         return self._mp_step(X, J, Jdot * self.step_size.tau)
 
 
@@ -216,15 +257,14 @@ class ZDMPUnknown(_ZDMP):
 
     name = "zd-mp-u"
     description = "ZD on E = X J J^T - J^T, tracks J^+, Jdot by difference (beyond the chapter)"
+    traits = SolverTraits(stable_h=(0.0, 2.0), order=2.0, fixed_point="Moore-Penrose", history=1, zd_options=True)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
+        super()._reset_state(J0, X0)
         self._Jprev = J0.copy()
 
-    def step(self, J: FloatArray, Jdot: FloatArray | None = None) -> FloatArray:
+    def _advance(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """One Euler step of the E-dynamics with D = J_k − J_{k−1}; ``Jdot`` is ignored."""
-        X = self._X
-        if X is None:
-            raise self._not_reset()
         D = J - self._Jprev
         self._Jprev = J.copy()
         return self._mp_step(X, J, D)
