@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from zdpin.cli import main
 from zdpin.control import RunOptions, RunResult, run
-from zdpin.errors import DivergenceError, ZdpinWarning
+from zdpin.errors import SingularityError, ZdpinWarning
 from zdpin.io import (
     EXPORT_FORMATS,
     OutputPathError,
@@ -153,7 +153,8 @@ def _cli(option: str) -> Callable[[str], Any]:
     def write(path: str) -> None:
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            code = main(["run", "--duration", "0.01", "--no-progress", option, path])
+            # a slow path (period 10 s): the 10 steps track it, status ok
+            code = main(["run", "--duration", "0.01", "--period", "10", "--no-progress", option, path])
         if code == 2:
             raise OutputPathError(err.getvalue())
         assert code == 0, err.getvalue()
@@ -283,8 +284,9 @@ def singular_result(planar5: Robot) -> RunResult:
     """A run that fails at its first step (0 samples): planar5 stretched out, bypassing the pre-flight check."""
     q = np.zeros(5)
     path = make_path("circle", planar5.fk(q), 0.5)
-    with pytest.raises(DivergenceError) as info:
-        run(planar5, path, "tdtzd-u", q0=q, options=RunOptions(duration=0.5, progress=False))
+    # a singular start is handled by the policy from step 0: "stop" raises before the first sample
+    with pytest.raises(SingularityError) as info:
+        run(planar5, path, "tdtzd-u", q0=q, options=RunOptions(duration=0.5, progress=False, on_singular="stop"))
     result: RunResult = info.value.result  # type: ignore[attr-defined]
     assert result.t.size == 0
     return result

@@ -497,13 +497,18 @@ def test_tracking_lost_is_said_and_has_its_exit_code(tmp_path: Path, capsys: pyt
 
 def test_singular_start_in_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.json"
-    args = ["run", "--robot", "planar5", "--q0", "0,0,0,0,0", "--duration", "0.5", "--no-progress", "--json", str(out)]
-    assert main([*args, "--on-singular", "stop"]) == 1
+    base = ["run", "--robot", "planar5", "--duration", "0.5", "--no-progress", "--json", str(out)]
+    # exactly rank-deficient (stretched out): bad input, refused before any run by the preflight checks
+    assert main([*base, "--q0", "0,0,0,0,0"]) == 2
+    assert "singular start" in capsys.readouterr().err and not out.exists()
+    # near-singular (sigma_min far below 0.05, not zero): the --on-singular policy from step 0, never "diverged"
+    near = [*base, "--q0", "0,0.001,0,0,0"]
+    assert main([*near, "--on-singular", "stop"]) == 1
     captured = capsys.readouterr()
     assert "singular start: sigma_min(J) =" in captured.err and "diverged" not in captured.err
     assert "no steps" in captured.out and "nan" not in captured.out
     assert json.loads(out.read_text())["status"] == "singular"
-    code = main(args)  # the default policy starts damped
+    code = main(near)  # the default policy starts damped
     captured = capsys.readouterr()
     assert code in (0, 3) and "diverged" not in captured.err
     assert json.loads(out.read_text())["events"][0]["kind"] == "singular-start"
@@ -577,7 +582,7 @@ def test_outputs_are_never_written_over_a_device_or_pipe(tmp_path: Path, capsys:
     os.mkfifo(fifo)
     for flag in ("--save", "--json", "--export"):
         assert main(["run", "--robot", "planar3", "--duration", "0.1", "--no-progress", flag, str(fifo)]) == 2
-        assert "not a regular file" in capsys.readouterr().err
+        assert "regular file" in capsys.readouterr().err  # the parser's or the output check's words
         assert fifo.is_fifo()
 
 

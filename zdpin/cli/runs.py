@@ -65,7 +65,7 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         joint_update=getattr(args, "joint_update", "euler"),
         feedforward=getattr(args, "feedforward", "rate"),
         tolerance=getattr(args, "tolerance", None),
-        keep_arrays=bool(getattr(args, "export", None)) and args.command == "run",
+        keep_arrays=bool(getattr(args, "export", None)),
         progress=not args.no_progress,
     )
 
@@ -259,7 +259,7 @@ def _write_outputs(
         ``status``, or :data:`EXIT_FAILED` if it was 0 and an output could not be written (each
         failure said on stderr in one line).
     """
-    from zdpin.io import OutputAttempts, export_runs, write_json
+    from zdpin.io import OutputAttempts, OutputWriteError, export_runs, write_json
 
     for _, res in results:
         if res.status == "running":  # stopped before it began
@@ -269,9 +269,16 @@ def _write_outputs(
         from zdpin.recording import close_recording
 
         with outputs.attempt("--save", args.save):
-            close_recording(rec)
-            if args.save:
-                os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link
+            try:
+                close_recording(rec)
+                if args.save:
+                    os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link
+            except (OSError, RuntimeError) as exc:
+                if not args.save:
+                    raise
+                # name the file the user gave, not the temporary one it is written as
+                text = str(exc).replace(str(_partial_name(args.save)), str(args.save))
+                raise OutputWriteError(text if str(args.save) in text else f"cannot write {args.save}: {text}") from exc
     records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
     if args.json and records:
         with outputs.attempt("--json", args.json):

@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from zdpin.control.records import STATUSES as RUN_STATUSES
 from zdpin.errors import ZdpinWarning
 from zdpin.io import atomic_open, check_writable_dir, output_target, write_json
 
@@ -164,7 +165,8 @@ class ResultStore:
         return written
 
 
-STATUSES = ("ok", "diverged", "singular", "failed")
+#: A stored row's status: a finished run's (``zdpin.control.STATUSES`` but ``running``).
+STATUSES = tuple(s for s in RUN_STATUSES if s != "running")
 
 
 def _is_number(v: Any) -> bool:
