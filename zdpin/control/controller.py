@@ -37,6 +37,20 @@ JointUpdate = Literal["euler", "second-order"]
 JOINT_UPDATES: tuple[str, ...] = ("euler", "second-order")
 
 
+def solver_fixed_point(solver: Solver) -> str:
+    """What ``solver`` converges to for a fixed J: its ``traits.fixed_point`` when it declares one.
+
+    Else ``damped`` for a solver with a ``damping`` attribute, ``exact`` for one with no gain
+    (``default_h`` NaN), ``right inverse`` otherwise (the chapter's models).
+    """
+    declared = getattr(getattr(solver, "traits", None), "fixed_point", None)
+    if isinstance(declared, str):
+        return declared
+    if getattr(solver, "damping", None) is not None:
+        return "damped"
+    return "exact" if math.isnan(getattr(solver, "default_h", 0.3)) else "right inverse"
+
+
 class Command(NamedTuple):
     """What one controller tick computes at the measured θ_k.
 
@@ -241,8 +255,11 @@ class Controller:
         self._vlim = vlim
         self._damped_solver = make_solver("dls", tau=solver.tau, damping=safety_.damping)
         self._check_q = safety_.check_inputs
+        fixed_point = solver_fixed_point(solver)
         # a solver that is damped by design is never "lost" for not being an exact right inverse
-        self._check_residual = safety_.check_residual and getattr(solver, "damping", None) is None
+        self._check_residual = safety_.check_residual and fixed_point != "damped"
+        # only a model whose fixed point is *a* right inverse drifts to an oblique one
+        self._reanchor_every = safety_.reanchor_every if fixed_point == "right inverse" else 0
         thr = safety_.singular_threshold
         # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
         self._screen = (1.0 / thr) ** 2 if thr > 0 and safety_.on_singular != "continue" else math.inf
@@ -335,7 +352,7 @@ class Controller:
             self._check_right_inverse(cmd)
         if not self._damping:
             self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
-            every = self.safety.reanchor_every
+            every = self._reanchor_every
             # ‖X‖_F² against the σ_min(J)² of the last check: one comparison per tick
             if every and (xx > self._reanchor_xx or self._k % every == every - 1):
                 event = self._reanchor_if_drifted(cmd.J, t)

@@ -13,7 +13,7 @@ import numpy as np
 
 from zdpin.control import records
 from zdpin.control.blocks import BlockDiagnostics, finish
-from zdpin.control.controller import Command, Controller, NullspaceFunction
+from zdpin.control.controller import Command, Controller, NullspaceFunction, solver_fixed_point
 from zdpin.control.interrupts import Interrupted, deferred_signals
 from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions
 from zdpin.control.records import (
@@ -180,7 +180,7 @@ class Run:
         self.result: RunResult = empty_result(settings, 0, robot.nq, robot.nv, robot.m, names)
         self.result.tolerance = self.tolerance
         self._diag = BlockDiagnostics(robot, opts, solver.name)
-        self._diag.damped_solver = getattr(solver, "damping", None) is not None  # e.g. dls
+        self._diag.damped_solver = solver_fixed_point(solver) == "damped"  # e.g. dls
         self._started: list[Sink] = []
         self._qs: list[Array] = []
         self._cmds: list[Command] = []
