@@ -1,0 +1,475 @@
+"""A compiled MVN run: Pinocchio for J (and f, J̇, integrate), the kernels for everything else.
+
+:func:`run_compiled` takes the arguments of :func:`zdpin.control.run` and gives the same
+:class:`~zdpin.control.RunResult` (same trajectories to rounding, same events and statuses), so
+that it can be benchmarked against it end to end and wired in as the loop's ``engine="numba"``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from zdpin.control import Event, RunInfo, RunOptions, RunResult, Sink, StepBlock, residual_names
+from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
+from zdpin.kernels import layout as L
+from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
+from zdpin.kernels.models import model_for
+from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, start, tick, view
+from zdpin.paths import DesiredPath
+from zdpin.robot import Robot
+from zdpin.solvers import Solver, make_solver
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Joints for which q ⊕ v = q + v exactly as Pinocchio computes it (one coordinate each).
+_ADDITIVE = {
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelPrismaticUnaligned",
+}
+_INTEGRATE = ("pinocchio", "kernel")
+_COL = {name: i for i, name in enumerate(COLUMNS)}
+
+
+def additive_chain(robot: Robot) -> bool:
+    """Whether every joint of the robot integrates as q + v (revolute about an axis, prismatic)."""
+    return all(robot.model.joints[j].shortname() in _ADDITIVE for j in range(1, robot.model.njoints))
+
+
+def run_compiled(
+    robot: Robot,
+    path: DesiredPath,
+    solver: Solver | str,
+    q0: Sequence[float] | np.ndarray | None = None,
+    options: RunOptions | None = None,
+    sinks: Sequence[Sink] = (),
+    nullspace: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None,
+    *,
+    integrate: str = "pinocchio",
+    **solver_options: Any,
+) -> RunResult:
+    """:func:`zdpin.control.run` with the compiled tick (``docs/theory.md#the-loop``).
+
+    Args:
+        robot, path, solver, q0, options, sinks, nullspace, **solver_options: As for
+            :func:`zdpin.control.run` (the progress bar of ``options.progress`` is not shown).
+        integrate: ``"pinocchio"`` (``pin.integrate`` every step) or ``"kernel"`` (q + τθ̇ in the
+            tick, bit-for-bit Pinocchio's result; revolute and prismatic chains only).
+
+    Returns:
+        The :class:`~zdpin.control.RunResult`.
+
+    Raises:
+        ConfigError: Bad settings (as :func:`zdpin.control.run`), a solver without a kernel, or
+            ``integrate="kernel"`` on a chain with other joints.
+        DivergenceError, SingularityError: As :func:`zdpin.control.run`, with ``exc.result``.
+    """
+    opts = options or RunOptions()
+    if isinstance(solver, str):
+        solver = make_solver(solver, tau=opts.tau, **solver_options)
+    elif solver_options:
+        raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
+    elif not math.isclose(solver.tau, opts.tau):
+        raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
+    if integrate not in _INTEGRATE:
+        raise ConfigError(f"integrate must be one of {', '.join(_INTEGRATE)}, got {integrate!r}")
+    if integrate == "kernel" and not additive_chain(robot):
+        raise ConfigError(
+            "integrate='kernel' needs a chain of revolute/prismatic joints (q + v); "
+            f"{robot.name or robot.urdf_path.name} has others: use integrate='pinocchio'"
+        )
+    if path.dim != robot.m:
+        raise ConfigError(f"the path has dimension {path.dim} but the {robot.task} task has m = {robot.m}")
+    if robot.m > robot.nv:
+        raise ConfigError(f"the task has m = {robot.m} rows but the arm only nv = {robot.nv} joints")
+    q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
+    vlim = None if opts.velocity_limit is None else np.asarray(opts.velocity_limit, dtype=float)
+    if vlim is not None and vlim.shape != (robot.nv,):
+        raise ConfigError(f"velocity_limit must have nv = {robot.nv} values, got {vlim.size}")
+    model = model_for(solver)
+    layout = L.BufferLayout(robot.nq, robot.nv, robot.m)
+    settings = TickSettings(
+        tau=opts.tau,
+        steps=opts.steps,
+        kappa=opts.kappa,
+        singular_threshold=opts.singular_threshold,
+        on_singular=opts.on_singular,
+        damping=opts.damping,
+        divergence_limit=opts.divergence_limit,
+        velocity_limit=None if vlim is None else tuple(vlim.tolist()),
+        nullspace=nullspace is not None,
+        eps_given=robot.task == "pose",
+        integrate=integrate == "kernel",
+    )
+    return _Run(robot, path, solver, model, layout, settings, opts, q, list(sinks), nullspace).go()
+
+
+class _Run:
+    """The state of one compiled run (the loop, the block flush, the summary)."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: DesiredPath,
+        solver: Solver,
+        model: Any,
+        layout: L.BufferLayout,
+        settings: TickSettings,
+        opts: RunOptions,
+        q: np.ndarray,
+        sinks: list[Sink],
+        nullspace: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None,
+    ) -> None:
+        self.robot, self.path, self.solver, self.model = robot, path, solver, model
+        self.layout, self.settings, self.opts, self.q0 = layout, settings, opts, q
+        self.sinks, self.nullspace = sinks, nullspace
+        self.S = allocate(model, layout, settings, opts.block)
+        self.buf = buffer(self.S)
+        self.diag = np.zeros((opts.block, len(COLUMNS)))
+        self.names = residual_names(opts.pinv_error)
+        n_total = opts.steps + 1
+        self.settings_dict = _settings(robot, path, solver, opts, q)
+        self.result = _empty_result(self.settings_dict, n_total if opts.keep_arrays else 0, robot, self.names)
+        self.lower, self.upper = robot.lower, robot.upper
+        self.outside = np.zeros(robot.nq, dtype=bool)
+        self.worst = np.zeros(robot.nq)
+        self.count = np.zeros(robot.nq, dtype=int)
+        self.singular = self.scaling = self.warned_limits = False
+        self.events: list[Event] = []
+        self.done = 0
+        self.max_error, self.final_error, self.min_sigma = -math.inf, math.nan, math.inf
+        self.singular_steps = self.damped_steps = self.scaled_steps = 0
+        self.max_residual = dict.fromkeys(self.names, -math.inf)
+
+    # -- the loop ----------------------------------------------------------------------------------------
+
+    def go(self) -> RunResult:
+        robot, opts, S, buf, layout = self.robot, self.opts, self.S, self.buf, self.layout
+        model, data, fid, m, nq, nv = robot.model, robot.data, robot.frame_id, robot.m, robot.nq, robot.nv
+        tau, N, B = opts.tau, opts.steps, opts.block
+        info = RunInfo(robot, self.path, self.solver, opts, self.q0.copy(), N, self.settings_dict)
+        for s in self.sinks:
+            s.on_start(info)
+        t_start = time.perf_counter()
+        jac, integ = pin.computeFrameJacobian, pin.integrate
+        jtv, ufp, gjtv = pin.computeJointJacobiansTimeVariation, pin.updateFramePlacement, pin.getFrameJacobianTimeVariation
+        pose = robot.task == "pose"
+        position = data.oMf[fid].translation  # a live view into data, refreshed by every jac call
+        nullspace = self.nullspace
+        z = view(S, L.O_Z, nv)
+        v, dq = view(S, L.O_V, nv), view(S, L.O_DQ, nv)
+        in_kernel = self.settings.integrate
+        if in_kernel:
+            q = view(S, L.O_Q, nq)
+            q[:] = self.q0
+        else:
+            q = self.q0.copy()
+        r0, _ = layout.columns["r_d"]
+        v0, _ = layout.columns["rdot_d"]
+        n_total = N + 1
+        k0 = 0
+        filled = 0
+        in_sink = False
+        t_blk = R = V = np.zeros(0)
+        try:
+            J0 = jac(model, data, q, fid, _LWA)[:m]
+            start(S, self.solver.reset(J0), J0)
+            for k0 in range(0, n_total, B):
+                count = min(B, n_total - k0)
+                t_blk = tau * np.arange(k0, k0 + count)
+                R, V = self.path.evaluate(t_blk)
+                if not (np.all(np.isfinite(R)) and np.all(np.isfinite(V))):
+                    bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
+                    raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
+                buf[:count, r0 : r0 + m] = R
+                buf[:count, v0 : v0 + m] = V
+                S[L.ROW] = 0.0
+                filled = 0
+                for i in range(count):
+                    J6 = jac(model, data, q, fid, _LWA)
+                    if pose:
+                        f = _pose_value(data.oMf[fid])
+                        fe = np.concatenate([f, robot.task_error(R[i], f)])
+                    else:
+                        fe = position
+                    if nullspace is not None:
+                        z[:] = nullspace(q, float(t_blk[i]), J6[:m])
+                    code = tick(S, J6, fe, q)
+                    if code:
+                        if code == L.NEED_JDOT:
+                            jtv(model, data, q, v)
+                            ufp(model, data, fid)
+                            advance(S, gjtv(model, data, fid, _LWA), q)
+                        elif code == L.LAST_STEP:
+                            break
+                        else:
+                            raise self._failure(code, k0 + i)
+                    if not in_kernel:
+                        q = integ(model, q, dq)
+                filled = int(S[L.ROW])
+                in_sink = True
+                self._flush(k0, filled, t_blk, R, V)
+                in_sink = False
+                filled = 0
+        except BaseException as first:
+            exc = first
+            filled = int(S[L.ROW])
+            if not in_sink and filled:
+                try:
+                    self._flush(k0, filled, t_blk, R, V)
+                except DivergenceError as earlier:
+                    exc = earlier
+                except Exception:
+                    pass
+            self.result.status = {
+                DivergenceError: "diverged",
+                SingularityError: "singular",
+                KeyboardInterrupt: "interrupted",
+            }.get(type(exc), "failed")
+            self.result.error = str(exc) or type(exc).__name__
+            if isinstance(exc, DivergenceError):
+                self.events.append(Event(exc.step, exc.step * tau, "divergence", str(exc)))
+            self._finish(time.perf_counter() - t_start)
+            exc.result = self.result  # type: ignore[attr-defined]
+            if exc is first:
+                raise
+            raise exc from first
+        self._finish(time.perf_counter() - t_start)
+        return self.result
+
+    def _failure(self, code: int, k: int) -> Exception:
+        S, tau, name = self.S, self.opts.tau, self.solver.name
+        if code == L.DIVERGED:
+            xx, qq = S[L.XX], S[L.QQ]
+            return DivergenceError(
+                f"solver {name!r} diverged at step {k} (t = {k * tau:g} s): "
+                f"||X||_F = {math.sqrt(xx) if math.isfinite(xx) else xx:.3g}, ||qdot|| = {math.sqrt(qq):.3g}",
+                step=k,
+                solver=name,
+            )
+        return SingularityError(
+            f"sigma_min(J) = {S[L.SIG]:.3g} < {self.opts.singular_threshold:g} at step {k} (t = {k * tau:g} s)",
+            step=k,
+        )
+
+    # -- one block ---------------------------------------------------------------------------------------
+
+    def _flush(self, k0: int, n: int, t: np.ndarray, R: np.ndarray, V: np.ndarray) -> None:
+        if n == 0:
+            return
+        lay, buf, opts, robot = self.layout, self.buf, self.opts, self.robot
+        block_diagnostics(self.S, n, opts.pinv_error, self.diag)
+        d = self.diag[:n]
+        residuals = {name: d[:, _COL["zd" if name == "penrose2" else name]].copy() for name in self.names}
+        damped = lay.view(buf, "damped", n) != 0.0
+        lost = ~(residuals["right_inverse"] <= opts.residual_limit) & ~damped
+        failure: DivergenceError | None = None
+        if np.any(lost):
+            i = int(np.flatnonzero(lost)[0])
+            k = k0 + i
+            failure = DivergenceError(
+                f"solver {self.solver.name!r} diverged at step {k} (t = {t[i]:g} s): it lost the pseudoinverse, "
+                f"||J X - I||_F = {residuals['right_inverse'][i]:.3g} > {opts.residual_limit:g}",
+                step=k,
+                solver=self.solver.name,
+            )
+            if i == 0:
+                raise failure
+            n = i
+            d, damped = d[:n], damped[:n]
+            residuals = {name: v[:n] for name, v in residuals.items()}
+        sig, manip, err = d[:, _COL["sigma_min"]].copy(), d[:, _COL["manipulability"]].copy(), d[:, _COL["error_norm"]].copy()
+        Q = lay.view(buf, "q", n).copy()
+        scale = lay.view(buf, "scale", n).copy()
+        events = self._events(k0, t[:n], Q, sig, scale)
+        block = StepBlock(
+            k0=k0,
+            t=t[:n],
+            q=Q,
+            qdot=lay.view(buf, "qdot", n).copy(),
+            f=lay.view(buf, "f", n).copy(),
+            r_d=R[:n],
+            rdot_d=V[:n],
+            eps=lay.view(buf, "eps", n).copy(),
+            error_norm=err,
+            residuals=residuals,
+            sigma_min=sig,
+            manipulability=manip,
+            scale=scale,
+            damped=damped.copy(),
+            events=events,
+            nullspace_norm=lay.view(buf, "nullspace_norm", n).copy(),
+        )
+        result = self.result
+        if opts.keep_arrays:
+            sl = slice(k0, k0 + n)
+            for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min", "manipulability"):
+                getattr(result, name)[sl] = getattr(block, name)
+            result.scale[sl], result.damped[sl], result.nullspace_norm[sl] = block.scale, block.damped, block.nullspace_norm
+            for name, values in residuals.items():
+                result.residuals[name][sl] = values
+        self.done = k0 + n
+        self.max_error = max(self.max_error, float(np.max(err)))
+        self.final_error = float(err[-1])
+        self.singular_steps += int(np.count_nonzero(sig < opts.singular_threshold))
+        self.damped_steps += int(np.count_nonzero(damped))
+        self.scaled_steps += int(np.count_nonzero(scale < 1.0))
+        self.min_sigma = min(self.min_sigma, float(np.min(sig)))
+        for name, values in residuals.items():
+            self.max_residual[name] = max(self.max_residual[name], float(np.max(values)))
+        for s in self.sinks:
+            s.on_block(block)
+        if failure is not None:
+            raise failure
+
+    def _events(self, k0: int, t: np.ndarray, Q: np.ndarray, sig: np.ndarray, scale: np.ndarray) -> list[Event]:
+        events: list[Event] = []
+        thr = self.opts.singular_threshold
+        below = sig < thr
+        for i in _transitions(self.singular, below):
+            entering = bool(below[i])
+            kind = "singular-enter" if entering else "singular-exit"
+            events.append(Event(k0 + i, float(t[i]), kind, f"sigma_min(J) = {sig[i]:.3g} {'<' if entering else '>='} {thr:g}"))
+        self.singular = bool(below[-1])
+        scaled = scale < 1.0
+        for i in _transitions(self.scaling, scaled):
+            kind = "velocity-scaled" if scaled[i] else "velocity-unscaled"
+            events.append(Event(k0 + i, float(t[i]), kind, f"joint velocity command scaled by {scale[i]:.3g}"))
+        self.scaling = bool(scaled[-1])
+        excess = np.maximum(self.lower - Q, 0.0) + np.maximum(Q - self.upper, 0.0)
+        out = excess > 0
+        if np.any(out) or np.any(self.outside):
+            names = _coordinate_names(self.robot)
+            self.count += np.count_nonzero(out, axis=0)
+            self.worst = np.maximum(self.worst, excess.max(axis=0))
+            for j in np.flatnonzero(np.any(out, axis=0) | self.outside):
+                for i in _transitions(bool(self.outside[j]), out[:, j]):
+                    kind = "limit-exit" if out[i, j] else "limit-enter"
+                    verb = "left" if out[i, j] else "returned within"
+                    events.append(Event(k0 + i, float(t[i]), kind, f"joint {names[j]} {verb} its limits"))
+                    if out[i, j] and not self.warned_limits:
+                        self.warned_limits = True
+                        warnings.warn(
+                            f"joint {names[j]} left its URDF limits [{self.lower[j]:.4g}, {self.upper[j]:.4g}] "
+                            f"at t = {t[i]:g} s",
+                            ZdpinWarning,
+                            stacklevel=5,
+                        )
+            self.outside = out[-1].copy()
+        entered = [e for e in events if e.kind == "singular-enter"]
+        if entered and not any(e.kind == "singular-enter" for e in self.events):
+            warnings.warn(
+                f"near singularity: sigma_min(J) fell below {thr:g} at t = {entered[0].t:g} s ({self.opts.on_singular})",
+                ZdpinWarning,
+                stacklevel=5,
+            )
+        self.events.extend(events)
+        return events
+
+    def _finish(self, wall: float) -> None:
+        result, n = self.result, self.done
+        if result.t.size and n < result.t.size:
+            for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min", "manipulability",
+                         "scale", "damped", "nullspace_norm"):
+                setattr(result, name, getattr(result, name)[:n])
+            result.residuals = {k: v[:n] for k, v in result.residuals.items()}
+        result.steps_done = n
+        result.events = self.events
+        result.max_error = self.max_error if n else math.nan
+        result.final_error = self.final_error
+        result.wall_time_s = wall
+        result.singular_steps, result.damped_steps, result.scaled_steps = (
+            self.singular_steps,
+            self.damped_steps,
+            self.scaled_steps,
+        )
+        result.min_sigma = self.min_sigma if n else math.nan
+        result.max_residual = {k: (v if n else math.nan) for k, v in self.max_residual.items()}
+        names = _coordinate_names(self.robot)
+        result.limit_violations = {
+            names[j]: {"count": int(self.count[j]), "worst_excess": float(self.worst[j])} for j in np.flatnonzero(self.count)
+        }
+        first_error: BaseException | None = None
+        for s in self.sinks:
+            try:
+                s.on_end(result)
+            except Exception as exc:
+                first_error = first_error or exc
+        if first_error is not None and result.status == "ok":
+            raise first_error
+
+
+def _pose_value(M: pin.SE3) -> np.ndarray:
+    return np.concatenate([M.translation, pin.log3(M.rotation)])
+
+
+def _transitions(previous: bool, flags: np.ndarray) -> np.ndarray:
+    padded = np.concatenate([[previous], flags])
+    return np.flatnonzero(padded[1:] != padded[:-1])
+
+
+def _coordinate_names(robot: Robot) -> list[str]:
+    names = [""] * robot.nq
+    for j in range(1, robot.model.njoints):
+        joint = robot.model.joints[j]
+        for c in range(joint.nq):
+            names[joint.idx_q + c] = robot.model.names[j] + (f"[{c}]" if joint.nq > 1 else "")
+    return names
+
+
+def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions, q0: np.ndarray) -> dict[str, Any]:
+    return {
+        "robot": robot.name,
+        "urdf": str(robot.urdf_path),
+        "frame": robot.frame,
+        "task": robot.task,
+        "locked": dict(robot.locked),
+        "solver": solver.name,
+        "tau": opts.tau,
+        "h": getattr(solver, "h", None),
+        "gamma": getattr(solver, "gamma", None),
+        "kappa": opts.kappa,
+        "duration": opts.steps * opts.tau,
+        "steps": opts.steps,
+        "q0": q0.tolist(),
+        "path": path.describe(),
+        "on_singular": opts.on_singular,
+        "singular_threshold": opts.singular_threshold,
+        "engine": "numba",
+    }
+
+
+def _empty_result(settings: dict[str, Any], n: int, robot: Robot, names: tuple[str, ...]) -> RunResult:
+    nq, nv, m = robot.nq, robot.nv, robot.m
+
+    def z(*shape: int) -> np.ndarray:
+        return np.full(shape, np.nan)
+
+    return RunResult(
+        settings=settings,
+        t=z(n),
+        q=z(n, nq),
+        qdot=z(n, nv),
+        f=z(n, m),
+        r_d=z(n, m),
+        rdot_d=z(n, m),
+        eps=z(n, m),
+        error_norm=z(n),
+        residuals={k: z(n) for k in names},
+        sigma_min=z(n),
+        manipulability=z(n),
+        scale=np.ones(n),
+        damped=np.zeros(n, dtype=bool),
+        nullspace_norm=np.zeros(n),
+    )

@@ -1,0 +1,312 @@
+"""One compiled tick: estimate, command, screens, buffer row, and the model's update.
+
+Per step the caller (the loop or a controller) does only what Pinocchio must do::
+
+    J6 = pin.computeFrameJacobian(model, data, q, frame_id, LOCAL_WORLD_ALIGNED)
+    code = tick(S, J6, f, q)               # f: the frame position (a live view), or [f, ε] for poses
+    if code == NEED_JDOT:                  # J̇-known models: J̇ at (θ_k, θ̇_k), θ̇_k = S's "v" region
+        advance(S, J̇6, q)
+    q = pin.integrate(model, q, dq)        # dq = τθ̇_k, S's "dq" region (or in the kernel: settings.integrate)
+
+``tick`` returns :data:`~zdpin.kernels.layout.OK`, ``NEED_JDOT``, ``LAST_STEP`` (the last
+sample: no update), ``DIVERGED`` (‖X‖_F or ‖θ̇‖ over the limit; nothing written) or ``SINGULAR``
+(σ_min below the threshold under the ``stop`` policy). The loop's semantics are those of
+:func:`zdpin.control.run` (``docs/theory.md#the-loop``): the pre-screen ‖X‖_F² > 1/thr² (which
+‖X‖_F ≥ 1/σ_min makes safe), the damped fallback until σ_min > 2 thr, then a restart from J⁺.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from zdpin.kernels import layout as L
+from zdpin.kernels._jit import njit
+from zdpin.kernels.linalg import mul, sigma_range
+from zdpin.kernels.models import KernelModel
+from zdpin.kernels.update import copy, current_x_at, dls_into, mm_at, nm_at, pinv_into, reanchor, update, vec_at
+
+_POLICIES = {"damp": L.POLICY_DAMP, "continue": L.POLICY_CONTINUE, "stop": L.POLICY_STOP}
+
+
+@dataclass(frozen=True)
+class TickSettings:
+    """The loop settings a tick reads (the fields of :class:`zdpin.control.RunOptions` it needs).
+
+    Attributes:
+        tau: Sampling period τ [s].
+        steps: N; the tick at k = N writes its row and does not update.
+        kappa: κ [1/s].
+        singular_threshold: σ_min threshold (0: no screen).
+        on_singular: ``damp``, ``continue`` or ``stop``.
+        damping: λ of the damped fallback.
+        divergence_limit: Limit on ‖X‖_F and ‖θ̇‖.
+        velocity_limit: Joint velocity limits (nv) or None.
+        nullspace: Whether a null-space vector z is passed.
+        eps_given: Whether the caller passes [f, ε] (pose tasks) instead of f.
+        integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only).
+    """
+
+    tau: float
+    steps: int
+    kappa: float = 0.0
+    singular_threshold: float = 0.05
+    on_singular: str = "damp"
+    damping: float = 0.05
+    divergence_limit: float = 1e8
+    velocity_limit: tuple[float, ...] | None = None
+    nullspace: bool = False
+    eps_given: bool = False
+    integrate: bool = False
+
+
+def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block: int = 1) -> np.ndarray:
+    """The packed state vector S for ``model`` with a buffer of ``block`` rows (history empty: call :func:`start`)."""
+    nq, nv, m = layout.nq, layout.nv, layout.m
+    tab = model.table()
+    sizes = [
+        (L.O_TAB, tab.size),
+        (L.O_X, model.x_history * nv * m),
+        (L.O_J, model.j_history * m * nv),
+        (L.O_XC, nv * m),
+        (L.O_VLIM, nv),
+        (L.O_V, nv),
+        (L.O_DQ, nv),
+        (L.O_Q, nq),
+        (L.O_JK, m * nv),
+        (L.O_Z, nv),
+        (L.O_SCR, L.scratch_size(nv, m)),
+        (L.O_BUF, block * layout.width),
+    ]
+    S = np.zeros(L.HEADER + sum(size for _, size in sizes))
+    at = L.HEADER
+    for idx, size in sizes:
+        S[idx] = at
+        at += size
+    o = int(S[L.O_TAB])
+    S[o : o + tab.size] = tab.ravel()
+    S[L.KIND], S[L.NV], S[L.M], S[L.NQ] = model.kind, nv, m, nq
+    S[L.TAU], S[L.KAPPA], S[L.PAR] = s.tau, s.kappa, model.par
+    S[L.NROWS], S[L.ROWW], S[L.SH], S[L.DH] = tab.shape[0], tab.shape[1], model.x_history, model.j_history
+    S[L.LAST] = s.steps
+    S[L.LAMBDA] = s.damping
+    S[L.LIMIT2] = s.divergence_limit**2
+    thr = s.singular_threshold
+    S[L.THR] = thr
+    S[L.SCREEN] = (1.0 / thr) ** 2 if thr > 0 and s.on_singular != "continue" else math.inf
+    S[L.POLICY] = _POLICIES[s.on_singular]
+    if s.velocity_limit is not None:
+        S[L.HASV] = 1.0
+        o = int(S[L.O_VLIM])
+        S[o : o + nv] = s.velocity_limit
+    S[L.HASZ] = float(s.nullspace)
+    S[L.EPSIN] = float(s.eps_given)
+    S[L.NEEDJDOT] = float(model.needs_jdot)
+    S[L.INTEG] = float(s.integrate)
+    layout.write_header(S)
+    return S
+
+
+def view(S: np.ndarray, at: int, size: int) -> np.ndarray:
+    """The region at header offset index ``at`` (e.g. ``L.O_V``: θ̇_k, ``L.O_DQ``: τθ̇_k, ``L.O_Q``)."""
+    o = int(S[at])
+    return S[o : o + size]
+
+
+def buffer(S: np.ndarray) -> np.ndarray:
+    """The block buffer inside S, as a (block, width) view."""
+    width = int(S[L.B_W])
+    o = int(S[L.O_BUF])
+    return S[o:].reshape(-1, width)
+
+
+def start(S: np.ndarray, X0: np.ndarray, J0: np.ndarray) -> None:
+    """Begin a run (or a :meth:`reset`) at X_0, J_0: history cleared, counters at 0."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    S[L.KM] = 0.0
+    S[L.STEP] = 0.0
+    S[L.ROW] = 0.0
+    S[L.DAMPING] = 0.0
+    o = int(S[L.O_X])
+    S[o : o + nv * m] = np.asarray(X0, dtype=float).ravel()
+    o = int(S[L.O_J])
+    for s in range(int(S[L.DH])):
+        S[o + s * m * nv : o + (s + 1) * m * nv] = np.asarray(J0, dtype=float).ravel()
+
+
+def estimate(S: np.ndarray) -> np.ndarray:
+    """A copy of the model's current X (for direct solvers: the last command's X)."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    kind = int(S[L.KIND])
+    if kind in (L.PINV, L.DLS) or S[L.DAMPING]:
+        return view(S, L.O_XC, nv * m).reshape(nv, m).copy()
+    slot = int(S[L.KM]) % int(S[L.SH])
+    o = int(S[L.O_X]) + slot * nv * m
+    return S[o : o + nv * m].reshape(nv, m).copy()
+
+
+# -- the compiled part -------------------------------------------------------------------------------------
+
+
+@njit
+def _estimate(S: np.ndarray) -> int:
+    """Offset of X_k: the model's newest slot, or the command slot filled by pinv/DLS/the fallback."""
+    kind = int(S[L.KIND])
+    if S[L.DAMPING] != 0.0 or kind == L.PINV or kind == L.DLS:
+        oX = int(S[L.O_XC])
+        if S[L.DAMPING] != 0.0:
+            dls_into(S, S[L.LAMBDA], oX)
+        elif kind == L.PINV:
+            pinv_into(S, oX)
+        else:
+            dls_into(S, S[L.PAR], oX)
+        return oX
+    return current_x_at(S)
+
+
+@njit
+def _command(S: np.ndarray, oX: int, orow: int) -> tuple[float, float]:
+    """θ̇ = X (ṙ_d + κε) (+ (I − XJ) z) into S's "v" region, then uniform velocity scaling.
+
+    Returns (scale, ‖(I − XJ) z‖ after scaling).
+    """
+    nv, m = int(S[L.NV]), int(S[L.M])
+    kappa = S[L.KAPPA]
+    be, bv = orow + int(S[L.B_E]), orow + int(S[L.B_V])
+    ou = vec_at(S, 2)
+    if kappa != 0.0:
+        for i in range(m):
+            S[ou + i] = S[bv + i] + S[be + i] * kappa
+    else:
+        for i in range(m):
+            S[ou + i] = S[bv + i]
+    ov = int(S[L.O_V])
+    mul(S, oX, S, ou, S, ov, nv, m, 1)
+    null = 0.0
+    if S[L.HASZ] != 0.0:
+        oz = int(S[L.O_Z])
+        oJ = int(S[L.O_JK])
+        oJz = vec_at(S, 3)
+        for i in range(m):
+            acc = 0.0
+            for j in range(nv):
+                acc += S[oJ + i * nv + j] * S[oz + j]
+            S[oJz + i] = acc
+        oXJz = vec_at(S, 4)
+        mul(S, oX, S, oJz, S, oXJz, nv, m, 1)
+        acc = 0.0
+        for i in range(nv):
+            qn = S[oz + i] - S[oXJz + i]
+            S[ov + i] = S[ov + i] + qn
+            acc += qn * qn
+        null = math.sqrt(acc)
+    scale = 1.0
+    if S[L.HASV] != 0.0:
+        ol = int(S[L.O_VLIM])
+        ratio = 0.0
+        for i in range(nv):
+            ratio = max(ratio, abs(S[ov + i]) / S[ol + i])
+        if ratio > 1.0:
+            scale = 1.0 / ratio
+            for i in range(nv):
+                S[ov + i] = S[ov + i] * scale
+            null *= scale
+    return scale, null
+
+
+@njit
+def sigma_min(S: np.ndarray) -> float:
+    """σ_min(J_k) by the Jacobi SVD (scratch nm 10, mm 4, vec 1)."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    oB = nm_at(S, 10)
+    copy(S, int(S[L.O_JK]), oB, m * nv)
+    return sigma_range(S, oB, mm_at(S, 4), vec_at(S, 1), m, nv)[0]
+
+
+@njit
+def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
+    """One step at θ_k = q with Pinocchio's J6 (6×nv, rows 0…m−1 are the task's); see the module docstring."""
+    nv, m, nq = int(S[L.NV]), int(S[L.M]), int(S[L.NQ])
+    oJ = int(S[L.O_JK])
+    for i in range(m):
+        for j in range(nv):
+            S[oJ + i * nv + j] = J6[i, j]
+    row = int(S[L.ROW])
+    k = int(S[L.STEP])
+    ob = int(S[L.O_BUF]) + row * int(S[L.B_W])  # this step's buffer row
+    bf, be, br = ob + int(S[L.B_F]), ob + int(S[L.B_E]), ob + int(S[L.B_R])
+    if S[L.EPSIN] != 0.0:
+        for i in range(m):
+            S[bf + i] = fe[i]
+            S[be + i] = fe[m + i]
+    else:
+        for i in range(m):
+            S[bf + i] = fe[i]
+            S[be + i] = S[br + i] - fe[i]
+    oX = _estimate(S)
+    scale, null = _command(S, oX, ob)
+    ov = int(S[L.O_V])
+    xx = 0.0
+    for r in range(nv * m):
+        xx += S[oX + r] * S[oX + r]
+    qq = 0.0
+    for i in range(nv):
+        qq += S[ov + i] * S[ov + i]
+    S[L.XX] = xx
+    S[L.QQ] = qq
+    if not (xx < S[L.LIMIT2] and qq < S[L.LIMIT2]):
+        return L.DIVERGED
+    damping = S[L.DAMPING] != 0.0
+    if xx > S[L.SCREEN] or damping:
+        sig = sigma_min(S)
+        S[L.SIG] = sig
+        thr = S[L.THR]
+        if sig < thr:
+            if int(S[L.POLICY]) == L.POLICY_STOP:
+                return L.SINGULAR
+            if not damping:
+                damping = True
+                S[L.DAMPING] = 1.0
+                oX = _estimate(S)
+                scale, null = _command(S, oX, ob)
+        elif damping and sig > 2.0 * thr:
+            damping = False
+            S[L.DAMPING] = 0.0
+            reanchor(S)
+    o = ob + int(S[L.B_Q])
+    for i in range(nq):
+        S[o + i] = q[i]
+    copy(S, ov, ob + int(S[L.B_QD]), nv)
+    copy(S, oJ, ob + int(S[L.B_J]), m * nv)
+    copy(S, oX, ob + int(S[L.B_X]), nv * m)
+    S[ob + int(S[L.B_SC])] = scale
+    S[ob + int(S[L.B_NU])] = null
+    S[ob + int(S[L.B_DA])] = 1.0 if damping else 0.0
+    S[L.ROW] = row + 1
+    S[L.STEP] = k + 1
+    if k >= int(S[L.LAST]):
+        return L.LAST_STEP
+    tau = S[L.TAU]
+    od = int(S[L.O_DQ])
+    for i in range(nv):
+        S[od + i] = S[ov + i] * tau
+    if not damping:
+        if S[L.NEEDJDOT] != 0.0:
+            return L.NEED_JDOT
+        update(S, J6)
+    if S[L.INTEG] != 0.0:
+        for i in range(nv):
+            q[i] = q[i] + S[od + i]
+    return L.OK
+
+
+@njit
+def advance(S: np.ndarray, Jdot6: np.ndarray, q: np.ndarray) -> None:
+    """The update of a J̇-known model after :func:`tick` returned NEED_JDOT (J̇6: Pinocchio's 6×nv)."""
+    update(S, Jdot6)
+    if S[L.INTEG] != 0.0:
+        od = int(S[L.O_DQ])
+        for i in range(int(S[L.NV])):
+            q[i] = q[i] + S[od + i]
