@@ -1,4 +1,46 @@
 """Compiled kernels (numba) for everything in the MVN tick that is not Pinocchio.
 
-numba is imported only when a kernel is first used, never by ``import zdpin``.
+Pinocchio computes f, J, J̇ and ``integrate``; one compiled call per step does the rest: the
+estimate of every model (``docs/theory.md#models``), the command θ̇ = X(ṙ_d + κε) + (I − XJ)z,
+velocity scaling, the divergence and singularity screens, the damped fallback, the buffer row
+and the model's update; one call per block computes the diagnostics.
+
+- :func:`run_compiled`: :func:`zdpin.control.run` on the kernels (same arguments, same result).
+- :func:`model_for`, :class:`KernelModel`: a solver as coefficient tables for the kernels.
+- :mod:`zdpin.kernels.tick`: the state vector (:func:`~zdpin.kernels.tick.allocate`,
+  :func:`~zdpin.kernels.tick.start`) and the per-step calls (``tick``, ``advance``).
+- :func:`available`: whether numba is installed.
+
+Nothing here imports numba until a kernel is used: ``import zdpin`` and ``zdpin --help`` never do.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from zdpin.kernels._jit import available
+
+_EXPORTS = {
+    "run_compiled": "zdpin.kernels.loop",
+    "model_for": "zdpin.kernels.models",
+    "KernelModel": "zdpin.kernels.models",
+    "Row": "zdpin.kernels.models",
+    "TickSettings": "zdpin.kernels.tick",
+}
+
+__all__ = ["KernelModel", "Row", "TickSettings", "available", "model_for", "run_compiled"]
+
+if TYPE_CHECKING:
+    from zdpin.kernels.loop import run_compiled
+    from zdpin.kernels.models import KernelModel, Row, model_for
+    from zdpin.kernels.tick import TickSettings
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'zdpin.kernels' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value

@@ -37,4 +37,5 @@ def njit(fn: F) -> F:
     require()
     import numba
 
-    return numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]
+    compiled: F = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)  # type: ignore[assignment]
+    return compiled

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from zdpin.kernels import layout as L
+from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import njit
 from zdpin.kernels.linalg import jacobi
 

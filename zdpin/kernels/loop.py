@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from zdpin.control import Event, RunInfo, RunOptions, RunResult, Sink, StepBlock, residual_names
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
-from zdpin.kernels import layout as L
+from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import model_for
 from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, start, tick, view
@@ -163,7 +163,11 @@ class _Run:
             s.on_start(info)
         t_start = time.perf_counter()
         jac, integ = pin.computeFrameJacobian, pin.integrate
-        jtv, ufp, gjtv = pin.computeJointJacobiansTimeVariation, pin.updateFramePlacement, pin.getFrameJacobianTimeVariation
+        jtv, ufp, gjtv = (
+            pin.computeJointJacobiansTimeVariation,
+            pin.updateFramePlacement,
+            pin.getFrameJacobianTimeVariation,
+        )
         pose = robot.task == "pose"
         position = data.oMf[fid].translation  # a live view into data, refreshed by every jac call
         nullspace = self.nullspace
@@ -181,7 +185,8 @@ class _Run:
         k0 = 0
         filled = 0
         in_sink = False
-        t_blk = R = V = np.zeros(0)
+        t_blk: np.ndarray = np.zeros(0)
+        R = V = t_blk
         try:
             J0 = jac(model, data, q, fid, _LWA)[:m]
             start(S, self.solver.reset(J0), J0)
@@ -268,7 +273,7 @@ class _Run:
     def _flush(self, k0: int, n: int, t: np.ndarray, R: np.ndarray, V: np.ndarray) -> None:
         if n == 0:
             return
-        lay, buf, opts, robot = self.layout, self.buf, self.opts, self.robot
+        lay, buf, opts = self.layout, self.buf, self.opts
         block_diagnostics(self.S, n, opts.pinv_error, self.diag)
         d = self.diag[:n]
         residuals = {name: d[:, _COL["zd" if name == "penrose2" else name]].copy() for name in self.names}
@@ -289,7 +294,11 @@ class _Run:
             n = i
             d, damped = d[:n], damped[:n]
             residuals = {name: v[:n] for name, v in residuals.items()}
-        sig, manip, err = d[:, _COL["sigma_min"]].copy(), d[:, _COL["manipulability"]].copy(), d[:, _COL["error_norm"]].copy()
+        sig, manip, err = (
+            d[:, _COL["sigma_min"]].copy(),
+            d[:, _COL["manipulability"]].copy(),
+            d[:, _COL["error_norm"]].copy(),
+        )
         Q = lay.view(buf, "q", n).copy()
         scale = lay.view(buf, "scale", n).copy()
         events = self._events(k0, t[:n], Q, sig, scale)
@@ -316,7 +325,11 @@ class _Run:
             sl = slice(k0, k0 + n)
             for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min", "manipulability"):
                 getattr(result, name)[sl] = getattr(block, name)
-            result.scale[sl], result.damped[sl], result.nullspace_norm[sl] = block.scale, block.damped, block.nullspace_norm
+            result.scale[sl], result.damped[sl], result.nullspace_norm[sl] = (
+                block.scale,
+                block.damped,
+                block.nullspace_norm,
+            )
             for name, values in residuals.items():
                 result.residuals[name][sl] = values
         self.done = k0 + n
@@ -340,7 +353,9 @@ class _Run:
         for i in _transitions(self.singular, below):
             entering = bool(below[i])
             kind = "singular-enter" if entering else "singular-exit"
-            events.append(Event(k0 + i, float(t[i]), kind, f"sigma_min(J) = {sig[i]:.3g} {'<' if entering else '>='} {thr:g}"))
+            events.append(
+                Event(k0 + i, float(t[i]), kind, f"sigma_min(J) = {sig[i]:.3g} {'<' if entering else '>='} {thr:g}")
+            )
         self.singular = bool(below[-1])
         scaled = scale < 1.0
         for i in _transitions(self.scaling, scaled):
@@ -370,7 +385,8 @@ class _Run:
         entered = [e for e in events if e.kind == "singular-enter"]
         if entered and not any(e.kind == "singular-enter" for e in self.events):
             warnings.warn(
-                f"near singularity: sigma_min(J) fell below {thr:g} at t = {entered[0].t:g} s ({self.opts.on_singular})",
+                f"near singularity: sigma_min(J) fell below {thr:g} at t = {entered[0].t:g} s "
+                f"({self.opts.on_singular})",
                 ZdpinWarning,
                 stacklevel=5,
             )
@@ -380,8 +396,21 @@ class _Run:
     def _finish(self, wall: float) -> None:
         result, n = self.result, self.done
         if result.t.size and n < result.t.size:
-            for name in ("t", "q", "qdot", "f", "r_d", "rdot_d", "eps", "error_norm", "sigma_min", "manipulability",
-                         "scale", "damped", "nullspace_norm"):
+            for name in (
+                "t",
+                "q",
+                "qdot",
+                "f",
+                "r_d",
+                "rdot_d",
+                "eps",
+                "error_norm",
+                "sigma_min",
+                "manipulability",
+                "scale",
+                "damped",
+                "nullspace_norm",
+            ):
                 setattr(result, name, getattr(result, name)[:n])
             result.residuals = {k: v[:n] for k, v in result.residuals.items()}
         result.steps_done = n
@@ -398,7 +427,8 @@ class _Run:
         result.max_residual = {k: (v if n else math.nan) for k, v in self.max_residual.items()}
         names = _coordinate_names(self.robot)
         result.limit_violations = {
-            names[j]: {"count": int(self.count[j]), "worst_excess": float(self.worst[j])} for j in np.flatnonzero(self.count)
+            names[j]: {"count": int(self.count[j]), "worst_excess": float(self.worst[j])}
+            for j in np.flatnonzero(self.count)
         }
         first_error: BaseException | None = None
         for s in self.sinks:

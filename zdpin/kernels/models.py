@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zdpin.errors import ConfigError
-from zdpin.kernels import layout as L
+from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 
 
 @dataclass(frozen=True)
@@ -155,7 +155,12 @@ def model_for(solver: object) -> KernelModel:
     if name == "tdtzd-u":
         second = Row(h, TAYLOR, (1.0 + h, -1.0))  # k = 2: τJ̇_2 ≈ J_2 − J_1
         return KernelModel.zead(
-            name, TAYLOR, h, jdot="difference", difference=TAYLOR_DIFFERENCE, startup=(_newton_row(), _newton_row(), second)
+            name,
+            TAYLOR,
+            h,
+            jdot="difference",
+            difference=TAYLOR_DIFFERENCE,
+            startup=(_newton_row(), _newton_row(), second),
         )
     if name == "gd":
         return KernelModel(name, L.GD, h=h, par=1.0 if getattr(solver, "normalize", True) else 0.0)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zdpin.kernels import layout as L
+from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import njit
 from zdpin.kernels.linalg import mul, sigma_range
 from zdpin.kernels.models import KernelModel

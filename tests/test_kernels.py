@@ -1,0 +1,345 @@
+"""The compiled kernels against the numpy engine: same estimates, trajectories, diagnostics, decisions."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from zdpin import diagnostics
+from zdpin.control import RunOptions, RunResult, run
+from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
+from zdpin.kernels import KernelModel, model_for, run_compiled
+from zdpin.kernels import layout as L  # noqa: N812
+from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
+from zdpin.kernels.models import TAYLOR
+from zdpin.kernels.tick import TickSettings, allocate, buffer, estimate, start, view
+from zdpin.kernels.update import update
+from zdpin.paths import Circle, Line, PosePath
+from zdpin.robot import Robot
+from zdpin.scenarios import get_scenario
+from zdpin.solvers import Solver, make_solver, solver_names
+
+TAU = 1e-3
+KERNEL_SOLVERS = [
+    n
+    for n in solver_names()
+    if n in {"ctzd", "dls", "edtzd-k", "edtzd-u", "gd", "newton", "pinv", "tdtzd-k", "tdtzd-u", "zd-mp-k", "zd-mp-u"}
+]
+
+
+def _smooth_jacobian(rng: np.random.Generator, m: int, n: int):  # type: ignore[no-untyped-def]
+    A0, A1, A2 = rng.normal(size=(3, m, n))
+    A0 += 3.0 * np.eye(m, n)  # well conditioned along the whole motion
+
+    def J(t: float) -> np.ndarray:
+        return A0 + np.sin(3 * t) * A1 + np.cos(2 * t) * A2
+
+    def Jdot(t: float) -> np.ndarray:
+        return 3 * np.cos(3 * t) * A1 - 2 * np.sin(2 * t) * A2
+
+    return J, Jdot
+
+
+def _state(model: KernelModel, m: int, n: int) -> np.ndarray:
+    return allocate(model, L.BufferLayout(n, n, m), TickSettings(tau=TAU, steps=10**6), block=4)
+
+
+# -- the update alone ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", [(2, 5), (3, 7), (6, 7)])
+@pytest.mark.parametrize("name", [n for n in KERNEL_SOLVERS if n not in ("pinv", "dls")])
+def test_update_equals_the_solver(name: str, shape: tuple[int, int], rng: np.random.Generator) -> None:
+    m, n = shape
+    J, Jdot = _smooth_jacobian(rng, m, n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        solver = make_solver(name, tau=TAU)
+    S = _state(model_for(solver), m, n)
+    start(S, solver.reset(J(0.0)), J(0.0))
+    Jk = view(S, L.O_JK, m * n)
+    worst = 0.0
+    for k in range(300):
+        t = k * TAU
+        Jk[:] = J(t).ravel()
+        Jd6 = np.zeros((6, n))
+        Jd6[:m] = Jdot(t)
+        solver.step(J(t), Jdot(t))
+        update(S, Jd6)
+        worst = max(worst, float(np.max(np.abs(estimate(S) - solver.X)) / np.max(np.abs(solver.X))))
+    assert worst < 1e-12, f"{name}: relative difference {worst:.2e}"
+
+
+def test_taylor_from_coefficients_is_tdtzd_k(rng: np.random.Generator) -> None:
+    m, n = 3, 7
+    J, Jdot = _smooth_jacobian(rng, m, n)
+    from zdpin.kernels.models import Row
+
+    newton = Row(1.0, (1.0, -1.0), (1.0,))
+    general = KernelModel.zead("taylor", TAYLOR, 0.3, startup=(newton, newton))
+    S1, S2 = _state(general, m, n), _state(model_for(make_solver("tdtzd-k", tau=TAU, h=0.3)), m, n)
+    for S in (S1, S2):
+        start(S, np.linalg.pinv(J(0.0)), J(0.0))
+    for k in range(50):
+        for S in (S1, S2):
+            view(S, L.O_JK, m * n)[:] = J(k * TAU).ravel()
+            update(S, np.vstack([Jdot(k * TAU), np.zeros((6 - m, n))]))
+    np.testing.assert_array_equal(estimate(S1), estimate(S2))
+
+
+def test_zead_rejects_bad_coefficients() -> None:
+    with pytest.raises(ConfigError, match="c_0 != 0"):
+        KernelModel.zead("bad", (0.0, 1.0), 0.3)
+    with pytest.raises(ConfigError, match="needs the difference coefficients"):
+        KernelModel.zead("bad", (1.0, -1.0), 0.3, jdot="difference")
+    with pytest.raises(ConfigError, match="'known' or 'difference'"):
+        KernelModel.zead("bad", (1.0, -1.0), 0.3, jdot="sometimes")
+
+
+def test_a_solver_without_kernel_is_refused_with_the_list() -> None:
+    class Mine(Solver):
+        name = "mine"
+        description = "a user model"
+
+        def step(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> np.ndarray:
+            return self.X
+
+    with pytest.raises(ConfigError, match=r"no compiled kernel for solver 'mine'; the kernels cover: ctzd, dls"):
+        model_for(Mine(tau=TAU))
+
+
+# -- block diagnostics -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", [(2, 5), (3, 7), (6, 7)])
+def test_block_diagnostics_equal_the_numpy_ones(shape: tuple[int, int], rng: np.random.Generator) -> None:
+    m, n = shape
+    B = 40
+    J, _ = _smooth_jacobian(rng, m, n)
+    Js = np.array([J(0.01 * k) for k in range(B)])
+    Xs = np.linalg.pinv(Js) + 1e-3 * rng.normal(size=(B, n, m))  # not exactly J⁺: every residual ≠ 0
+    Js[-1, -1] *= 1e-6  # one ill-conditioned row
+    lay = L.BufferLayout(n, n, m)
+    S = allocate(model_for(make_solver("pinv", tau=TAU)), lay, TickSettings(tau=TAU, steps=B), block=B)
+    buf = buffer(S)
+    buf[:, slice(*_span(lay, "J"))] = Js.reshape(B, -1)
+    buf[:, slice(*_span(lay, "X"))] = Xs.reshape(B, -1)
+    out = np.zeros((B, len(COLUMNS)))
+    block_diagnostics(S, B, True, out)
+    col = {name: out[:, i] for i, name in enumerate(COLUMNS)}
+    ref = diagnostics.residuals(Js, Xs, pinv_error=True)
+    scale = np.linalg.norm(Js, axis=(1, 2)) * np.linalg.norm(Xs, axis=(1, 2))
+    for name in ("right_inverse", "zd", "min_norm", "penrose1", "penrose3", "penrose4"):
+        err = np.abs(col[name] - getattr(ref, name)) / np.maximum(scale, 1.0)
+        assert np.max(err) < 1e-12, f"{name}: {np.max(err):.2e}"
+    # J⁺ itself is only defined to ε κ(J) ‖J⁺‖ (perturbation bound): compare in those units
+    s = np.linalg.svd(Js, compute_uv=False)
+    pinv_scale = np.maximum(s[:, 0] / s[:, -1] ** 2, 1.0)
+    err = np.abs(col["pinv_error"] - ref.pinv_error) / pinv_scale
+    assert np.max(err) < 1e-12, f"pinv_error: {np.max(err):.2e}"
+    # singular values: any SVD is exact to ε σ_max (backward stable), i.e. σ_min to ε κ(J) relative
+    cond = diagnostics.conditioning(Js)
+    kappa = cond.sigma_max / cond.sigma_min
+    for name, unit in (("sigma_min", cond.sigma_max), ("sigma_max", cond.sigma_max), ("manipulability", None)):
+        ref_v = getattr(cond, name)
+        err = np.abs(col[name] - ref_v) / (unit if unit is not None else ref_v * kappa)
+        assert np.max(err) < 1e-12, f"{name}: {np.max(err):.2e}"
+    well = kappa < 100
+    assert np.count_nonzero(well) >= B - 1
+    rel = np.abs(col["sigma_min"] - cond.sigma_min)[well] / cond.sigma_min[well]
+    assert np.max(rel) < 1e-12, f"sigma_min, well-conditioned rows: {np.max(rel):.2e}"
+
+
+def _span(lay: L.BufferLayout, name: str) -> tuple[int, int]:
+    first, size = lay.columns[name]
+    return first, first + size
+
+
+# -- whole runs: the two engines ------------------------------------------------------------------------
+
+
+def _same_run(a: RunResult, b: RunResult, tol: float = 1e-12) -> None:
+    assert (a.status, a.steps_done, a.damped_steps, a.scaled_steps) == (
+        b.status,
+        b.steps_done,
+        b.damped_steps,
+        b.scaled_steps,
+    )
+    assert [(e.step, e.kind) for e in a.events] == [(e.step, e.kind) for e in b.events]
+    if a.status == "diverged":  # an unstable model amplifies rounding: 1e-12 up to 50 steps before it is lost
+        n = max(a.steps_done - 50, 0)
+        _same_arrays(a, b, slice(0, n), tol)
+        _same_arrays(a, b, slice(n, None), 1e3 * tol)
+    else:
+        _same_arrays(a, b, slice(None), tol)
+
+
+def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
+    for name in ("q", "qdot", "f", "eps", "error_norm", "scale", "nullspace_norm"):
+        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=tol, atol=tol, err_msg=name)
+    np.testing.assert_array_equal(a.damped, b.damped)
+    for name in a.residuals:
+        np.testing.assert_allclose(b.residuals[name][rows], a.residuals[name][rows], rtol=tol, atol=tol, err_msg=name)
+    # the numpy engine takes σ from the Gram matrix J Jᵀ (its stated accuracy: 1e-8 relative), and
+    # any SVD gives σ_min only to ε σ_max absolute (1e-12 here: σ_max ≈ 1 to 3)
+    for name in ("sigma_min", "manipulability"):
+        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=1e-8, atol=1e-12, err_msg=name)
+
+
+def _both(robot: Robot, path, solver: str, q0=None, **opts):  # type: ignore[no-untyped-def]
+    options = RunOptions(tau=TAU, progress=False, block=128, **opts)
+    results = []
+    for engine in (run, run_compiled):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ZdpinWarning)
+            try:
+                results.append(engine(robot, path, solver, q0=q0, options=options))
+            except (DivergenceError, SingularityError) as exc:  # e.g. gd loses J⁺ on the pose task
+                results.append(exc.result)  # type: ignore[attr-defined]
+    return results[0], results[1]
+
+
+@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
+def test_engines_agree_on_s1(solver: str, planar5: Robot) -> None:
+    sc = get_scenario("S1")
+    _same_run(*_both(planar5, sc.path(planar5), solver, q0=np.array(sc.q0), duration=0.4))
+
+
+@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
+def test_engines_agree_on_the_panda(solver: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
+    _same_run(*_both(panda, path, solver, duration=0.3, kappa=10.0))
+
+
+@pytest.fixture(scope="module")
+def panda_pose() -> Robot:
+    from zdpin.robot import load_robot
+
+    return load_robot("panda", task="pose")
+
+
+@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
+def test_engines_agree_on_the_panda_pose(solver: str, panda_pose: Robot) -> None:
+    M = panda_pose.placement(panda_pose.q_reference)
+    path = PosePath(Circle(M.translation, 0.1, 2.0), M.rotation, omega=(0.0, 0.0, 0.3))
+    _same_run(*_both(panda_pose, path, solver, duration=0.3, kappa=10.0))
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k", "zd-mp-k", "pinv"])
+def test_engines_agree_with_nullspace_and_velocity_limits(solver: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.1, 1.0)
+    centre = panda.q_reference.copy()
+
+    def towards_centre(q: np.ndarray, t: float, J: np.ndarray) -> np.ndarray:
+        return 2.0 * (centre + 0.3 * np.sin(t) - q)
+
+    options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, velocity_limit=(0.3,) * 7, progress=False, block=100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        a = run(panda, path, solver, options=options, nullspace=towards_centre)
+        b = run_compiled(panda, path, solver, options=options, nullspace=towards_centre)
+    assert a.scaled_steps > 0 and np.max(a.nullspace_norm) > 0  # both features are exercised
+    _same_run(a, b)
+
+
+def test_engines_agree_on_a_continuous_joint_arm(kinova: Robot) -> None:
+    path = Circle(kinova.fk(kinova.q_reference), 0.05, 2.0)
+    for solver in ("tdtzd-u", "edtzd-k"):
+        _same_run(*_both(kinova, path, solver, duration=0.3, kappa=10.0))
+
+
+def test_integrate_in_the_kernel_is_pinocchio_bit_for_bit(planar5: Robot, panda: Robot) -> None:
+    for robot in (planar5, panda):
+        path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
+        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False)
+        a = run_compiled(robot, path, "tdtzd-u", options=options)
+        b = run_compiled(robot, path, "tdtzd-k", options=options, integrate="kernel")
+        c = run_compiled(robot, path, "tdtzd-k", options=options)
+        assert a.status == b.status == "ok"
+        np.testing.assert_array_equal(b.q, c.q)
+
+
+def test_integrate_in_the_kernel_needs_an_additive_chain(kinova: Robot) -> None:
+    path = Circle(kinova.fk(kinova.q_reference), 0.05, 2.0)
+    with pytest.raises(ConfigError, match="integrate='kernel' needs a chain of revolute/prismatic joints"):
+        run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="kernel")
+    with pytest.raises(ConfigError, match="integrate must be one of pinocchio, kernel, got 'rk4'"):
+        run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="rk4")
+
+
+# -- the same decisions ----------------------------------------------------------------------------------
+
+
+def _outward(planar3: Robot) -> Line:
+    start = planar3.fk(planar3.q_reference)
+    return Line(start, 2.0 * start / np.linalg.norm(start), 2.0)
+
+
+@pytest.mark.parametrize(
+    ("policy", "solver"),
+    # not pinv under "continue": it commands up to 1.6e3 rad/s through the singularity, where the
+    # trajectory depends on every rounding (the two engines part within 5 steps of σ_min < 0.05)
+    [("damp", "tdtzd-u"), ("damp", "pinv"), ("damp", "edtzd-k"), ("continue", "tdtzd-u"), ("continue", "edtzd-k")],
+)
+def test_same_singularity_handling(policy: str, solver: str, planar3: Robot) -> None:
+    # 1.2 s: the arm reaches the outstretched singularity at ~0.55 s and is held there (σ_min down to
+    # 4e-11) by a target out of reach; from ~1.3 s that state amplifies rounding ~1e8 per 100 steps,
+    # so any two engines (or two BLAS builds) part there, and only the decisions can be compared
+    a, b = _both(planar3, _outward(planar3), solver, duration=1.2, kappa=5.0, on_singular=policy)
+    assert a.event_count("singular-enter") >= 1
+    if policy == "damp":
+        assert a.damped_steps > 0 and np.min(a.sigma_min) < 1e-6
+    # steps at σ_min ~ 1e-11 (damped: ‖(JJᵀ + λ²I)⁻¹‖ = 1/λ² = 400) amplify rounding: 1e-9 there
+    _same_run(a, b, tol=1e-12 if policy == "continue" else 1e-9)
+    a, b = _both(planar3, _outward(planar3), solver, duration=2.0, kappa=5.0, on_singular=policy)
+    assert [(e.step, e.kind) for e in a.events] == [(e.step, e.kind) for e in b.events]
+    np.testing.assert_array_equal(a.damped, b.damped)
+
+
+def test_same_singularity_stop(planar3: Robot) -> None:
+    opts = RunOptions(duration=2.0, kappa=5.0, on_singular="stop", progress=False)
+    errors = []
+    for engine in (run, run_compiled):
+        with pytest.raises(SingularityError) as info:
+            engine(planar3, _outward(planar3), "pinv", options=opts)
+        errors.append(info.value)
+    assert errors[0].step == errors[1].step
+    assert errors[0].result.steps_done == errors[1].result.steps_done  # type: ignore[attr-defined]
+
+
+# h = 2.5: J⁺ lost (the residual screen); limit 0.62: ‖X‖_F (0.59 to 0.65 here) crosses it mid-run
+@pytest.mark.parametrize(("h", "limit"), [(2.5, 1e8), (0.3, 0.62)])
+def test_same_divergence(h: float, limit: float, planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    opts = RunOptions(duration=2.0, block=64, divergence_limit=limit, progress=False)
+    errors = []
+    for engine in (run, run_compiled):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ZdpinWarning)
+            with pytest.raises(DivergenceError) as info:
+                engine(planar5, path, "edtzd-u", options=opts, h=h)
+        errors.append(info.value)
+    a, b = (e.result for e in errors)  # type: ignore[attr-defined]
+    assert errors[0].step == errors[1].step and str(errors[0]).split(":")[0] == str(errors[1]).split(":")[0]
+    _same_run(a, b, tol=1e-9)
+
+
+# -- imports --------------------------------------------------------------------------------------------
+
+
+def test_import_zdpin_and_help_do_not_load_numba() -> None:
+    code = (
+        "import sys, zdpin, zdpin.kernels\n"
+        "from zdpin.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "assert 'numba' not in sys.modules, 'numba was imported'\n"
+        "assert zdpin.kernels.available()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
