@@ -45,18 +45,25 @@ def block_diagnostics(S: np.ndarray, n: int, pinv_error: bool, out: np.ndarray) 
     nv, m = int(S[L.NV]), int(S[L.M])
     width = int(S[L.B_W])
     oJ0, oX0, oE0 = int(S[L.B_J]), int(S[L.B_X]), int(S[L.B_E])
+    J = np.empty((m, nv))
+    X = np.empty((nv, m))
     JX = np.empty((m, m))
     XJ = np.empty((nv, nv))
+    A = np.empty((m, m))
     W = np.empty(m * nv + m * m + m)  # Jacobi: B (m×n), Q (m×m), σ (m)
     oQ, osig = m * nv, m * nv + m * m
     for r in range(n):
         ob = int(S[L.O_BUF]) + r * width
         oJ, oX = ob + oJ0, ob + oX0
+        for i in range(m):  # local copies: products on arrays that do not alias S run ~2x faster
+            for j in range(nv):
+                J[i, j] = S[oJ + i * nv + j]
+                X[j, i] = S[oX + j * m + i]
         for i in range(m):
             for j in range(m):
                 acc = 0.0
                 for p in range(nv):
-                    acc += S[oJ + i * nv + p] * S[oX + p * m + j]
+                    acc += J[i, p] * X[p, j]
                 JX[i, j] = acc - (1.0 if i == j else 0.0)  # J X − I
         ri = 0.0
         p3 = 0.0
@@ -70,43 +77,51 @@ def block_diagnostics(S: np.ndarray, n: int, pinv_error: bool, out: np.ndarray) 
             for j in range(m):
                 acc = 0.0
                 for p in range(m):
-                    acc += S[oX + i * m + p] * JX[p, j]
+                    acc += X[i, p] * JX[p, j]
                 zd += acc * acc
         p1 = 0.0
         for i in range(m):
             for j in range(nv):
                 acc = 0.0
                 for p in range(m):
-                    acc += JX[i, p] * S[oJ + p * nv + j]
+                    acc += JX[i, p] * J[p, j]
                 p1 += acc * acc
         for i in range(nv):
             for j in range(nv):
                 acc = 0.0
                 for p in range(m):
-                    acc += S[oX + i * m + p] * S[oJ + p * nv + j]
+                    acc += X[i, p] * J[p, j]
                 XJ[i, j] = acc
         p4 = 0.0
         for i in range(nv):
             for j in range(i + 1, nv):
                 d = XJ[j, i] - XJ[i, j]
                 p4 += 2.0 * d * d
+        for i in range(m):  # A = J Jᵀ, then X J Jᵀ − Jᵀ = X A − Jᵀ (m-term sums instead of n-term)
+            for j in range(i, m):
+                acc = 0.0
+                for p in range(nv):
+                    acc += J[i, p] * J[j, p]
+                A[i, j] = acc
+                A[j, i] = acc
         mn = 0.0
         for i in range(nv):
             for j in range(m):
                 acc = 0.0
-                for p in range(nv):
-                    acc += XJ[i, p] * S[oJ + j * nv + p]
-                d = acc - S[oJ + j * nv + i]
+                for p in range(m):
+                    acc += X[i, p] * A[p, j]
+                d = acc - J[j, i]
                 mn += d * d
         if r == 0:
-            for t in range(m * nv):
-                W[t] = S[oJ + t]
+            for i in range(m):
+                for j in range(nv):
+                    W[i * nv + j] = J[i, j]
         else:  # B = Q_{r−1} J_r: nearly orthogonal rows already
             for i in range(m):
                 for j in range(nv):
                     acc = 0.0
                     for p in range(m):
-                        acc += W[oQ + i * m + p] * S[oJ + p * nv + j]
+                        acc += W[oQ + i * m + p] * J[p, j]
                     W[i * nv + j] = acc
         jacobi(W, 0, oQ, osig, m, nv, r > 0)
         lo = math.inf
@@ -141,7 +156,7 @@ def block_diagnostics(S: np.ndarray, n: int, pinv_error: bool, out: np.ndarray) 
                         sp = W[osig + p]
                         if sp > cut:
                             acc += W[p * nv + i] * W[oQ + p * m + j] / (sp * sp)
-                    d = S[oX + i * m + j] - acc
+                    d = X[i, j] - acc
                     pe += d * d
             out[r, 10] = math.sqrt(pe)
         else:
