@@ -39,3 +39,17 @@ def njit(fn: F) -> F:
 
     compiled: F = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)  # type: ignore[assignment]
     return compiled
+
+
+def inner(fn: F) -> F:
+    """Like :func:`njit` for functions called only from other kernels (no Python wrapper, no cache files).
+
+    The kernels that Python calls are cached with their callees compiled in, so these need
+    neither; leaving them out shortens the first compilation.
+    """
+    require()
+    import numba
+
+    options: dict[str, Any] = {"fastmath": False, "error_model": "numpy", "no_cpython_wrapper": True}
+    compiled: F = numba.njit(**options)(fn)
+    return compiled

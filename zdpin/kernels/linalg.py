@@ -12,13 +12,13 @@ import math
 
 import numpy as np
 
-from zdpin.kernels._jit import njit
+from zdpin.kernels._jit import inner
 
 JACOBI_SWEEPS = 40
 """Upper bound on one-sided Jacobi sweeps; 3×7 and 6×7 Jacobians converge in 4 to 7."""
 
 
-@njit
+@inner
 def mul(A: np.ndarray, oa: int, B: np.ndarray, ob: int, C: np.ndarray, oc: int, r: int, s: int, c: int) -> None:
     """C = A B for A (r×s) at ``oa``, B (s×c) at ``ob``, C (r×c) at ``oc`` (C must not overlap A or B)."""
     for i in range(r):
@@ -29,7 +29,7 @@ def mul(A: np.ndarray, oa: int, B: np.ndarray, ob: int, C: np.ndarray, oc: int, 
             C[oc + i * c + j] = acc
 
 
-@njit
+@inner
 def gram(A: np.ndarray, oa: int, C: np.ndarray, oc: int, m: int, n: int) -> None:
     """C = A Aᵀ (m×m, symmetric by construction) for A (m×n)."""
     for i in range(m):
@@ -41,7 +41,7 @@ def gram(A: np.ndarray, oa: int, C: np.ndarray, oc: int, m: int, n: int) -> None
             C[oc + j * m + i] = acc
 
 
-@njit
+@inner
 def jacobi(S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int, warm: bool = False) -> None:
     """One-sided (Hestenes) Jacobi SVD of the m×n matrix (m ≤ n) held at ``oB``, by row rotations.
 
@@ -97,7 +97,7 @@ def jacobi(S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int, warm: boo
         S[osig + i] = math.sqrt(acc)
 
 
-@njit
+@inner
 def sigma_range(S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int) -> tuple[float, float, float]:
     """(σ_min, σ_max, Π σ_i) by :func:`jacobi` of the matrix at ``oB`` (overwritten)."""
     jacobi(S, oB, oQ, osig, m, n)
@@ -112,7 +112,7 @@ def sigma_range(S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int) -> t
     return lo, hi, prod
 
 
-@njit
+@inner
 def pinv(S: np.ndarray, oB: int, oQ: int, osig: int, oX: int, m: int, n: int) -> None:
     """X = J⁺ (n×m at ``oX``) for J held at ``oB`` (overwritten): J = Qᵀ B, so J⁺ = Σ_i b_i q_iᵀ / σ_i².
 
@@ -136,7 +136,7 @@ def pinv(S: np.ndarray, oB: int, oQ: int, osig: int, oX: int, m: int, n: int) ->
                 S[oX + r * m + c] += br * S[oQ + i * m + c]
 
 
-@njit
+@inner
 def solve(S: np.ndarray, oA: int, oY: int, m: int, c: int) -> None:
     """Y ← A⁻¹ Y in place for A (m×m at ``oA``, overwritten by its LU factors) and Y (m×c at ``oY``).
 

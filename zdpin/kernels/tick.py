@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
-from zdpin.kernels._jit import njit
+from zdpin.kernels._jit import inner, njit
 from zdpin.kernels.linalg import mul, sigma_range
 from zdpin.kernels.models import KernelModel
 from zdpin.kernels.update import copy, current_x_at, dls_into, mm_at, nm_at, pinv_into, reanchor, update, vec_at
@@ -150,7 +150,7 @@ def estimate(S: np.ndarray) -> np.ndarray:
 # -- the compiled part -------------------------------------------------------------------------------------
 
 
-@njit
+@inner
 def _estimate(S: np.ndarray) -> int:
     """Offset of X_k: the model's newest slot, or the command slot filled by pinv/DLS/the fallback."""
     kind = int(S[L.KIND])
@@ -166,7 +166,7 @@ def _estimate(S: np.ndarray) -> int:
     return current_x_at(S)
 
 
-@njit
+@inner
 def _command(S: np.ndarray, oX: int, orow: int) -> tuple[float, float]:
     """θ̇ = X (ṙ_d + κε) (+ (I − XJ) z) into S's "v" region, then uniform velocity scaling.
 
@@ -216,7 +216,7 @@ def _command(S: np.ndarray, oX: int, orow: int) -> tuple[float, float]:
     return scale, null
 
 
-@njit
+@inner
 def sigma_min(S: np.ndarray) -> float:
     """σ_min(J_k) by the Jacobi SVD (scratch nm 10, mm 4, vec 1)."""
     nv, m = int(S[L.NV]), int(S[L.M])

@@ -12,51 +12,51 @@ from __future__ import annotations
 import numpy as np
 
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
-from zdpin.kernels._jit import njit
+from zdpin.kernels._jit import inner, njit
 from zdpin.kernels.linalg import gram, mul, pinv, solve
 
 # -- offsets into S -------------------------------------------------------------------------------------------
 
 
-@njit
+@inner
 def nm_at(S: np.ndarray, i: int) -> int:
     """Offset of scratch block i (n·m floats: an n×m or an m×n matrix)."""
     return int(S[L.O_SCR]) + i * int(S[L.NV]) * int(S[L.M])
 
 
-@njit
+@inner
 def mm_at(S: np.ndarray, i: int) -> int:
     """Offset of scratch block i of m·m floats."""
     nv, m = int(S[L.NV]), int(S[L.M])
     return int(S[L.O_SCR]) + L.SCRATCH_NM * nv * m + i * m * m
 
 
-@njit
+@inner
 def vec_at(S: np.ndarray, i: int) -> int:
     """Offset of scratch vector i (max(n, m) floats)."""
     nv, m = int(S[L.NV]), int(S[L.M])
     return int(S[L.O_SCR]) + L.SCRATCH_NM * nv * m + L.SCRATCH_MM * m * m + i * max(nv, m)
 
 
-@njit
+@inner
 def x_at(S: np.ndarray, slot: int) -> int:
     """Offset of X history slot ``slot`` (n×m)."""
     return int(S[L.O_X]) + slot * int(S[L.NV]) * int(S[L.M])
 
 
-@njit
+@inner
 def j_at(S: np.ndarray, slot: int) -> int:
     """Offset of J history slot ``slot`` (m×n)."""
     return int(S[L.O_J]) + slot * int(S[L.NV]) * int(S[L.M])
 
 
-@njit
+@inner
 def current_x_at(S: np.ndarray) -> int:
     """Offset of the model's X_k (its newest history slot)."""
     return x_at(S, int(S[L.KM]) % int(S[L.SH]))
 
 
-@njit
+@inner
 def copy(S: np.ndarray, src: int, dst: int, size: int) -> None:
     """S[dst : dst + size] = S[src : src + size]."""
     for i in range(size):
@@ -66,7 +66,7 @@ def copy(S: np.ndarray, src: int, dst: int, size: int) -> None:
 # -- estimates and re-anchoring ---------------------------------------------------------------------------
 
 
-@njit
+@inner
 def pinv_into(S: np.ndarray, oX: int) -> None:
     """X = J_k⁺ by the Jacobi SVD (scratch: nm 10, mm 4, vec 1)."""
     nv, m = int(S[L.NV]), int(S[L.M])
@@ -75,7 +75,7 @@ def pinv_into(S: np.ndarray, oX: int) -> None:
     pinv(S, oB, mm_at(S, 4), vec_at(S, 1), oX, m, nv)
 
 
-@njit
+@inner
 def dls_into(S: np.ndarray, lam: float, oX: int) -> None:
     """X = J_kᵀ (J_k J_kᵀ + λ² I)⁻¹ by one m×m LU solve (scratch: mm 0, nm 2)."""
     nv, m = int(S[L.NV]), int(S[L.M])
@@ -106,7 +106,7 @@ def reanchor(S: np.ndarray) -> None:
 # -- updates ---------------------------------------------------------------------------------------------
 
 
-@njit
+@inner
 def _gain(S: np.ndarray, orow: int, km: int, Jdot: np.ndarray, oG: int) -> None:
     """G = Σ_j g_j J_{k−j} + w τJ̇_k (m×n at ``oG``) from the row at ``orow`` and the J history."""
     nv, m = int(S[L.NV]), int(S[L.M])
@@ -132,12 +132,12 @@ def _gain(S: np.ndarray, orow: int, km: int, Jdot: np.ndarray, oG: int) -> None:
             S[oG + r] += a * S[oJd + r]
 
 
-@njit
+@inner
 def _row_at(S: np.ndarray, km: int) -> int:
     return int(S[L.O_TAB]) + min(km, int(S[L.NROWS]) - 1) * int(S[L.ROWW])
 
 
-@njit
+@inner
 def _zead(S: np.ndarray, Jdot: np.ndarray) -> None:
     nv, m = int(S[L.NV]), int(S[L.M])
     km = int(S[L.KM])
@@ -168,7 +168,7 @@ def _zead(S: np.ndarray, Jdot: np.ndarray) -> None:
     copy(S, oXn, x_at(S, (km + 1) % sh), nv * m)
 
 
-@njit
+@inner
 def _gd(S: np.ndarray) -> None:
     nv, m = int(S[L.NV]), int(S[L.M])
     oX = current_x_at(S)
@@ -192,7 +192,7 @@ def _gd(S: np.ndarray) -> None:
         S[oX + r] = S[oX + r] - S[oEA + r] * h
 
 
-@njit
+@inner
 def _zdmp(S: np.ndarray, Jdot: np.ndarray) -> None:
     nv, m = int(S[L.NV]), int(S[L.M])
     km = int(S[L.KM])
@@ -230,7 +230,7 @@ def _zdmp(S: np.ndarray, Jdot: np.ndarray) -> None:
             S[oX + i * m + j] = S[oR + j * nv + i]
 
 
-@njit
+@inner
 def _rk4_stage(S: np.ndarray, oY: int, oG: int, a: float, oT: int, oK: int, nv: int, m: int) -> None:
     """K = Y (aI − G Y)."""
     mul(S, oG, S, oY, S, oT, m, nv, m)
@@ -241,7 +241,7 @@ def _rk4_stage(S: np.ndarray, oY: int, oG: int, a: float, oT: int, oK: int, nv: 
     mul(S, oY, S, oT, S, oK, nv, m, m)
 
 
-@njit
+@inner
 def _ctzd(S: np.ndarray, Jdot: np.ndarray) -> None:
     nv, m = int(S[L.NV]), int(S[L.M])
     oX = current_x_at(S)
