@@ -273,6 +273,53 @@ def test_integrate_in_the_kernel_needs_an_additive_chain(kinova: Robot) -> None:
         run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="rk4")
 
 
+# -- the second-order joint update ---------------------------------------------------------------------
+
+
+def _second_order_reference(robot: Robot, path, solver_name: str, steps: int, kappa: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """θ̇⁰ = Xv, θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰), written out with the numpy solver and Robot's calls."""
+    solver = make_solver(solver_name, tau=TAU)
+    q = robot.q_reference.copy()
+    solver.reset(robot.jacobian(q))
+    R, V = path.evaluate(TAU * np.arange(steps + 1))
+    out = []
+    for k in range(steps + 1):
+        f, J = robot.kinematics(q)
+        X = solver.estimate(J)
+        v = V[k] + robot.task_error(R[k], f) * kappa
+        qdot0 = X.dot(v)
+        qdot = X.dot(v - (0.5 * TAU) * robot.jacobian_dot(q, qdot0).dot(qdot0))
+        out.append(q)
+        if k == steps:
+            break
+        solver.step(J, robot.jacobian_dot(q, qdot) if solver.needs_jdot else None)
+        q = robot.integrate(q, qdot, TAU)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k", "pinv", "zd-mp-k"])
+def test_second_order_update_equals_its_formula(solver: str, planar5: Robot, panda: Robot) -> None:
+    for robot in (planar5, panda):
+        path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
+        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False, block=128)
+        got = run_compiled(robot, path, solver, options=options, joint_update="second-order")
+        ref = _second_order_reference(robot, path, solver, options.steps, 10.0)
+        np.testing.assert_allclose(got.q, ref, rtol=1e-12, atol=1e-12)
+        euler = run_compiled(robot, path, solver, options=options)
+        assert np.max(np.abs(euler.q - got.q)) > 1e-9  # the correction is applied
+
+
+def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None:
+    opts = RunOptions(duration=1.2, kappa=5.0, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        res = run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="second-order")
+    assert res.status == "ok" and res.damped_steps > 0 and np.all(np.isfinite(res.qdot))
+    assert res.settings["joint_update"] == "second-order"
+    with pytest.raises(ConfigError, match="joint_update must be one of euler, second-order, got 'rk2'"):
+        run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="rk2")
+
+
 # -- the same decisions ----------------------------------------------------------------------------------
 
 

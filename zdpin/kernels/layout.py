@@ -19,7 +19,8 @@ import numpy as np
 # -- header: scalars -------------------------------------------------------------------------------
 KIND, NV, M, NQ, TAU, KAPPA, PAR, NROWS, SH, DH, ROWW = range(11)
 KM, STEP, LAST, ROW, DAMPING, LAMBDA, LIMIT2, SCREEN, THR, POLICY = range(11, 21)
-HASV, EPSIN, NEEDJDOT, INTEG, XX, QQ, SIG, HASZ, SECOND = range(21, 30)
+HASV, EPSIN, NEEDJDOT, INTEG, XX, QQ, SIG, HASZ, SECOND, PHASE, OXCUR = range(21, 32)
+SC, NU = 44, 45  # the step's velocity scale and null-space norm
 # -- header: offsets of the regions in S ----------------------------------------------------------------
 O_TAB, O_X, O_J, O_XC, O_VLIM, O_V, O_DQ, O_Q, O_JK, O_SCR, O_Z, O_BUF = range(32, 44)
 # -- header: column offsets in the block buffer ----------------------------------------------------------
@@ -31,7 +32,7 @@ ZEAD, GD, ZDMP, CTZD, PINV, DLS = range(6)
 # singularity policies
 POLICY_DAMP, POLICY_CONTINUE, POLICY_STOP = range(3)
 # tick return codes
-OK, NEED_JDOT, LAST_STEP, DIVERGED, SINGULAR = range(5)
+OK, NEED_JDOT, LAST_STEP, DIVERGED, SINGULAR, NEED_CORRECTION = range(6)
 
 #: Scratch space in S, in units of (n·m, m·m, n, m) blocks: see :func:`scratch_size`.
 SCRATCH_NM, SCRATCH_MM, SCRATCH_VEC = 12, 8, 8

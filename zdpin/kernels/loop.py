@@ -21,7 +21,7 @@ from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWa
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import model_for
-from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, start, tick, view
+from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick, view
 from zdpin.paths import DesiredPath
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
@@ -39,6 +39,7 @@ _ADDITIVE = {
     "JointModelPrismaticUnaligned",
 }
 _INTEGRATE = ("pinocchio", "kernel")
+_JOINT_UPDATES = ("euler", "second-order")
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -57,6 +58,7 @@ def run_compiled(
     nullspace: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None,
     *,
     integrate: str = "pinocchio",
+    joint_update: str = "euler",
     **solver_options: Any,
 ) -> RunResult:
     """:func:`zdpin.control.run` with the compiled tick (``docs/theory.md#the-loop``).
@@ -66,6 +68,8 @@ def run_compiled(
             :func:`zdpin.control.run` (the progress bar of ``options.progress`` is not shown).
         integrate: ``"pinocchio"`` (``pin.integrate`` every step) or ``"kernel"`` (q + τθ̇ in the
             tick, bit-for-bit Pinocchio's result; revolute and prismatic chains only).
+        joint_update: ``"euler"`` (the chapter's θ̇ = Xv) or ``"second-order"`` (θ̇ = X(v − ½τJ̇θ̇⁰),
+            ``docs/theory.md#joint-updates``).
 
     Returns:
         The :class:`~zdpin.control.RunResult`.
@@ -82,6 +86,8 @@ def run_compiled(
         raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
     elif not math.isclose(solver.tau, opts.tau):
         raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
+    if joint_update not in _JOINT_UPDATES:
+        raise ConfigError(f"joint_update must be one of {', '.join(_JOINT_UPDATES)}, got {joint_update!r}")
     if integrate not in _INTEGRATE:
         raise ConfigError(f"integrate must be one of {', '.join(_INTEGRATE)}, got {integrate!r}")
     if integrate == "kernel" and not additive_chain(robot):
@@ -111,6 +117,7 @@ def run_compiled(
         nullspace=nullspace is not None,
         eps_given=robot.task == "pose",
         integrate=integrate == "kernel",
+        second_order=joint_update == "second-order",
     )
     return _Run(robot, path, solver, model, layout, settings, opts, q, list(sinks), nullspace).go()
 
@@ -140,6 +147,7 @@ class _Run:
         self.names = residual_names(opts.pinv_error)
         n_total = opts.steps + 1
         self.settings_dict = _settings(robot, path, solver, opts, q)
+        self.settings_dict["joint_update"] = "second-order" if settings.second_order else "euler"
         self.result = _empty_result(self.settings_dict, n_total if opts.keep_arrays else 0, robot, self.names)
         self.lower, self.upper = robot.lower, robot.upper
         self.outside = np.zeros(robot.nq, dtype=bool)
@@ -211,6 +219,10 @@ class _Run:
                     if nullspace is not None:
                         z[:] = nullspace(q, float(t_blk[i]), J6[:m])
                     code = tick(S, J6, fe, q)
+                    while code == L.NEED_CORRECTION:
+                        jtv(model, data, q, v)
+                        ufp(model, data, fid)
+                        code = correct(S, gjtv(model, data, fid, _LWA), q)
                     if code:
                         if code == L.NEED_JDOT:
                             jtv(model, data, q, v)

@@ -4,13 +4,16 @@ Per step the caller (the loop or a controller) does only what Pinocchio must do:
 
     J6 = pin.computeFrameJacobian(model, data, q, frame_id, LOCAL_WORLD_ALIGNED)
     code = tick(S, J6, f, q)               # f: the frame position (a live view), or [f, ε] for poses
-    if code == NEED_JDOT:                  # J̇-known models: J̇ at (θ_k, θ̇_k), θ̇_k = S's "v" region
+    while code == NEED_CORRECTION:         # second-order update only: J̇(θ_k, θ̇⁰), θ̇⁰ in S's "v"
+        code = correct(S, J̇6, q)
+    if code == NEED_JDOT:                  # J̇-known models: J̇ at (θ_k, θ̇_k), θ̇_k in S's "v" region
         advance(S, J̇6, q)
     q = pin.integrate(model, q, dq)        # dq = τθ̇_k, S's "dq" region (or in the kernel: settings.integrate)
 
-``tick`` returns :data:`~zdpin.kernels.layout.OK`, ``NEED_JDOT``, ``LAST_STEP`` (the last
-sample: no update), ``DIVERGED`` (‖X‖_F or ‖θ̇‖ over the limit; nothing written) or ``SINGULAR``
-(σ_min below the threshold under the ``stop`` policy). The loop's semantics are those of
+``tick`` and ``correct`` return :data:`~zdpin.kernels.layout.OK`, ``NEED_JDOT``,
+``NEED_CORRECTION`` (at most twice a step: the command, and the damped one if the fallback starts),
+``LAST_STEP`` (the last sample: no update), ``DIVERGED`` (‖X‖_F or ‖θ̇‖ over the limit; nothing
+written) or ``SINGULAR`` (σ_min below the threshold under the ``stop`` policy). The loop's semantics are those of
 :func:`zdpin.control.run` (``docs/theory.md#the-loop``): the pre-screen ‖X‖_F² > 1/thr² (which
 ‖X‖_F ≥ 1/σ_min makes safe), the damped fallback until σ_min > 2 thr, then a restart from J⁺.
 """
@@ -47,6 +50,8 @@ class TickSettings:
         nullspace: Whether a null-space vector z is passed.
         eps_given: Whether the caller passes [f, ε] (pose tasks) instead of f.
         integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only).
+        second_order: The second-order joint update: :func:`tick` returns NEED_CORRECTION with
+            θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#joint-updates``).
     """
 
     tau: float
@@ -60,6 +65,7 @@ class TickSettings:
     nullspace: bool = False
     eps_given: bool = False
     integrate: bool = False
+    second_order: bool = False
 
 
 def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block: int = 1) -> np.ndarray:
@@ -105,6 +111,7 @@ def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block:
     S[L.EPSIN] = float(s.eps_given)
     S[L.NEEDJDOT] = float(model.needs_jdot)
     S[L.INTEG] = float(s.integrate)
+    S[L.SECOND] = float(s.second_order)
     layout.write_header(S)
     return S
 
@@ -167,23 +174,46 @@ def _estimate(S: np.ndarray) -> int:
 
 
 @inner
-def _command(S: np.ndarray, oX: int, orow: int) -> tuple[float, float]:
-    """θ̇ = X (ṙ_d + κε) (+ (I − XJ) z) into S's "v" region, then uniform velocity scaling.
+def _row_at(S: np.ndarray) -> int:
+    """Offset of this step's buffer row."""
+    return int(S[L.O_BUF]) + int(S[L.ROW]) * int(S[L.B_W])
 
-    Returns (scale, ‖(I − XJ) z‖ after scaling).
-    """
+
+@inner
+def _begin(S: np.ndarray, oX: int, ob: int) -> None:
+    """u = ṙ_d + κε (scratch vector 5) and θ̇⁰ = X u (S's "v" region)."""
     nv, m = int(S[L.NV]), int(S[L.M])
     kappa = S[L.KAPPA]
-    be, bv = orow + int(S[L.B_E]), orow + int(S[L.B_V])
-    ou = vec_at(S, 2)
+    be, bv = ob + int(S[L.B_E]), ob + int(S[L.B_V])
+    ou = vec_at(S, 5)
     if kappa != 0.0:
         for i in range(m):
             S[ou + i] = S[bv + i] + S[be + i] * kappa
     else:
         for i in range(m):
             S[ou + i] = S[bv + i]
+    mul(S, oX, S, ou, S, int(S[L.O_V]), nv, m, 1)
+
+
+@inner
+def _corrected(S: np.ndarray, oX: int, Jdot6: np.ndarray) -> None:
+    """The second-order command θ̇ = X (u − ½τ J̇(θ, θ̇⁰) θ̇⁰) from θ̇⁰ in "v" (``docs/theory.md#joint-updates``)."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    ov, ou, ow = int(S[L.O_V]), vec_at(S, 5), vec_at(S, 2)
+    half = 0.5 * S[L.TAU]
+    for i in range(m):
+        acc = 0.0
+        for j in range(nv):
+            acc += Jdot6[i, j] * S[ov + j]
+        S[ow + i] = S[ou + i] - half * acc
+    mul(S, oX, S, ow, S, ov, nv, m, 1)
+
+
+@inner
+def _finish(S: np.ndarray, oX: int) -> None:
+    """Add (I − XJ) z to θ̇, then scale it uniformly under the velocity limits; scale and ‖(I − XJ) z‖ to the header."""
+    nv, m = int(S[L.NV]), int(S[L.M])
     ov = int(S[L.O_V])
-    mul(S, oX, S, ou, S, ov, nv, m, 1)
     null = 0.0
     if S[L.HASZ] != 0.0:
         oz = int(S[L.O_Z])
@@ -213,7 +243,8 @@ def _command(S: np.ndarray, oX: int, orow: int) -> tuple[float, float]:
             for i in range(nv):
                 S[ov + i] = S[ov + i] * scale
             null *= scale
-    return scale, null
+    S[L.SC] = scale
+    S[L.NU] = null
 
 
 @inner
@@ -225,29 +256,46 @@ def sigma_min(S: np.ndarray) -> float:
     return sigma_range(S, oB, mm_at(S, 4), vec_at(S, 1), m, nv)[0]
 
 
-@njit
-def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
-    """One step at θ_k = q with Pinocchio's J6 (6×nv, rows 0…m−1 are the task's); see the module docstring."""
+@inner
+def _record(S: np.ndarray, q: np.ndarray, J6: np.ndarray) -> int:
+    """Buffer row, then the model's update (or NEED_JDOT) and the kernel's integrate (J6: any (≥m)×n array)."""
     nv, m, nq = int(S[L.NV]), int(S[L.M]), int(S[L.NQ])
-    oJ = int(S[L.O_JK])
-    for i in range(m):
-        for j in range(nv):
-            S[oJ + i * nv + j] = J6[i, j]
-    row = int(S[L.ROW])
+    ob = _row_at(S)
+    oX, ov, oJ = int(S[L.OXCUR]), int(S[L.O_V]), int(S[L.O_JK])
+    damping = S[L.DAMPING] != 0.0
+    o = ob + int(S[L.B_Q])
+    for i in range(nq):
+        S[o + i] = q[i]
+    copy(S, ov, ob + int(S[L.B_QD]), nv)
+    copy(S, oJ, ob + int(S[L.B_J]), m * nv)
+    copy(S, oX, ob + int(S[L.B_X]), nv * m)
+    S[ob + int(S[L.B_SC])] = S[L.SC]
+    S[ob + int(S[L.B_NU])] = S[L.NU]
+    S[ob + int(S[L.B_DA])] = 1.0 if damping else 0.0
     k = int(S[L.STEP])
-    ob = int(S[L.O_BUF]) + row * int(S[L.B_W])  # this step's buffer row
-    bf, be, br = ob + int(S[L.B_F]), ob + int(S[L.B_E]), ob + int(S[L.B_R])
-    if S[L.EPSIN] != 0.0:
-        for i in range(m):
-            S[bf + i] = fe[i]
-            S[be + i] = fe[m + i]
-    else:
-        for i in range(m):
-            S[bf + i] = fe[i]
-            S[be + i] = S[br + i] - fe[i]
-    oX = _estimate(S)
-    scale, null = _command(S, oX, ob)
-    ov = int(S[L.O_V])
+    S[L.ROW] += 1.0
+    S[L.STEP] = k + 1
+    if k >= int(S[L.LAST]):
+        return L.LAST_STEP
+    tau = S[L.TAU]
+    od = int(S[L.O_DQ])
+    for i in range(nv):
+        S[od + i] = S[ov + i] * tau
+    if not damping:
+        if S[L.NEEDJDOT] != 0.0:
+            return L.NEED_JDOT
+        update(S, J6)  # a model without J̇ does not read it
+    if S[L.INTEG] != 0.0:
+        for i in range(nv):
+            q[i] = q[i] + S[od + i]
+    return L.OK
+
+
+@inner
+def _screen(S: np.ndarray, q: np.ndarray, J6: np.ndarray) -> int:
+    """The divergence screen, the singularity pre-screen and the damped fallback, then :func:`_record`."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    oX, ov = int(S[L.OXCUR]), int(S[L.O_V])
     xx = 0.0
     for r in range(nv * m):
         xx += S[oX + r] * S[oX + r]
@@ -259,47 +307,65 @@ def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
     if not (xx < S[L.LIMIT2] and qq < S[L.LIMIT2]):
         return L.DIVERGED
     damping = S[L.DAMPING] != 0.0
-    if xx > S[L.SCREEN] or damping:
+    if xx > S[L.SCREEN] or damping:  # ‖X‖_F ≥ 1/σ_min: σ_min is computed only here
         sig = sigma_min(S)
         S[L.SIG] = sig
         thr = S[L.THR]
         if sig < thr:
             if int(S[L.POLICY]) == L.POLICY_STOP:
                 return L.SINGULAR
-            if not damping:
-                damping = True
+            if not damping:  # the damped command, with the null-space term and the limits
                 S[L.DAMPING] = 1.0
                 oX = _estimate(S)
-                scale, null = _command(S, oX, ob)
-        elif damping and sig > 2.0 * thr:
-            damping = False
+                S[L.OXCUR] = oX
+                _begin(S, oX, _row_at(S))
+                if S[L.SECOND] != 0.0:
+                    S[L.PHASE] = 2.0
+                    return L.NEED_CORRECTION
+                _finish(S, oX)
+        elif damping and sig > 2.0 * thr:  # hysteresis: leave well clear of the region
             S[L.DAMPING] = 0.0
             reanchor(S)
-    o = ob + int(S[L.B_Q])
-    for i in range(nq):
-        S[o + i] = q[i]
-    copy(S, ov, ob + int(S[L.B_QD]), nv)
-    copy(S, oJ, ob + int(S[L.B_J]), m * nv)
-    copy(S, oX, ob + int(S[L.B_X]), nv * m)
-    S[ob + int(S[L.B_SC])] = scale
-    S[ob + int(S[L.B_NU])] = null
-    S[ob + int(S[L.B_DA])] = 1.0 if damping else 0.0
-    S[L.ROW] = row + 1
-    S[L.STEP] = k + 1
-    if k >= int(S[L.LAST]):
-        return L.LAST_STEP
-    tau = S[L.TAU]
-    od = int(S[L.O_DQ])
-    for i in range(nv):
-        S[od + i] = S[ov + i] * tau
-    if not damping:
-        if S[L.NEEDJDOT] != 0.0:
-            return L.NEED_JDOT
-        update(S, J6)
-    if S[L.INTEG] != 0.0:
-        for i in range(nv):
-            q[i] = q[i] + S[od + i]
-    return L.OK
+    return _record(S, q, J6)
+
+
+@njit
+def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
+    """One step at θ_k = q with Pinocchio's J6 (6×nv, rows 0…m−1 are the task's); see the module docstring."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    oJ = int(S[L.O_JK])
+    for i in range(m):
+        for j in range(nv):
+            S[oJ + i * nv + j] = J6[i, j]
+    ob = _row_at(S)
+    bf, be, br = ob + int(S[L.B_F]), ob + int(S[L.B_E]), ob + int(S[L.B_R])
+    if S[L.EPSIN] != 0.0:
+        for i in range(m):
+            S[bf + i] = fe[i]
+            S[be + i] = fe[m + i]
+    else:
+        for i in range(m):
+            S[bf + i] = fe[i]
+            S[be + i] = S[br + i] - fe[i]
+    oX = _estimate(S)
+    S[L.OXCUR] = oX
+    _begin(S, oX, ob)
+    if S[L.SECOND] != 0.0:
+        S[L.PHASE] = 1.0
+        return L.NEED_CORRECTION
+    _finish(S, oX)
+    return _screen(S, q, J6)
+
+
+@njit
+def correct(S: np.ndarray, Jdot6: np.ndarray, q: np.ndarray) -> int:
+    """The second-order correction after NEED_CORRECTION, J̇6 = Pinocchio's J̇(θ_k, θ̇⁰) with θ̇⁰ in "v"."""
+    oX = int(S[L.OXCUR])
+    _corrected(S, oX, Jdot6)
+    _finish(S, oX)
+    if S[L.PHASE] == 1.0:
+        return _screen(S, q, Jdot6)
+    return _record(S, q, Jdot6)  # the damped command: the screens were passed
 
 
 @njit
