@@ -10,7 +10,8 @@ It prints, with the CPU model from /proc/cpuinfo:
 1. Per-step CPU time of a whole run on planar5 (S1: tdtzd-u, h = 0.3, κ = 0) and on the Panda
    circle (r = 0.1 m, 10 s period, τ = 1 ms, κ = 10, tdtzd-u): the floor (Pinocchio's
    ``computeFrameJacobian`` + ``integrate`` and nothing else), ``zdpin.run`` (numpy engine) and
-   ``run_compiled`` (kernel; Pinocchio's integrate or the kernel's). Repeats are interleaved
+   ``run_compiled`` (kernel; Pinocchio's integrate or the kernel's; the second-order joint update,
+   which adds one J̇ evaluation by Pinocchio per step). Repeats are interleaved
    (floor, numpy, kernel, ... in turn); medians with min–max, ratios taken per repeat.
 2. The ZD update alone on a 3×7 J: numpy's SVD ``pinv``, the numpy solver's ``step``, the
    kernel's update called from Python and inside a compiled loop.
@@ -127,6 +128,9 @@ def per_step(repeats: int, duration: float) -> list[str]:
             "kernel, pin.integrate": lambda r=robot, p=path, q=q0, o=opts: engine_run(run_compiled, r, p, q, o),
             "kernel, integrate in kernel": lambda r=robot, p=path, q=q0, o=opts: engine_run(
                 run_compiled, r, p, q, o, integrate="kernel"
+            ),
+            "kernel, second-order joint update": lambda r=robot, p=path, q=q0, o=opts: engine_run(
+                run_compiled, r, p, q, o, joint_update="second-order"
             ),
         }
         for fn in rows.values():  # warm-up: compilation / cache load, first-touch allocations
