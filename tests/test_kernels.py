@@ -114,6 +114,29 @@ def test_a_solver_without_kernel_is_refused_with_the_list() -> None:
         model_for(Mine(tau=TAU))
 
 
+def test_so3_exp_and_log_equal_pinocchios(rng: np.random.Generator) -> None:
+    import numba
+    import pinocchio as pin
+
+    from zdpin.kernels.so3 import exp3, log3
+
+    @numba.njit
+    def both(w: np.ndarray, R: np.ndarray, out: np.ndarray) -> None:
+        exp3(w, 0, out, 0)
+        log3(R.ravel(), 0, out, 9)
+
+    out = np.zeros(12)
+    # not within 0.1 of a half turn: there the rotation vector itself is ill-defined (see so3's docstring)
+    for angle in (1e-9, 1e-6, 1e-3, 0.3, 1.5, 3.0):
+        for _ in range(50):
+            axis = rng.normal(size=3)
+            w = angle * axis / np.linalg.norm(axis)
+            R = pin.exp3(w)
+            both(w, np.ascontiguousarray(R), out)
+            np.testing.assert_allclose(out[:9].reshape(3, 3), R, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(out[9:], pin.log3(R), rtol=0, atol=1e-12)  # 7e-14 seen at 3 rad
+
+
 # -- block diagnostics -----------------------------------------------------------------------------------
 
 

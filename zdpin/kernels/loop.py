@@ -177,7 +177,9 @@ class _Run:
             pin.getFrameJacobianTimeVariation,
         )
         pose = robot.task == "pose"
-        position = data.oMf[fid].translation  # a live view into data, refreshed by every jac call
+        position = data.oMf[fid].translation  # live views into data, refreshed by every jac call
+        rotation = data.oMf[fid].rotation
+        concat, log3 = np.concatenate, pin.log3
         nullspace = self.nullspace
         z = view(S, L.O_Z, nv)
         v, dq = view(S, L.O_V, nv), view(S, L.O_DQ, nv)
@@ -211,11 +213,7 @@ class _Run:
                 filled = 0
                 for i in range(count):
                     J6 = jac(model, data, q, fid, _LWA)
-                    if pose:
-                        f = _pose_value(data.oMf[fid])
-                        fe = np.concatenate([f, robot.task_error(R[i], f)])
-                    else:
-                        fe = position
+                    fe = concat((position, log3(rotation))) if pose else position
                     if nullspace is not None:
                         z[:] = nullspace(q, float(t_blk[i]), J6[:m])
                     code = tick(S, J6, fe, q)
@@ -450,10 +448,6 @@ class _Run:
                 first_error = first_error or exc
         if first_error is not None and result.status == "ok":
             raise first_error
-
-
-def _pose_value(M: pin.SE3) -> np.ndarray:
-    return np.concatenate([M.translation, pin.log3(M.rotation)])
 
 
 def _transitions(previous: bool, flags: np.ndarray) -> np.ndarray:

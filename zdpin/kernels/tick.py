@@ -3,7 +3,7 @@
 Per step the caller (the loop or a controller) does only what Pinocchio must do::
 
     J6 = pin.computeFrameJacobian(model, data, q, frame_id, LOCAL_WORLD_ALIGNED)
-    code = tick(S, J6, f, q)               # f: the frame position (a live view), or [f, ε] for poses
+    code = tick(S, J6, f, q)               # f: the frame position (a live view), or [p, log3(R)] for poses
     while code == NEED_CORRECTION:         # second-order update only: J̇(θ_k, θ̇⁰), θ̇⁰ in S's "v"
         code = correct(S, J̇6, q)
     if code == NEED_JDOT:                  # J̇-known models: J̇ at (θ_k, θ̇_k), θ̇_k in S's "v" region
@@ -29,6 +29,7 @@ from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as
 from zdpin.kernels._jit import inner, njit
 from zdpin.kernels.linalg import mul, sigma_range
 from zdpin.kernels.models import KernelModel
+from zdpin.kernels.so3 import exp3, log3
 from zdpin.kernels.update import copy, current_x_at, dls_into, mm_at, nm_at, pinv_into, reanchor, update, vec_at
 
 _POLICIES = {"damp": L.POLICY_DAMP, "continue": L.POLICY_CONTINUE, "stop": L.POLICY_STOP}
@@ -48,7 +49,7 @@ class TickSettings:
         divergence_limit: Limit on ‖X‖_F and ‖θ̇‖.
         velocity_limit: Joint velocity limits (nv) or None.
         nullspace: Whether a null-space vector z is passed.
-        eps_given: Whether the caller passes [f, ε] (pose tasks) instead of f.
+        eps_given: A pose task: the caller passes f = [p, pin.log3(R)] and the tick computes ε.
         integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only).
         second_order: The second-order joint update: :func:`tick` returns NEED_CORRECTION with
             θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#joint-updates``).
@@ -339,10 +340,21 @@ def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
             S[oJ + i * nv + j] = J6[i, j]
     ob = _row_at(S)
     bf, be, br = ob + int(S[L.B_F]), ob + int(S[L.B_E]), ob + int(S[L.B_R])
-    if S[L.EPSIN] != 0.0:
-        for i in range(m):
+    if S[L.EPSIN] != 0.0:  # pose: f = [p, log3(R)], ε = [p_d − p, log3(exp3(r_d) exp3(f)ᵀ)] as Robot.task_error
+        for i in range(6):
             S[bf + i] = fe[i]
-            S[be + i] = fe[m + i]
+        for i in range(3):
+            S[be + i] = S[br + i] - fe[i]
+        oRd, oR, oE = mm_at(S, 5), mm_at(S, 6), mm_at(S, 7)
+        exp3(S, br + 3, S, oRd)
+        exp3(fe, 3, S, oR)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for p in range(3):
+                    acc += S[oRd + 3 * i + p] * S[oR + 3 * j + p]
+                S[oE + 3 * i + j] = acc
+        log3(S, oE, S, be + 3)
     else:
         for i in range(m):
             S[bf + i] = fe[i]
