@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import warnings
@@ -401,6 +402,18 @@ def test_same_divergence(h: float, limit: float, planar5: Robot) -> None:
 
 
 # -- imports --------------------------------------------------------------------------------------------
+
+
+def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) -> None:  # type: ignore[no-untyped-def]
+    path = Circle(planar3.fk(planar3.q_reference), 0.05, 1.0)
+    opts = RunOptions(duration=0.003, progress=False)
+    run_compiled(planar3, path, "edtzd-k", options=opts, joint_update="second-order")  # every entry point
+    code = "import zdpin.kernels as k; print(k.ready())"
+    for env, expected in (({}, "True"), ({"NUMBA_CACHE_DIR": str(tmp_path)}, "False")):
+        proc = subprocess.run(
+            [sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True, timeout=120
+        )
+        assert proc.stdout.strip() == expected, proc.stderr
 
 
 def test_import_zdpin_and_help_do_not_load_numba() -> None:

@@ -9,7 +9,8 @@ and the model's update; one call per block computes the diagnostics.
 - :func:`model_for`, :class:`KernelModel`: a solver as coefficient tables for the kernels.
 - :mod:`zdpin.kernels.tick`: the state vector (:func:`~zdpin.kernels.tick.allocate`,
   :func:`~zdpin.kernels.tick.start`) and the per-step calls (``tick``, ``advance``).
-- :func:`available`: whether numba is installed.
+- :func:`available`: whether numba is installed; :func:`ready`: whether the kernels are compiled
+  in numba's on-disk cache (so a first run costs no compilation; ``python -m zdpin.kernels`` fills it).
 
 Nothing here imports numba until a kernel is used: ``import zdpin`` and ``zdpin --help`` never do.
 """
@@ -29,12 +30,31 @@ _EXPORTS = {
     "TickSettings": "zdpin.kernels.tick",
 }
 
-__all__ = ["KernelModel", "Row", "TickSettings", "available", "model_for", "run_compiled"]
+__all__ = ["KernelModel", "Row", "TickSettings", "available", "model_for", "ready", "run_compiled"]
 
 if TYPE_CHECKING:
     from zdpin.kernels.loop import run_compiled
     from zdpin.kernels.models import KernelModel, Row, model_for
     from zdpin.kernels.tick import TickSettings
+
+
+def ready() -> bool:
+    """Whether every kernel entry point has machine code in numba's cache for this source.
+
+    Imports numba (~0.3 s) but compiles nothing. A caller can use the numpy engine while this is
+    False (the first compilation takes 10-15 s) and fill the cache with ``python -m zdpin.kernels``.
+    It reads numba's cache index through private attributes: any surprise there gives False.
+    """
+    if not available():
+        return False
+    try:
+        from zdpin.kernels.diagnostics import block_diagnostics
+        from zdpin.kernels.tick import advance, correct, tick
+
+        entries: tuple[Any, ...] = (tick, correct, advance, block_diagnostics)
+        return all(len(fn._cache._cache_file._load_index()) > 0 for fn in entries)
+    except Exception:
+        return False
 
 
 def __getattr__(name: str) -> Any:

@@ -20,7 +20,8 @@ def main() -> None:
     from zdpin.robot import load_robot
 
     robot = load_robot("planar3")
-    path = Circle(robot.fk(robot.q_reference), 0.05, 1.0)
+    q0 = robot.check_q(robot.neutral()) + 0.3
+    path = Circle(robot.fk(q0), 0.05, 1.0)
     t1 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
