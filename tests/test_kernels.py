@@ -103,6 +103,30 @@ def test_zead_rejects_bad_coefficients() -> None:
         KernelModel.zead("bad", (1.0, -1.0), 0.3, jdot="sometimes")
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("tau", 0.0, "tau must be a finite value > 0, got 0.0"),
+        ("kappa", -1.0, "kappa must be a finite value >= 0, got -1.0"),
+        ("steps", 1.5, "steps must be an integer >= 0, got 1.5"),
+        ("on_singular", "pray", "on_singular must be one of damp, continue, stop, got 'pray'"),
+        ("velocity_limit", (1.0, 0.0), r"velocity_limit must be values > 0, got \(1.0, 0.0\)"),
+    ],
+)
+def test_tick_settings_are_validated(field: str, value: object, message: str) -> None:
+    settings = {"tau": TAU, "steps": 10, field: value}
+    with pytest.raises(ConfigError, match=message):
+        TickSettings(**settings)  # type: ignore[arg-type]
+
+
+def test_allocate_checks_the_velocity_limits_and_block() -> None:
+    model = model_for(make_solver("pinv", tau=TAU))
+    with pytest.raises(ConfigError, match="velocity_limit must have nv = 7 values, got 2"):
+        allocate(model, L.BufferLayout(7, 7, 3), TickSettings(tau=TAU, steps=1, velocity_limit=(1.0, 1.0)))
+    with pytest.raises(ConfigError, match="block must be an integer >= 1, got 0"):
+        allocate(model, L.BufferLayout(7, 7, 3), TickSettings(tau=TAU, steps=1), block=0)
+
+
 def test_a_solver_without_kernel_is_refused_with_the_list() -> None:
     class Mine(Solver):
         name = "mine"

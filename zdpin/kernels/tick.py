@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import inner, njit
 from zdpin.kernels.linalg import mul, sigma_range
@@ -68,9 +69,31 @@ class TickSettings:
     integrate: bool = False
     second_order: bool = False
 
+    def __post_init__(self) -> None:
+        for name in ("tau", "damping", "divergence_limit"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
+        for name in ("kappa", "singular_threshold"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be a finite value >= 0, got {value!r}")
+        if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 0:
+            raise ConfigError(f"steps must be an integer >= 0, got {self.steps!r}")
+        if self.on_singular not in _POLICIES:
+            raise ConfigError(f"on_singular must be one of {', '.join(_POLICIES)}, got {self.on_singular!r}")
+        if self.velocity_limit is not None and not all(v > 0 for v in self.velocity_limit):
+            raise ConfigError(f"velocity_limit must be values > 0, got {self.velocity_limit!r}")
+
 
 def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block: int = 1) -> np.ndarray:
-    """The packed state vector S for ``model`` with a buffer of ``block`` rows (history empty: call :func:`start`)."""
+    """The packed state vector S for ``model`` with a buffer of ``block`` rows (history empty: call :func:`start`).
+
+    Raises:
+        ConfigError: ``block`` < 1, or velocity limits of the wrong length.
+    """
+    if isinstance(block, bool) or not isinstance(block, (int, np.integer)) or block < 1:
+        raise ConfigError(f"block must be an integer >= 1, got {block!r}")
     nq, nv, m = layout.nq, layout.nv, layout.m
     tab = model.table()
     sizes = [
@@ -105,6 +128,8 @@ def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block:
     S[L.SCREEN] = (1.0 / thr) ** 2 if thr > 0 and s.on_singular != "continue" else math.inf
     S[L.POLICY] = _POLICIES[s.on_singular]
     if s.velocity_limit is not None:
+        if len(s.velocity_limit) != nv:
+            raise ConfigError(f"velocity_limit must have nv = {nv} values, got {len(s.velocity_limit)}")
         S[L.HASV] = 1.0
         o = int(S[L.O_VLIM])
         S[o : o + nv] = s.velocity_limit
