@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -17,10 +16,11 @@ import numpy as np
 import pinocchio as pin
 
 from zdpin.control import Event, RunInfo, RunOptions, RunResult, Sink, StepBlock, residual_names
-from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
+from zdpin.errors import ConfigError, DivergenceError, SingularityError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import model_for
+from zdpin.kernels.results import EventTracker, empty_result, settings_of
 from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick, view
 from zdpin.paths import DesiredPath
 from zdpin.robot import Robot
@@ -146,15 +146,11 @@ class _Run:
         self.diag = np.zeros((opts.block, len(COLUMNS)))
         self.names = residual_names(opts.pinv_error)
         n_total = opts.steps + 1
-        self.settings_dict = _settings(robot, path, solver, opts, q)
+        self.settings_dict = settings_of(robot, path, solver, opts, q)
         self.settings_dict["joint_update"] = "second-order" if settings.second_order else "euler"
-        self.result = _empty_result(self.settings_dict, n_total if opts.keep_arrays else 0, robot, self.names)
-        self.lower, self.upper = robot.lower, robot.upper
-        self.outside = np.zeros(robot.nq, dtype=bool)
-        self.worst = np.zeros(robot.nq)
-        self.count = np.zeros(robot.nq, dtype=int)
-        self.singular = self.scaling = self.warned_limits = False
-        self.events: list[Event] = []
+        self.result = empty_result(self.settings_dict, n_total if opts.keep_arrays else 0, robot, self.names)
+        self.tracker = EventTracker(robot, opts.singular_threshold, opts.on_singular)
+        self.events = self.tracker.events
         self.done = 0
         self.max_error, self.final_error, self.min_sigma = -math.inf, math.nan, math.inf
         self.singular_steps = self.damped_steps = self.scaled_steps = 0
@@ -311,7 +307,7 @@ class _Run:
         )
         Q = lay.view(buf, "q", n).copy()
         scale = lay.view(buf, "scale", n).copy()
-        events = self._events(k0, t[:n], Q, sig, scale)
+        events = self.tracker.block(k0, t[:n], Q, sig, scale)
         block = StepBlock(
             k0=k0,
             t=t[:n],
@@ -356,53 +352,6 @@ class _Run:
         if failure is not None:
             raise failure
 
-    def _events(self, k0: int, t: np.ndarray, Q: np.ndarray, sig: np.ndarray, scale: np.ndarray) -> list[Event]:
-        events: list[Event] = []
-        thr = self.opts.singular_threshold
-        below = sig < thr
-        for i in _transitions(self.singular, below):
-            entering = bool(below[i])
-            kind = "singular-enter" if entering else "singular-exit"
-            events.append(
-                Event(k0 + i, float(t[i]), kind, f"sigma_min(J) = {sig[i]:.3g} {'<' if entering else '>='} {thr:g}")
-            )
-        self.singular = bool(below[-1])
-        scaled = scale < 1.0
-        for i in _transitions(self.scaling, scaled):
-            kind = "velocity-scaled" if scaled[i] else "velocity-unscaled"
-            events.append(Event(k0 + i, float(t[i]), kind, f"joint velocity command scaled by {scale[i]:.3g}"))
-        self.scaling = bool(scaled[-1])
-        excess = np.maximum(self.lower - Q, 0.0) + np.maximum(Q - self.upper, 0.0)
-        out = excess > 0
-        if np.any(out) or np.any(self.outside):
-            names = _coordinate_names(self.robot)
-            self.count += np.count_nonzero(out, axis=0)
-            self.worst = np.maximum(self.worst, excess.max(axis=0))
-            for j in np.flatnonzero(np.any(out, axis=0) | self.outside):
-                for i in _transitions(bool(self.outside[j]), out[:, j]):
-                    kind = "limit-exit" if out[i, j] else "limit-enter"
-                    verb = "left" if out[i, j] else "returned within"
-                    events.append(Event(k0 + i, float(t[i]), kind, f"joint {names[j]} {verb} its limits"))
-                    if out[i, j] and not self.warned_limits:
-                        self.warned_limits = True
-                        warnings.warn(
-                            f"joint {names[j]} left its URDF limits [{self.lower[j]:.4g}, {self.upper[j]:.4g}] "
-                            f"at t = {t[i]:g} s",
-                            ZdpinWarning,
-                            stacklevel=5,
-                        )
-            self.outside = out[-1].copy()
-        entered = [e for e in events if e.kind == "singular-enter"]
-        if entered and not any(e.kind == "singular-enter" for e in self.events):
-            warnings.warn(
-                f"near singularity: sigma_min(J) fell below {thr:g} at t = {entered[0].t:g} s "
-                f"({self.opts.on_singular})",
-                ZdpinWarning,
-                stacklevel=5,
-            )
-        self.events.extend(events)
-        return events
-
     def _finish(self, wall: float) -> None:
         result, n = self.result, self.done
         if result.t.size and n < result.t.size:
@@ -435,11 +384,7 @@ class _Run:
         )
         result.min_sigma = self.min_sigma if n else math.nan
         result.max_residual = {k: (v if n else math.nan) for k, v in self.max_residual.items()}
-        names = _coordinate_names(self.robot)
-        result.limit_violations = {
-            names[j]: {"count": int(self.count[j]), "worst_excess": float(self.worst[j])}
-            for j in np.flatnonzero(self.count)
-        }
+        result.limit_violations = self.tracker.limit_violations()
         first_error: BaseException | None = None
         for s in self.sinks:
             try:
@@ -448,64 +393,3 @@ class _Run:
                 first_error = first_error or exc
         if first_error is not None and result.status == "ok":
             raise first_error
-
-
-def _transitions(previous: bool, flags: np.ndarray) -> np.ndarray:
-    padded = np.concatenate([[previous], flags])
-    return np.flatnonzero(padded[1:] != padded[:-1])
-
-
-def _coordinate_names(robot: Robot) -> list[str]:
-    names = [""] * robot.nq
-    for j in range(1, robot.model.njoints):
-        joint = robot.model.joints[j]
-        for c in range(joint.nq):
-            names[joint.idx_q + c] = robot.model.names[j] + (f"[{c}]" if joint.nq > 1 else "")
-    return names
-
-
-def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions, q0: np.ndarray) -> dict[str, Any]:
-    return {
-        "robot": robot.name,
-        "urdf": str(robot.urdf_path),
-        "frame": robot.frame,
-        "task": robot.task,
-        "locked": dict(robot.locked),
-        "solver": solver.name,
-        "tau": opts.tau,
-        "h": getattr(solver, "h", None),
-        "gamma": getattr(solver, "gamma", None),
-        "kappa": opts.kappa,
-        "duration": opts.steps * opts.tau,
-        "steps": opts.steps,
-        "q0": q0.tolist(),
-        "path": path.describe(),
-        "on_singular": opts.on_singular,
-        "singular_threshold": opts.singular_threshold,
-        "engine": "numba",
-    }
-
-
-def _empty_result(settings: dict[str, Any], n: int, robot: Robot, names: tuple[str, ...]) -> RunResult:
-    nq, nv, m = robot.nq, robot.nv, robot.m
-
-    def z(*shape: int) -> np.ndarray:
-        return np.full(shape, np.nan)
-
-    return RunResult(
-        settings=settings,
-        t=z(n),
-        q=z(n, nq),
-        qdot=z(n, nv),
-        f=z(n, m),
-        r_d=z(n, m),
-        rdot_d=z(n, m),
-        eps=z(n, m),
-        error_norm=z(n),
-        residuals={k: z(n) for k in names},
-        sigma_min=z(n),
-        manipulability=z(n),
-        scale=np.ones(n),
-        damped=np.zeros(n, dtype=bool),
-        nullspace_norm=np.zeros(n),
-    )
