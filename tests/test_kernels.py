@@ -324,12 +324,19 @@ def test_integrate_in_the_kernel_needs_an_additive_chain(kinova: Robot) -> None:
 # -- the second-order joint update ---------------------------------------------------------------------
 
 
-def _second_order_reference(robot: Robot, path, solver_name: str, steps: int, kappa: float) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """θ̇⁰ = Xv, θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰), written out with the numpy solver and Robot's calls."""
+def _second_order_reference(  # type: ignore[no-untyped-def]
+    robot: Robot, path, solver_name: str, steps: int, kappa: float, displacement: bool = False
+) -> np.ndarray:
+    """θ̇⁰ = Xv, θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰), written out with the numpy solver and Robot's calls.
+
+    With ``displacement``, v's feed-forward is (r_d(t_{k+1}) ⊖ r_d(t_k))/τ instead of ṙ_d(t_k).
+    """
     solver = make_solver(solver_name, tau=TAU)
     q = robot.q_reference.copy()
     solver.reset(robot.jacobian(q))
-    R, V = path.evaluate(TAU * np.arange(steps + 1))
+    R, V = path.evaluate(TAU * np.arange(steps + 2))
+    if displacement:
+        V = np.array([robot.task_error(R[k + 1], R[k]) / TAU for k in range(steps + 1)])
     out = []
     for k in range(steps + 1):
         f, J = robot.kinematics(q)
@@ -357,6 +364,25 @@ def test_second_order_update_equals_its_formula(solver: str, planar5: Robot, pan
         assert np.max(np.abs(euler.q - got.q)) > 1e-9  # the correction is applied
 
 
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
+def test_displacement_feedforward_equals_its_formula(solver: str, planar5: Robot, panda_pose: Robot) -> None:
+    for robot in (planar5, panda_pose):
+        start = robot.fk(robot.q_reference)
+        if robot.task == "pose":
+            M = robot.placement(robot.q_reference)
+            path = PosePath(Circle(M.translation, 0.1, 2.0), M.rotation, omega=(0.0, 0.0, 0.3))
+        else:
+            path = Circle(start, 0.1, 2.0)
+        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False, block=128)
+        got = run_compiled(
+            robot, path, solver, options=options, joint_update="second-order", feedforward="displacement"
+        )
+        ref = _second_order_reference(robot, path, solver, options.steps, 10.0, displacement=True)
+        np.testing.assert_allclose(got.q, ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(got.rdot_d, path.evaluate(got.t)[1])  # the record keeps ṙ_d
+        assert got.settings["feedforward"] == "displacement"
+
+
 def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None:
     opts = RunOptions(duration=1.2, kappa=5.0, progress=False)
     with warnings.catch_warnings():
@@ -366,6 +392,8 @@ def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None
     assert res.settings["joint_update"] == "second-order"
     with pytest.raises(ConfigError, match="joint_update must be one of euler, second-order, got 'rk2'"):
         run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="rk2")
+    with pytest.raises(ConfigError, match="feedforward must be one of rate, displacement, got 'guess'"):
+        run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, feedforward="guess")
 
 
 # -- the same decisions ----------------------------------------------------------------------------------

@@ -40,6 +40,7 @@ _ADDITIVE = {
 }
 _INTEGRATE = ("pinocchio", "kernel")
 _JOINT_UPDATES = ("euler", "second-order")
+_FEEDFORWARDS = ("rate", "displacement")
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -59,6 +60,7 @@ def run_compiled(
     *,
     integrate: str = "pinocchio",
     joint_update: str = "euler",
+    feedforward: str = "rate",
     **solver_options: Any,
 ) -> RunResult:
     """:func:`zdpin.control.run` with the compiled tick (``docs/theory.md#the-loop``).
@@ -70,6 +72,8 @@ def run_compiled(
             tick, bit-for-bit Pinocchio's result; revolute and prismatic chains only).
         joint_update: ``"euler"`` (the chapter's θ̇ = Xv) or ``"second-order"`` (θ̇ = X(v − ½τJ̇θ̇⁰),
             ``docs/theory.md#joint-updates``).
+        feedforward: ``"rate"`` (ṙ_d(t_k), the chapter's) or ``"displacement"`` ((r_d(t_{k+1}) ⊖
+            r_d(t_k))/τ, which removes the rate's −½τ²r̈_d per step); the result records ṙ_d either way.
 
     Returns:
         The :class:`~zdpin.control.RunResult`.
@@ -88,6 +92,8 @@ def run_compiled(
         raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
     if joint_update not in _JOINT_UPDATES:
         raise ConfigError(f"joint_update must be one of {', '.join(_JOINT_UPDATES)}, got {joint_update!r}")
+    if feedforward not in _FEEDFORWARDS:
+        raise ConfigError(f"feedforward must be one of {', '.join(_FEEDFORWARDS)}, got {feedforward!r}")
     if integrate not in _INTEGRATE:
         raise ConfigError(f"integrate must be one of {', '.join(_INTEGRATE)}, got {integrate!r}")
     if integrate == "kernel" and not additive_chain(robot):
@@ -119,7 +125,10 @@ def run_compiled(
         integrate=integrate == "kernel",
         second_order=joint_update == "second-order",
     )
-    return _Run(robot, path, solver, model, layout, settings, opts, q, list(sinks), nullspace).go()
+    run = _Run(robot, path, solver, model, layout, settings, opts, q, list(sinks), nullspace)
+    run.displacement = feedforward == "displacement"
+    run.settings_dict["feedforward"] = feedforward
+    return run.go()
 
 
 class _Run:
@@ -149,6 +158,7 @@ class _Run:
         self.settings_dict = settings_of(robot, path, solver, opts, q)
         self.settings_dict["joint_update"] = "second-order" if settings.second_order else "euler"
         self.result = empty_result(self.settings_dict, n_total if opts.keep_arrays else 0, robot, self.names)
+        self.displacement = False
         self.tracker = EventTracker(robot, opts.singular_threshold, opts.on_singular)
         self.events = self.tracker.events
         self.done = 0
@@ -198,13 +208,15 @@ class _Run:
             start(S, self.solver.reset(J0), J0)
             for k0 in range(0, n_total, B):
                 count = min(B, n_total - k0)
-                t_blk = tau * np.arange(k0, k0 + count)
+                t_blk = tau * np.arange(k0, k0 + count + self.displacement)
                 R, V = self.path.evaluate(t_blk)
                 if not (np.all(np.isfinite(R)) and np.all(np.isfinite(V))):
                     bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
                     raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
+                F = self._displacement(R) if self.displacement else V
+                t_blk, R, V = t_blk[:count], R[:count], V[:count]
                 buf[:count, r0 : r0 + m] = R
-                buf[:count, v0 : v0 + m] = V
+                buf[:count, v0 : v0 + m] = F[:count]  # what the command uses; the result keeps ṙ_d
                 S[L.ROW] = 0.0
                 filled = 0
                 for i in range(count):
@@ -258,6 +270,14 @@ class _Run:
             raise exc from first
         self._finish(time.perf_counter() - t_start)
         return self.result
+
+    def _displacement(self, R: np.ndarray) -> np.ndarray:
+        """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row (rotations by log3, as the numpy loop)."""
+        tau = self.opts.tau
+        if self.robot.task != "pose":
+            return np.diff(R, axis=0) / tau
+        error = self.robot.task_error
+        return np.array([error(R[i + 1], R[i]) for i in range(R.shape[0] - 1)]) / tau
 
     def _failure(self, code: int, k: int) -> Exception:
         S, tau, name = self.S, self.opts.tau, self.solver.name
