@@ -15,7 +15,7 @@ pytest.importorskip("numba")
 from zdpin import diagnostics
 from zdpin.control import RunOptions, RunResult, run
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
-from zdpin.kernels import KernelModel, model_for, run_compiled
+from zdpin.kernels import CompiledTick, KernelModel, model_for, run_compiled
 from zdpin.kernels import layout as L  # noqa: N812
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import TAYLOR
@@ -394,6 +394,77 @@ def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None
         run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="rk2")
     with pytest.raises(ConfigError, match="feedforward must be one of rate, displacement, got 'guess'"):
         run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, feedforward="guess")
+
+
+# -- CompiledTick: the controller's handle ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "euler"), ("edtzd-k", "second-order")]
+)
+def test_compiled_tick_driven_as_a_loop_is_run_compiled(solver: str, joint_update: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
+    options = RunOptions(tau=TAU, duration=0.25, kappa=10.0, progress=False, block=100)
+    ref = run_compiled(panda, path, solver, options=options, joint_update=joint_update)
+    N = options.steps
+    settings = TickSettings(tau=TAU, steps=N, kappa=10.0, second_order=joint_update == "second-order")
+    ct = CompiledTick(panda, make_solver(solver, tau=TAU), settings, block=N + 1)
+    q = panda.q_reference.copy()
+    ct.reset(q)
+    R, V = path.evaluate(TAU * np.arange(N + 1))
+    qs = []
+    for k in range(N + 1):
+        code = ct.step(q, R[k], V[k])
+        qs.append(q)
+        if code == L.LAST_STEP:
+            break
+        assert code == L.OK
+        q = ct.next_q(q)
+    np.testing.assert_array_equal(np.array(qs), ref.q)
+    diag = ct.diagnostics()
+    np.testing.assert_allclose(diag["right_inverse"], ref.residuals["right_inverse"], rtol=1e-12, atol=1e-15)
+    assert ct.rows == 0
+
+
+def test_compiled_tick_at_a_measured_configuration(panda: Robot, rng: np.random.Generator) -> None:
+    """Noise and one tick of latency on q: the same numbers as the numpy step at the same measured q."""
+    from zdpin.control import mvn_step
+
+    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
+    N = 200
+    R, V = path.evaluate(TAU * np.arange(N + 1))
+    numpy_solver = make_solver("edtzd-k", tau=TAU)
+    ct = CompiledTick(panda, make_solver("edtzd-k", tau=TAU), TickSettings(tau=TAU, steps=10**9, kappa=10.0), block=64)
+    q_true = panda.q_reference.copy()
+    ct.reset(q_true)
+    numpy_solver.reset(panda.jacobian(q_true))
+    previous = q_true.copy()
+    for k in range(N):
+        measured = previous + 1e-4 * rng.normal(size=panda.nq)  # one tick late, noisy
+        assert ct.step(measured, R[k], V[k]) == L.OK
+        st = mvn_step(panda, numpy_solver.estimate, measured, R[k], V[k], 10.0)
+        numpy_solver.step(st.J, panda.jacobian_dot(measured, st.qdot))
+        np.testing.assert_allclose(ct.qdot, st.qdot, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ct.row("X"), st.X, rtol=1e-12, atol=1e-12)
+        previous = q_true
+        q_true = panda.integrate(q_true, ct.qdot, TAU)
+        if ct.rows == 64:
+            ct.diagnostics()
+
+
+def test_compiled_tick_refuses_a_full_block_and_a_wrong_task(panda: Robot, panda_pose: Robot) -> None:
+    ct = CompiledTick(panda, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=100), block=2)
+    q = panda.q_reference.copy()
+    ct.reset(q)
+    r = panda.fk(q)
+    ct.step(q, r, np.zeros(3))
+    ct.step(q, r, np.zeros(3))
+    with pytest.raises(ConfigError, match=r"the block buffer is full \(2 rows\)"):
+        ct.step(q, r, np.zeros(3))
+    ct.new_block()
+    assert ct.step(q, r, np.zeros(3)) == L.OK
+    with pytest.raises(ConfigError, match=r"settings\.eps_given must be True for the pose task"):
+        CompiledTick(panda_pose, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
 
 
 # -- the same decisions ----------------------------------------------------------------------------------

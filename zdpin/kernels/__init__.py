@@ -6,6 +6,7 @@ velocity scaling, the divergence and singularity screens, the damped fallback, t
 and the model's update; one call per block computes the diagnostics.
 
 - :func:`run_compiled`: :func:`zdpin.control.run` on the kernels (same arguments, same result).
+- :class:`CompiledTick`: the tick and its state for a controller (``reset(q)``, ``step(q, r_d, ṙ_d)``).
 - :func:`model_for`, :class:`KernelModel`: a solver as coefficient tables for the kernels.
 - :mod:`zdpin.kernels.tick`: the state vector (:func:`~zdpin.kernels.tick.allocate`,
   :func:`~zdpin.kernels.tick.start`) and the per-step calls (``tick``, ``advance``).
@@ -23,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 from zdpin.kernels._jit import available
 
 _EXPORTS = {
+    "CompiledTick": "zdpin.kernels.engine",
     "run_compiled": "zdpin.kernels.loop",
     "model_for": "zdpin.kernels.models",
     "KernelModel": "zdpin.kernels.models",
@@ -30,9 +32,10 @@ _EXPORTS = {
     "TickSettings": "zdpin.kernels.tick",
 }
 
-__all__ = ["KernelModel", "Row", "TickSettings", "available", "model_for", "ready", "run_compiled"]
+__all__ = ["CompiledTick", "KernelModel", "Row", "TickSettings", "available", "model_for", "ready", "run_compiled"]
 
 if TYPE_CHECKING:
+    from zdpin.kernels.engine import CompiledTick
     from zdpin.kernels.loop import run_compiled
     from zdpin.kernels.models import KernelModel, Row, model_for
     from zdpin.kernels.tick import TickSettings
