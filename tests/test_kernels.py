@@ -531,6 +531,9 @@ def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) 
     path = Circle(planar3.fk(planar3.q_reference), 0.05, 1.0)
     opts = RunOptions(duration=0.003, progress=False)
     run_compiled(planar3, path, "edtzd-k", options=opts, joint_update="second-order")  # every entry point
+    ct = CompiledTick(planar3, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
+    ct.reset(planar3.q_reference)
+    ct.step(planar3.q_reference, planar3.fk(planar3.q_reference), np.zeros(2))
     code = "import zdpin.kernels as k; print(k.ready())"
     for env, expected in (({}, "True"), ({"NUMBA_CACHE_DIR": str(tmp_path)}, "False")):
         proc = subprocess.run(

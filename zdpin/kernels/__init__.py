@@ -52,9 +52,9 @@ def ready() -> bool:
         return False
     try:
         from zdpin.kernels.diagnostics import block_diagnostics
-        from zdpin.kernels.tick import advance, correct, tick
+        from zdpin.kernels.tick import advance, correct, tick, tick_at
 
-        entries: tuple[Any, ...] = (tick, correct, advance, block_diagnostics)
+        entries: tuple[Any, ...] = (tick, tick_at, correct, advance, block_diagnostics)
         return all(len(fn._cache._cache_file._load_index()) > 0 for fn in entries)
     except Exception:
         return False

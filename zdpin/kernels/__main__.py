@@ -9,15 +9,18 @@ from __future__ import annotations
 import time
 import warnings
 
+import numpy as np
+
 
 def main() -> None:
     """Compile (or load) every kernel entry point with one short run that reaches each of them."""
     t0 = time.perf_counter()
     from zdpin.control import RunOptions
     from zdpin.errors import ZdpinWarning
-    from zdpin.kernels import run_compiled
+    from zdpin.kernels import CompiledTick, TickSettings, run_compiled
     from zdpin.paths import Circle
     from zdpin.robot import load_robot
+    from zdpin.solvers import make_solver
 
     robot = load_robot("planar3")
     q0 = robot.check_q(robot.neutral()) + 0.3
@@ -25,9 +28,11 @@ def main() -> None:
     t1 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
-        run_compiled(
-            robot, path, "edtzd-k", options=RunOptions(duration=0.003, progress=False), joint_update="second-order"
-        )
+        opts = RunOptions(duration=0.003, progress=False)
+        run_compiled(robot, path, "edtzd-k", q0=q0, options=opts, joint_update="second-order")
+        ct = CompiledTick(robot, make_solver("edtzd-k", tau=opts.tau), TickSettings(tau=opts.tau, steps=10))
+        ct.reset(q0)
+        ct.step(q0, path.evaluate(np.zeros(1))[0][0], np.zeros(robot.m))
     t2 = time.perf_counter()
     print(f"zdpin kernels ready: imports {t1 - t0:.2f} s, compile or cache load {t2 - t1:.2f} s")
 

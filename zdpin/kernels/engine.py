@@ -16,7 +16,7 @@ from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import model_for
-from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick, view
+from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick_at, view
 from zdpin.robot import Robot
 from zdpin.solvers import Solver
 
@@ -53,9 +53,10 @@ class CompiledTick:
         self._r0 = self.layout.columns["r_d"][0]
         self._v0 = self.layout.columns["rdot_d"][0]
         self._diag = np.zeros((block, len(COLUMNS)))
-        data = robot.data
-        self._position = data.oMf[robot.frame_id].translation  # live views, refreshed by every Jacobian
-        self._rotation = data.oMf[robot.frame_id].rotation
+        self._model, self._data, self._fid = robot.model, robot.data, robot.frame_id
+        self._pose = robot.task == "pose"
+        self._position = self._data.oMf[self._fid].translation  # live views, refreshed by every Jacobian
+        self._rotation = self._data.oMf[self._fid].rotation
 
     @property
     def rows(self) -> int:
@@ -88,29 +89,25 @@ class CompiledTick:
         Raises:
             ConfigError: The block buffer is full (call :meth:`diagnostics` or :meth:`new_block`).
         """
-        S, robot = self.S, self.robot
-        row = int(S[L.ROW])
-        if row >= self.block:
+        S = self.S
+        if S[L.ROW] >= self.block:
             raise ConfigError(f"the block buffer is full ({self.block} rows): call diagnostics() or new_block()")
-        m = robot.m
-        self.buf[row, self._r0 : self._r0 + m] = r_d
-        self.buf[row, self._v0 : self._v0 + m] = rdot_d
         if z is not None:
             self._z[:] = z
-        model, data, fid = robot.model, robot.data, robot.frame_id
-        J6 = pin.computeFrameJacobian(model, data, q, fid, _LWA)
-        fe = np.concatenate((self._position, pin.log3(self._rotation))) if robot.task == "pose" else self._position
-        code = tick(S, J6, fe, q)
-        while code == L.NEED_CORRECTION:
-            code = correct(S, self._jdot(q), q)
-        if code == L.NEED_JDOT:
-            advance(S, self._jdot(q), q)
-            code = L.OK
+        J6 = pin.computeFrameJacobian(self._model, self._data, q, self._fid, _LWA)
+        fe = np.concatenate((self._position, pin.log3(self._rotation))) if self._pose else self._position
+        code = tick_at(S, J6, fe, q, r_d, rdot_d)
+        if code:
+            while code == L.NEED_CORRECTION:
+                code = correct(S, self._jdot(q), q)
+            if code == L.NEED_JDOT:
+                advance(S, self._jdot(q), q)
+                code = L.OK
         return int(code)
 
     def next_q(self, q: np.ndarray) -> np.ndarray:
         """θ_k ⊕ τθ̇_k by Pinocchio's ``integrate`` (after :meth:`step` at q)."""
-        return np.asarray(pin.integrate(self.robot.model, q, self._dq))
+        return np.asarray(pin.integrate(self._model, q, self._dq))
 
     def row(self, name: str) -> np.ndarray:
         """The last step's value of a buffer field (``q``, ``qdot``, ``f``, ``eps``, ``J``, ``X``, ``scale``, …)."""
@@ -132,7 +129,7 @@ class CompiledTick:
         self.S[L.ROW] = 0.0
 
     def _jdot(self, q: np.ndarray) -> np.ndarray:
-        robot = self.robot
-        pin.computeJointJacobiansTimeVariation(robot.model, robot.data, q, self.qdot)
-        pin.updateFramePlacement(robot.model, robot.data, robot.frame_id)
-        return np.asarray(pin.getFrameJacobianTimeVariation(robot.model, robot.data, robot.frame_id, _LWA))
+        model, data, fid = self._model, self._data, self._fid
+        pin.computeJointJacobiansTimeVariation(model, data, q, self.qdot)
+        pin.updateFramePlacement(model, data, fid)
+        return np.asarray(pin.getFrameJacobianTimeVariation(model, data, fid, _LWA))

@@ -395,6 +395,18 @@ def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
 
 
 @njit
+def tick_at(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray, r_d: np.ndarray, v: np.ndarray) -> int:
+    """:func:`tick` with this step's r_d and feed-forward v passed in (a controller's live target)."""
+    m = int(S[L.M])
+    ob = _row_at(S)
+    br, bv = ob + int(S[L.B_R]), ob + int(S[L.B_V])
+    for i in range(m):
+        S[br + i] = r_d[i]
+        S[bv + i] = v[i]
+    return tick(S, J6, fe, q)
+
+
+@njit
 def correct(S: np.ndarray, Jdot6: np.ndarray, q: np.ndarray) -> int:
     """The second-order correction after NEED_CORRECTION, J̇6 = Pinocchio's J̇(θ_k, θ̇⁰) with θ̇⁰ in "v"."""
     oX = int(S[L.OXCUR])
