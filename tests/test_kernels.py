@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
+import importlib.util
 import os
 import subprocess
 import sys
@@ -24,7 +27,7 @@ from zdpin.kernels.update import update
 from zdpin.paths import Circle, Line, PosePath
 from zdpin.robot import Robot
 from zdpin.scenarios import get_scenario
-from zdpin.solvers import Solver, make_solver, solver_names
+from zdpin.solvers import make_solver, solver_names
 
 TAU = 1e-3
 KERNEL_SOLVERS = [
@@ -128,15 +131,12 @@ def test_allocate_checks_the_velocity_limits_and_block() -> None:
 
 
 def test_a_solver_without_kernel_is_refused_with_the_list() -> None:
-    class Mine(Solver):
+    class Mine:  # model_for reads the name (and h, options) of any solver object
         name = "mine"
-        description = "a user model"
-
-        def step(self, J: np.ndarray, Jdot: np.ndarray | None = None) -> np.ndarray:
-            return self.X
+        h = 0.3
 
     with pytest.raises(ConfigError, match=r"no compiled kernel for solver 'mine'; the kernels cover: ctzd, dls"):
-        model_for(Mine(tau=TAU))
+        model_for(Mine())
 
 
 def test_so3_exp_and_log_equal_pinocchios(rng: np.random.Generator) -> None:
@@ -212,26 +212,39 @@ def _span(lay: L.BufferLayout, name: str) -> tuple[int, int]:
 # -- whole runs: the two engines ------------------------------------------------------------------------
 
 
+#: The event kinds both engines report (a loop may add its own, e.g. damped-start, reanchor).
+COMMON_EVENTS = {"singular-enter", "singular-exit", "velocity-scaled", "velocity-unscaled", "limit-exit",
+                 "limit-enter", "divergence"}  # fmt: skip
+#: A loop that checks ‖J X − I‖ only every few ticks (not every step as run_compiled's block check)
+#: reports a lost estimate up to that many steps later.
+RESIDUAL_EVERY = int(getattr(importlib.import_module("zdpin.control"), "RESIDUAL_EVERY", 1))
+if importlib.util.find_spec("zdpin.control.controller") is not None:
+    RESIDUAL_EVERY = int(getattr(importlib.import_module("zdpin.control.controller"), "RESIDUAL_EVERY", 1))
+
+
+def _events(result: RunResult) -> list[tuple[int, str]]:
+    return [(int(e.step), e.kind) for e in result.events if e.kind in COMMON_EVENTS]
+
+
 def _same_run(a: RunResult, b: RunResult, tol: float = 1e-12) -> None:
-    assert (a.status, a.steps_done, a.damped_steps, a.scaled_steps) == (
-        b.status,
-        b.steps_done,
-        b.damped_steps,
-        b.scaled_steps,
-    )
-    assert [(e.step, e.kind) for e in a.events] == [(e.step, e.kind) for e in b.events]
+    """b (kernel) reproduces a (numpy engine): the same decisions and the same numbers."""
+    assert (a.status, a.damped_steps, a.scaled_steps) == (b.status, b.damped_steps, b.scaled_steps)
     if a.status == "diverged":  # an unstable model amplifies rounding: 1e-12 up to 50 steps before it is lost
-        n = max(a.steps_done - 50, 0)
+        assert b.steps_done <= a.steps_done <= b.steps_done + RESIDUAL_EVERY - 1
+        n = max(b.steps_done - 50, 0)
         _same_arrays(a, b, slice(0, n), tol)
-        _same_arrays(a, b, slice(n, None), 1e3 * tol)
+        _same_arrays(a, b, slice(n, b.steps_done), 1e3 * tol)
+        assert [e for e in _events(a) if e[0] < b.steps_done] == [e for e in _events(b) if e[0] < b.steps_done]
     else:
+        assert a.steps_done == b.steps_done
+        assert _events(a) == _events(b)
         _same_arrays(a, b, slice(None), tol)
 
 
 def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
     for name in ("q", "qdot", "f", "eps", "error_norm", "scale", "nullspace_norm"):
         np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=tol, atol=tol, err_msg=name)
-    np.testing.assert_array_equal(a.damped, b.damped)
+    np.testing.assert_array_equal(a.damped[rows], b.damped[rows])
     for name in a.residuals:
         np.testing.assert_allclose(b.residuals[name][rows], a.residuals[name][rows], rtol=tol, atol=tol, err_msg=name)
     # the numpy engine takes σ from the Gram matrix J Jᵀ (its stated accuracy: 1e-8 relative), and
@@ -240,8 +253,16 @@ def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
         np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=1e-8, atol=1e-12, err_msg=name)
 
 
+def _options(**opts: object) -> RunOptions:
+    """RunOptions for both engines; a loop's own policies beyond the kernel's (a tracking tolerance,
+    drift re-anchoring) are switched off where RunOptions has them."""
+    fields = {f.name for f in dataclasses.fields(RunOptions)}
+    extra: dict[str, object] = {"tolerance": 1e9, "reanchor": False}
+    return RunOptions(**{k: v for k, v in extra.items() if k in fields}, **opts)  # type: ignore[arg-type]
+
+
 def _both(robot: Robot, path, solver: str, q0=None, **opts):  # type: ignore[no-untyped-def]
-    options = RunOptions(tau=TAU, progress=False, block=128, **opts)
+    options = _options(tau=TAU, progress=False, block=128, **opts)
     results = []
     for engine in (run, run_compiled):
         with warnings.catch_warnings():
@@ -287,7 +308,7 @@ def test_engines_agree_with_nullspace_and_velocity_limits(solver: str, panda: Ro
     def towards_centre(q: np.ndarray, t: float, J: np.ndarray) -> np.ndarray:
         return 2.0 * (centre + 0.3 * np.sin(t) - q)
 
-    options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, velocity_limit=(0.3,) * 7, progress=False, block=100)
+    options = _options(tau=TAU, duration=0.3, kappa=10.0, velocity_limit=(0.3,) * 7, progress=False, block=100)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
         a = run(panda, path, solver, options=options, nullspace=towards_centre)
@@ -492,12 +513,13 @@ def test_same_singularity_handling(policy: str, solver: str, planar3: Robot) -> 
     # steps at σ_min ~ 1e-11 (damped: ‖(JJᵀ + λ²I)⁻¹‖ = 1/λ² = 400) amplify rounding: 1e-9 there
     _same_run(a, b, tol=1e-12 if policy == "continue" else 1e-9)
     a, b = _both(planar3, _outward(planar3), solver, duration=2.0, kappa=5.0, on_singular=policy)
-    assert [(e.step, e.kind) for e in a.events] == [(e.step, e.kind) for e in b.events]
-    np.testing.assert_array_equal(a.damped, b.damped)
+    n = min(a.steps_done, b.steps_done)
+    assert [e for e in _events(a) if e[0] < n] == [e for e in _events(b) if e[0] < n]
+    np.testing.assert_array_equal(a.damped[:n], b.damped[:n])
 
 
 def test_same_singularity_stop(planar3: Robot) -> None:
-    opts = RunOptions(duration=2.0, kappa=5.0, on_singular="stop", progress=False)
+    opts = _options(duration=2.0, kappa=5.0, on_singular="stop", progress=False)
     errors = []
     for engine in (run, run_compiled):
         with pytest.raises(SingularityError) as info:
@@ -511,7 +533,7 @@ def test_same_singularity_stop(planar3: Robot) -> None:
 @pytest.mark.parametrize(("h", "limit"), [(2.5, 1e8), (0.3, 0.62)])
 def test_same_divergence(h: float, limit: float, planar5: Robot) -> None:
     path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
-    opts = RunOptions(duration=2.0, block=64, divergence_limit=limit, progress=False)
+    opts = _options(duration=2.0, block=64, divergence_limit=limit, progress=False)
     errors = []
     for engine in (run, run_compiled):
         with warnings.catch_warnings():
@@ -520,7 +542,8 @@ def test_same_divergence(h: float, limit: float, planar5: Robot) -> None:
                 engine(planar5, path, "edtzd-u", options=opts, h=h)
         errors.append(info.value)
     a, b = (e.result for e in errors)  # type: ignore[attr-defined]
-    assert errors[0].step == errors[1].step and str(errors[0]).split(":")[0] == str(errors[1]).split(":")[0]
+    assert errors[1].step <= errors[0].step <= errors[1].step + RESIDUAL_EVERY - 1
+    assert ("lost the pseudoinverse" in str(errors[0])) == ("lost the pseudoinverse" in str(errors[1]))
     _same_run(a, b, tol=1e-9)
 
 
