@@ -255,11 +255,12 @@ class _Run:
                     exc = earlier
                 except Exception:
                     pass
-            self.result.status = {
+            status: Any = {  # Any: RunResult.status may be a closed Literal of these names
                 DivergenceError: "diverged",
                 SingularityError: "singular",
                 KeyboardInterrupt: "interrupted",
             }.get(type(exc), "failed")
+            self.result.status = status
             self.result.error = str(exc) or type(exc).__name__
             if isinstance(exc, DivergenceError):
                 self.events.append(Event(exc.step, exc.step * tau, "divergence", str(exc)))
