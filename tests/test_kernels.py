@@ -488,6 +488,101 @@ def test_compiled_tick_refuses_a_full_block_and_a_wrong_task(panda: Robot, panda
         CompiledTick(panda_pose, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
 
 
+def _drift_reference(robot: Robot, path, solver_name: str, steps: int, every: int, limit: float):  # type: ignore[no-untyped-def]
+    """The drift re-anchoring policy written out in numpy: after the update, at k % every == every − 1
+    or when ‖X_k‖_F² exceeds the bound of the last check, restart from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m > limit."""
+    from zdpin.control import mvn_step
+
+    solver = make_solver(solver_name, tau=TAU)
+    q = robot.q_reference.copy()
+    J0 = robot.jacobian(q)
+    solver.reset(J0)
+    m = robot.m
+    bound = limit**2 * m / np.linalg.svd(J0, compute_uv=False)[-1] ** 2
+    R, V = path.evaluate(TAU * np.arange(steps))
+    qdots, anchors = [], []
+    for k in range(steps):
+        st = mvn_step(robot, solver.estimate, q, R[k], V[k], 10.0)
+        xx = float(np.vdot(st.X, st.X))
+        solver.step(st.J, robot.jacobian_dot(q, st.qdot) if solver.needs_jdot else None)
+        if xx > bound or k % every == every - 1:
+            sig = np.linalg.svd(st.J, compute_uv=False)[-1]
+            bound = limit**2 * m / sig**2
+            if np.sqrt(sig**2 * float(np.vdot(solver.X, solver.X)) / m) > limit:
+                solver.reset(st.J)
+                anchors.append(k)
+        qdots.append(st.qdot)
+        q = robot.integrate(q, st.qdot, TAU)
+    return np.array(qdots), anchors
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
+def test_compiled_tick_reanchors_as_the_policy_says(solver: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.25, 3.0)  # a large circle: the estimate drifts off J⁺
+    steps = 2400
+    ref_qdot, ref_anchors = _drift_reference(panda, path, solver, steps, 50, 1.3)
+    assert len(ref_anchors) >= 1
+    settings = TickSettings(tau=TAU, steps=10**9, kappa=10.0, reanchor_every=50, reanchor_limit=1.3)
+    ct = CompiledTick(panda, make_solver(solver, tau=TAU), settings, block=steps)
+    q = panda.q_reference.copy()
+    ct.reset(q)
+    R, V = path.evaluate(TAU * np.arange(steps))
+    anchors = []
+    for k in range(steps):
+        assert ct.step(q, R[k], V[k]) == L.OK
+        np.testing.assert_allclose(ct.qdot, ref_qdot[k], rtol=1e-12, atol=1e-12)
+        if ct.reanchored:
+            anchors.append(k)
+        q = panda.integrate(q, ct.qdot, TAU)
+    assert anchors == ref_anchors
+
+
+def test_compiled_tick_checks_the_residual_every_few_ticks(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    opts = RunOptions(duration=2.0, block=64, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        with pytest.raises(DivergenceError, match="lost the pseudoinverse") as info:
+            run_compiled(planar5, path, "edtzd-u", options=opts, h=2.5)  # checks every step
+        solver = make_solver("edtzd-u", tau=TAU, h=2.5)
+    lost_at = info.value.step
+    ct = CompiledTick(planar5, solver, TickSettings(tau=TAU, steps=10**9, residual_every=10), block=4000)
+    q = planar5.q_reference.copy()
+    ct.reset(q)
+    R, V = path.evaluate(TAU * np.arange(2000))
+    for k in range(2000):
+        code = ct.step(q, R[k], V[k])
+        if code == L.LOST:
+            break
+        q = ct.next_q(q)
+    assert code == L.LOST and k == 10 * -(-lost_at // 10) and ct.residual > 0.5  # the next multiple of 10
+
+
+@pytest.mark.skipif(importlib.util.find_spec("zdpin.control.controller") is None, reason="no Controller here")
+def test_compiled_tick_equals_the_controller() -> None:  # runs once the controller branch is merged
+    controller = importlib.import_module("zdpin.control.controller")
+    from zdpin.robot import load_robot
+
+    panda = load_robot("panda")
+    path = Circle(panda.fk(panda.q_reference), 0.25, 3.0)
+    steps = 2400
+    R, V = path.evaluate(TAU * np.arange(steps))
+    ctrl = controller.Controller(panda, make_solver("tdtzd-u", tau=TAU), controller.ControlSettings(kappa=10.0))
+    settings = TickSettings(
+        tau=TAU, steps=10**9, kappa=10.0, residual_every=controller.RESIDUAL_EVERY, reanchor_every=50
+    )
+    ct = CompiledTick(panda, make_solver("tdtzd-u", tau=TAU), settings, block=steps)
+    q = panda.q_reference.copy()
+    ctrl.reset(q)
+    ct.reset(q)
+    for k in range(steps):
+        cmd = ctrl.step(q, R[k], V[k], k * TAU)
+        assert ct.step(q, R[k], V[k]) == L.OK
+        np.testing.assert_allclose(ct.qdot, cmd.qdot, rtol=1e-12, atol=1e-12)
+        assert ct.reanchored == any(e.kind == "reanchor" for e in cmd.events)
+        q = panda.integrate(q, cmd.qdot, TAU)
+
+
 # -- the same decisions ----------------------------------------------------------------------------------
 
 

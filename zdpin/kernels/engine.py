@@ -64,6 +64,16 @@ class CompiledTick:
         return int(self.S[L.ROW])
 
     @property
+    def reanchored(self) -> bool:
+        """Whether the last step restarted the model from J_k⁺ (``settings.reanchor_every``)."""
+        return bool(self.S[L.REANCHORED])
+
+    @property
+    def residual(self) -> float:
+        """‖J X − I‖_F of the last residual check (``settings.residual_every``)."""
+        return float(self.S[L.RES])
+
+    @property
     def damping(self) -> bool:
         """Whether the damped fallback is in force."""
         return bool(self.S[L.DAMPING])
@@ -83,8 +93,9 @@ class CompiledTick:
             z: The null-space objective's vector (nv), when the settings say ``nullspace``.
 
         Returns:
-            ``L.OK``, ``L.LAST_STEP`` (sample N: no update), ``L.DIVERGED`` or ``L.SINGULAR``; the
-            command is :attr:`qdot` (and the step's row of :attr:`buf`), and ``next_q()`` integrates it.
+            ``L.OK``, ``L.LAST_STEP`` (sample N: no update), ``L.DIVERGED``, ``L.SINGULAR`` or
+            ``L.LOST`` (the residual check failed: :attr:`residual`); the command is :attr:`qdot`
+            (and the step's row of :attr:`buf`), and ``next_q()`` integrates it.
 
         Raises:
             ConfigError: The block buffer is full (call :meth:`diagnostics` or :meth:`new_block`).

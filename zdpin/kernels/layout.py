@@ -21,18 +21,20 @@ KIND, NV, M, NQ, TAU, KAPPA, PAR, NROWS, SH, DH, ROWW = range(11)
 KM, STEP, LAST, ROW, DAMPING, LAMBDA, LIMIT2, SCREEN, THR, POLICY = range(11, 21)
 HASV, EPSIN, NEEDJDOT, INTEG, XX, QQ, SIG, HASZ, SECOND, PHASE, OXCUR = range(21, 32)
 SC, NU = 44, 45  # the step's velocity scale and null-space norm
+# the controller's policies: residual check every RESEVERY ticks, drift re-anchoring every REEVERY
+RESEVERY, RESLIMIT, RES, REEVERY, RELIMIT, REXX, REANCHORED = range(64, 71)
 # -- header: offsets of the regions in S ----------------------------------------------------------------
 O_TAB, O_X, O_J, O_XC, O_VLIM, O_V, O_DQ, O_Q, O_JK, O_SCR, O_Z, O_BUF = range(32, 44)
 # -- header: column offsets in the block buffer ----------------------------------------------------------
 B_Q, B_QD, B_F, B_E, B_J, B_X, B_SC, B_NU, B_DA, B_R, B_V, B_W = range(48, 60)
-HEADER = 64
+HEADER = 80
 
 # model kinds
 ZEAD, GD, ZDMP, CTZD, PINV, DLS = range(6)
 # singularity policies
 POLICY_DAMP, POLICY_CONTINUE, POLICY_STOP = range(3)
 # tick return codes
-OK, NEED_JDOT, LAST_STEP, DIVERGED, SINGULAR, NEED_CORRECTION = range(6)
+OK, NEED_JDOT, LAST_STEP, DIVERGED, SINGULAR, NEED_CORRECTION, LOST = range(7)
 
 #: Scratch space in S, in units of (n·m, m·m, n, m) blocks: see :func:`scratch_size`.
 SCRATCH_NM, SCRATCH_MM, SCRATCH_VEC = 12, 8, 8

@@ -54,6 +54,12 @@ class TickSettings:
         integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only).
         second_order: The second-order joint update: :func:`tick` returns NEED_CORRECTION with
             θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#joint-updates``).
+        residual_every: Check ‖J X − I‖_F ≤ ``residual_limit`` at every tick k with k % this == 0
+            (and at every screened, undamped tick), returning LOST otherwise, as the controller does
+            (0: no check in the tick; :func:`zdpin.kernels.run_compiled` checks every row per block).
+        reanchor_every: After the update, every this many ticks (k % n == n − 1) or when ‖X_k‖_F²
+            exceeds the bound at the last check, restart the model from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m
+            > ``reanchor_limit`` (``S[REANCHORED]`` = 1 for that tick; 0: never).
     """
 
     tau: float
@@ -68,6 +74,10 @@ class TickSettings:
     eps_given: bool = False
     integrate: bool = False
     second_order: bool = False
+    residual_every: int = 0
+    residual_limit: float = 0.5
+    reanchor_every: int = 0
+    reanchor_limit: float = 1.3
 
     def __post_init__(self) -> None:
         for name in ("tau", "damping", "divergence_limit"):
@@ -80,6 +90,14 @@ class TickSettings:
                 raise ConfigError(f"{name} must be a finite value >= 0, got {value!r}")
         if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 0:
             raise ConfigError(f"steps must be an integer >= 0, got {self.steps!r}")
+        for name in ("residual_every", "reanchor_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ConfigError(f"{name} must be an integer >= 0, got {value!r}")
+        for name in ("residual_limit", "reanchor_limit"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
         if self.on_singular not in _POLICIES:
             raise ConfigError(f"on_singular must be one of {', '.join(_POLICIES)}, got {self.on_singular!r}")
         if self.velocity_limit is not None and not all(v > 0 for v in self.velocity_limit):
@@ -138,6 +156,8 @@ def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block:
     S[L.NEEDJDOT] = float(model.needs_jdot)
     S[L.INTEG] = float(s.integrate)
     S[L.SECOND] = float(s.second_order)
+    S[L.RESEVERY], S[L.RESLIMIT] = s.residual_every, s.residual_limit
+    S[L.REEVERY], S[L.RELIMIT], S[L.REXX] = s.reanchor_every, s.reanchor_limit, math.inf
     layout.write_header(S)
     return S
 
@@ -162,6 +182,9 @@ def start(S: np.ndarray, X0: np.ndarray, J0: np.ndarray) -> None:
     S[L.STEP] = 0.0
     S[L.ROW] = 0.0
     S[L.DAMPING] = 0.0
+    S[L.REANCHORED] = 0.0
+    sig = float(np.linalg.svd(np.asarray(J0, dtype=float), compute_uv=False)[-1]) if S[L.REEVERY] else 0.0
+    S[L.REXX] = S[L.RELIMIT] ** 2 * m / sig**2 if sig > 0 else math.inf
     o = int(S[L.O_X])
     S[o : o + nv * m] = np.asarray(X0, dtype=float).ravel()
     o = int(S[L.O_J])
@@ -283,6 +306,45 @@ def sigma_min(S: np.ndarray) -> float:
 
 
 @inner
+def _residual_lost(S: np.ndarray) -> bool:
+    """‖J_k X_k − I‖_F > the residual limit (the value to S[RES])."""
+    nv, m = int(S[L.NV]), int(S[L.M])
+    oJ, oX = int(S[L.O_JK]), int(S[L.OXCUR])
+    acc = 0.0
+    for i in range(m):
+        for j in range(m):
+            r = 0.0
+            for p in range(nv):
+                r += S[oJ + i * nv + p] * S[oX + p * m + j]
+            if i == j:
+                r -= 1.0
+            acc += r * r
+    res = math.sqrt(acc)
+    S[L.RES] = res
+    return not res <= S[L.RESLIMIT]
+
+
+@inner
+def _drift_check(S: np.ndarray, k: int, xx: float) -> None:
+    """Re-anchor on J_k⁺ when σ_min(J_k)‖X_{k+1}‖_F/√m exceeds the limit (see TickSettings)."""
+    every = int(S[L.REEVERY])
+    if every == 0 or not (xx > S[L.REXX] or k % every == every - 1):
+        return
+    nv, m = int(S[L.NV]), int(S[L.M])
+    sig = sigma_min(S)
+    oX = current_x_at(S)
+    x2 = 0.0
+    for r in range(nv * m):
+        x2 += S[oX + r] * S[oX + r]
+    limit = S[L.RELIMIT]
+    sig2 = sig * sig
+    S[L.REXX] = limit**2 * m / sig2 if sig2 > 0 else math.inf
+    if math.sqrt(sig2 * x2 / m) > limit:
+        reanchor(S)
+        S[L.REANCHORED] = 1.0
+
+
+@inner
 def _record(S: np.ndarray, q: np.ndarray, J6: np.ndarray) -> int:
     """Buffer row, then the model's update (or NEED_JDOT) and the kernel's integrate (J6: any (≥m)×n array)."""
     nv, m, nq = int(S[L.NV]), int(S[L.M]), int(S[L.NQ])
@@ -311,6 +373,7 @@ def _record(S: np.ndarray, q: np.ndarray, J6: np.ndarray) -> int:
         if S[L.NEEDJDOT] != 0.0:
             return L.NEED_JDOT
         update(S, J6)  # a model without J̇ does not read it
+        _drift_check(S, k, S[L.XX])
     if S[L.INTEG] != 0.0:
         for i in range(nv):
             q[i] = q[i] + S[od + i]
@@ -352,6 +415,10 @@ def _screen(S: np.ndarray, q: np.ndarray, J6: np.ndarray) -> int:
         elif damping and sig > 2.0 * thr:  # hysteresis: leave well clear of the region
             S[L.DAMPING] = 0.0
             reanchor(S)
+        elif S[L.RESEVERY] != 0.0 and not damping and _residual_lost(S):
+            return L.LOST
+    elif S[L.RESEVERY] != 0.0 and int(S[L.STEP]) % int(S[L.RESEVERY]) == 0 and _residual_lost(S):
+        return L.LOST
     return _record(S, q, J6)
 
 
@@ -363,6 +430,7 @@ def tick(S: np.ndarray, J6: np.ndarray, fe: np.ndarray, q: np.ndarray) -> int:
     for i in range(m):
         for j in range(nv):
             S[oJ + i * nv + j] = J6[i, j]
+    S[L.REANCHORED] = 0.0
     ob = _row_at(S)
     bf, be, br = ob + int(S[L.B_F]), ob + int(S[L.B_E]), ob + int(S[L.B_R])
     if S[L.EPSIN] != 0.0:  # pose: f = [p, log3(R)], ε = [p_d − p, log3(exp3(r_d) exp3(f)ᵀ)] as Robot.task_error
@@ -421,6 +489,7 @@ def correct(S: np.ndarray, Jdot6: np.ndarray, q: np.ndarray) -> int:
 def advance(S: np.ndarray, Jdot6: np.ndarray, q: np.ndarray) -> None:
     """The update of a J̇-known model after :func:`tick` returned NEED_JDOT (J̇6: Pinocchio's 6×nv)."""
     update(S, Jdot6)
+    _drift_check(S, int(S[L.STEP]) - 1, S[L.XX])
     if S[L.INTEG] != 0.0:
         od = int(S[L.O_DQ])
         for i in range(int(S[L.NV])):
