@@ -24,7 +24,7 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class CompiledTick:
-    """One MVN tick per call on the kernels (``docs/theory.md#the-loop``).
+    """One MVN tick per call on the kernels (``docs/theory.md#mvn-loop``).
 
     Args:
         robot: The arm (its own Pinocchio data is used).

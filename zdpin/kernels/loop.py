@@ -63,7 +63,7 @@ def run_compiled(
     feedforward: str = "rate",
     **solver_options: Any,
 ) -> RunResult:
-    """:func:`zdpin.control.run` with the compiled tick (``docs/theory.md#the-loop``).
+    """:func:`zdpin.control.run` with the compiled tick (``docs/theory.md#mvn-loop``).
 
     Args:
         robot, path, solver, q0, options, sinks, nullspace, **solver_options: As for
@@ -71,7 +71,7 @@ def run_compiled(
         integrate: ``"pinocchio"`` (``pin.integrate`` every step) or ``"kernel"`` (q + τθ̇ in the
             tick, bit-for-bit Pinocchio's result; revolute and prismatic chains only).
         joint_update: ``"euler"`` (the chapter's θ̇ = Xv) or ``"second-order"`` (θ̇ = X(v − ½τJ̇θ̇⁰),
-            ``docs/theory.md#joint-updates``).
+            ``docs/theory.md#second-order-update``).
         feedforward: ``"rate"`` (ṙ_d(t_k), the chapter's) or ``"displacement"`` ((r_d(t_{k+1}) ⊖
             r_d(t_k))/τ, which removes the rate's −½τ²r̈_d per step); the result records ṙ_d either way.
 

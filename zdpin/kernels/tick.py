@@ -14,7 +14,7 @@ Per step the caller (the loop or a controller) does only what Pinocchio must do:
 ``NEED_CORRECTION`` (at most twice a step: the command, and the damped one if the fallback starts),
 ``LAST_STEP`` (the last sample: no update), ``DIVERGED`` (‖X‖_F or ‖θ̇‖ over the limit; nothing
 written) or ``SINGULAR`` (σ_min below the threshold under the ``stop`` policy). The loop's semantics are those of
-:func:`zdpin.control.run` (``docs/theory.md#the-loop``): the pre-screen ‖X‖_F² > 1/thr² (which
+:func:`zdpin.control.run` (``docs/theory.md#mvn-loop``): the pre-screen ‖X‖_F² > 1/thr² (which
 ‖X‖_F ≥ 1/σ_min makes safe), the damped fallback until σ_min > 2 thr, then a restart from J⁺.
 """
 
@@ -53,13 +53,14 @@ class TickSettings:
         eps_given: A pose task: the caller passes f = [p, pin.log3(R)] and the tick computes ε.
         integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only).
         second_order: The second-order joint update: :func:`tick` returns NEED_CORRECTION with
-            θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#joint-updates``).
+            θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#second-order-update``).
         residual_every: Check ‖J X − I‖_F ≤ ``residual_limit`` at every tick k with k % this == 0
             (and at every screened, undamped tick), returning LOST otherwise, as the controller does
             (0: no check in the tick; :func:`zdpin.kernels.run_compiled` checks every row per block).
         reanchor_every: After the update, every this many ticks (k % n == n − 1) or when ‖X_k‖_F²
             exceeds the bound at the last check, restart the model from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m
-            > ``reanchor_limit`` (``S[REANCHORED]`` = 1 for that tick; 0: never).
+            > ``reanchor_limit`` (``S[REANCHORED]`` = 1 for that tick; 0: never; see
+            ``docs/theory.md#re-anchoring``).
     """
 
     tau: float
@@ -246,7 +247,7 @@ def _begin(S: np.ndarray, oX: int, ob: int) -> None:
 
 @inner
 def _corrected(S: np.ndarray, oX: int, Jdot6: np.ndarray) -> None:
-    """The second-order command θ̇ = X (u − ½τ J̇(θ, θ̇⁰) θ̇⁰) from θ̇⁰ in "v" (``docs/theory.md#joint-updates``)."""
+    """The second-order command θ̇ = X (u − ½τ J̇(θ, θ̇⁰) θ̇⁰) from θ̇⁰ in "v" (``docs/theory.md#second-order-update``)."""
     nv, m = int(S[L.NV]), int(S[L.M])
     ov, ou, ow = int(S[L.O_V]), vec_at(S, 5), vec_at(S, 2)
     half = 0.5 * S[L.TAU]
