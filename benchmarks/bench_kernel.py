@@ -45,6 +45,7 @@ CLOCK = time.process_time
 
 
 def cpu_model() -> str:
+    """The CPU model from /proc/cpuinfo (or platform's guess)."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -55,6 +56,7 @@ def cpu_model() -> str:
 
 
 def machine() -> str:
+    """One line: CPU, cores, Python, numpy, numba, Pinocchio, the OpenBLAS core type."""
     import numba
     import pinocchio as pin
 
@@ -69,6 +71,7 @@ def machine() -> str:
 
 
 def cases() -> dict[str, tuple[Any, Any, np.ndarray, dict[str, Any]]]:
+    """Robot, path, q0 and run options of the two benchmark cases (planar5 S1, the Panda circle)."""
     from zdpin.paths import Circle
     from zdpin.robot import load_robot
     from zdpin.scenarios import get_scenario
@@ -89,6 +92,7 @@ def cases() -> dict[str, tuple[Any, Any, np.ndarray, dict[str, Any]]]:
 
 
 def floor(robot: Any, q0: np.ndarray, steps: int) -> float:
+    """CPU time per step of the bare Pinocchio loop: ``computeFrameJacobian`` + ``integrate``."""
     import pinocchio as pin
 
     model, data, fid = robot.model, robot.model.createData(), robot.frame_id
@@ -104,12 +108,14 @@ def floor(robot: Any, q0: np.ndarray, steps: int) -> float:
 
 
 def engine_run(fn: Callable[..., Any], robot: Any, path: Any, q0: np.ndarray, opts: Any, **kw: Any) -> float:
+    """CPU time per step of one whole tdtzd-u run by ``fn`` (``zdpin.run`` or ``run_compiled``)."""
     t0 = CLOCK()
     res = fn(robot, path, "tdtzd-u", q0=q0, options=opts, h=0.3, **kw)
     return (CLOCK() - t0) / res.steps_done
 
 
 def per_step(repeats: int, duration: float) -> list[str]:
+    """Table 1: per-step cost of each engine against the floor, interleaved repeats."""
     from zdpin.control import RunOptions, run
     from zdpin.kernels import run_compiled
 
@@ -158,6 +164,7 @@ def per_step(repeats: int, duration: float) -> list[str]:
 
 
 def update_alone(repeats: int) -> list[str]:
+    """Table 2: the ZD update alone against numpy's SVD pinv on a 3×7 J."""
     import numba
 
     from zdpin.kernels import layout as L  # noqa: N812
@@ -272,6 +279,7 @@ print(f"{{t1 - t0:.3f}} {{t2 - t1:.3f}} {{t3 - t2:.3f}}")
 
 
 def cold_start() -> list[str]:
+    """Table 3: the paper-like workload in new processes (empty numba cache, filled cache, numpy)."""
     lines = [
         "",
         "3. Paper-like workload (S1: 4 models x 20 s at 1 ms; S2: 4 runs, 40 s at 10 ms and 1 ms), wall time [s] "
@@ -302,6 +310,7 @@ def cold_start() -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Run the three tables and print them."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 repeats, 2 s runs")
     parser.add_argument("--repeats", type=int, default=None)

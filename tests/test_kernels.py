@@ -227,7 +227,7 @@ def _events(result: RunResult) -> list[tuple[int, str]]:
 
 
 def _same_run(a: RunResult, b: RunResult, tol: float = 1e-12) -> None:
-    """b (kernel) reproduces a (numpy engine): the same decisions and the same numbers."""
+    """The kernel's run b reproduces the numpy engine's a: the same decisions and the same numbers."""
     assert (a.status, a.damped_steps, a.scaled_steps) == (b.status, b.damped_steps, b.scaled_steps)
     if a.status == "diverged":  # an unstable model amplifies rounding: 1e-12 up to 50 steps before it is lost
         assert b.steps_done <= a.steps_done <= b.steps_done + RESIDUAL_EVERY - 1
@@ -254,8 +254,11 @@ def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
 
 
 def _options(**opts: object) -> RunOptions:
-    """RunOptions for both engines; a loop's own policies beyond the kernel's (a tracking tolerance,
-    drift re-anchoring) are switched off where RunOptions has them."""
+    """RunOptions for both engines.
+
+    A loop's own policies beyond the kernel's (a tracking tolerance, drift re-anchoring) are
+    switched off where RunOptions has them.
+    """
     fields = {f.name for f in dataclasses.fields(RunOptions)}
     extra: dict[str, object] = {"tolerance": 1e9, "reanchor": False}
     return RunOptions(**{k: v for k, v in extra.items() if k in fields}, **opts)  # type: ignore[arg-type]
@@ -489,8 +492,11 @@ def test_compiled_tick_refuses_a_full_block_and_a_wrong_task(panda: Robot, panda
 
 
 def _drift_reference(robot: Robot, path, solver_name: str, steps: int, every: int, limit: float):  # type: ignore[no-untyped-def]
-    """The drift re-anchoring policy written out in numpy: after the update, at k % every == every − 1
-    or when ‖X_k‖_F² exceeds the bound of the last check, restart from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m > limit."""
+    """The drift re-anchoring policy written out in numpy.
+
+    After the update, at k % every == every − 1 or when ‖X_k‖_F² exceeds the bound of the last
+    check, restart from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m > limit.
+    """
     from zdpin.control import mvn_step
 
     solver = make_solver(solver_name, tau=TAU)

@@ -89,7 +89,8 @@ class CompiledTick:
 
         Args:
             q: θ_k (nq).
-            r_d, rdot_d: r_d(t_k) and the feed-forward (ṙ_d(t_k) or the displacement rate) (m).
+            r_d: r_d(t_k) (m).
+            rdot_d: The feed-forward (m): ṙ_d(t_k), or the displacement rate.
             z: The null-space objective's vector (nv), when the settings say ``nullspace``.
 
         Returns:

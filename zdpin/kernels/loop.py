@@ -66,8 +66,14 @@ def run_compiled(
     """:func:`zdpin.control.run` with the compiled tick (``docs/theory.md#mvn-loop``).
 
     Args:
-        robot, path, solver, q0, options, sinks, nullspace, **solver_options: As for
-            :func:`zdpin.control.run` (the progress bar of ``options.progress`` is not shown).
+        robot: The arm, as for :func:`zdpin.control.run`.
+        path: Desired path with ``dim == robot.m``.
+        solver: A solver object or a registry name (made with ``tau`` and ``solver_options``).
+        q0: Start configuration (nq); the robot's reference configuration by default.
+        options: :class:`~zdpin.control.RunOptions` (the progress bar is not shown).
+        sinks: Receivers of the run's blocks.
+        nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
+        **solver_options: Passed to :func:`zdpin.solvers.make_solver` when ``solver`` is a name.
         integrate: ``"pinocchio"`` (``pin.integrate`` every step) or ``"kernel"`` (q + τθ̇ in the
             tick, bit-for-bit Pinocchio's result; revolute and prismatic chains only).
         joint_update: ``"euler"`` (the chapter's θ̇ = Xv) or ``"second-order"`` (θ̇ = X(v − ½τJ̇θ̇⁰),

@@ -46,7 +46,7 @@ def exp3(w: np.ndarray, ow: int, R: np.ndarray, oR: int) -> None:
 
 @inner
 def log3(R: np.ndarray, oR: int, out: np.ndarray, oo: int) -> None:
-    """out[oo : oo + 3] = log3(R) for R row-major at R[oR : oR + 9] (the rotation vector, |ω| ≤ π)."""
+    """The rotation vector ω of R (|ω| ≤ π), R row-major at R[oR : oR + 9], into out[oo : oo + 3]."""
     tr = R[oR + 0] + R[oR + 4] + R[oR + 8]
     if tr >= 3.0:
         theta = 0.0

@@ -231,7 +231,7 @@ def _row_at(S: np.ndarray) -> int:
 
 @inner
 def _begin(S: np.ndarray, oX: int, ob: int) -> None:
-    """u = ṙ_d + κε (scratch vector 5) and θ̇⁰ = X u (S's "v" region)."""
+    """The Euler command: u = ṙ_d + κε (scratch vector 5) and θ̇⁰ = X u (S's "v" region)."""
     nv, m = int(S[L.NV]), int(S[L.M])
     kappa = S[L.KAPPA]
     be, bv = ob + int(S[L.B_E]), ob + int(S[L.B_V])
