@@ -564,6 +564,17 @@ def test_compiled_tick_checks_the_residual_every_few_ticks(planar5: Robot) -> No
     assert code == L.LOST and k == 10 * -(-lost_at // 10) and ct.residual > 0.5  # the next multiple of 10
 
 
+ZEAD_SOLVERS = [n for n in solver_names() if n.startswith("zead") and n[4:5].isdigit()]
+
+
+@pytest.mark.skipif(not ZEAD_SOLVERS, reason="no ZeaD models registered here")
+@pytest.mark.parametrize("solver", ZEAD_SOLVERS or ["none"])
+def test_engines_agree_on_the_zead_models(solver: str, planar5: Robot, panda: Robot) -> None:  # once merged
+    sc = get_scenario("S1")
+    _same_run(*_both(planar5, sc.path(planar5), solver, q0=np.array(sc.q0), duration=0.4))
+    _same_run(*_both(panda, Circle(panda.fk(panda.q_reference), 0.1, 2.0), solver, duration=0.3, kappa=10.0))
+
+
 @pytest.mark.skipif(importlib.util.find_spec("zdpin.control.controller") is None, reason="no Controller here")
 def test_compiled_tick_equals_the_controller() -> None:  # runs once the controller branch is merged
     controller = importlib.import_module("zdpin.control.controller")

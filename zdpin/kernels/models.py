@@ -144,6 +144,9 @@ def model_for(solver: object) -> KernelModel:
     """
     name = str(getattr(solver, "name", type(solver).__name__))
     h = float(getattr(solver, "h", math.nan))
+    formula = getattr(solver, "zead", None)
+    if formula is not None and hasattr(formula, "coefficients"):
+        return _zead_model(solver, name, h, formula)
     if name == "edtzd-k":
         return KernelModel.zead(name, EULER, h)
     if name == "edtzd-u":
@@ -176,3 +179,39 @@ def model_for(solver: object) -> KernelModel:
         return KernelModel(name, L.DLS, par=float(getattr(solver, "damping", 1e-2)))
     known = ("ctzd", "dls", "edtzd-k", "edtzd-u", "gd", "newton", "pinv", "tdtzd-k", "tdtzd-u", "zd-mp-k", "zd-mp-u")
     raise ConfigError(f"no compiled kernel for solver {name!r}; the kernels cover: {', '.join(known)}")
+
+
+def _zead_model(solver: object, name: str, h: float, formula: object) -> KernelModel:
+    """The kernel model of a ZeaD solver object (a formula ``zead.coefficients``, ``start``, ``difference``).
+
+    Its schedule: before the formula has its history (k < s − 2) Euler or Newton steps (``start``);
+    J̇ known, or by the difference ``difference`` once J_{k−p} exists and J_k − J_{k−1} before.
+
+    Raises:
+        ConfigError: An activation, an integral term or noise (not in the kernel).
+    """
+    options = getattr(solver, "options", None)
+    if options is not None and not getattr(options, "plain", True):
+        raise ConfigError(f"solver {name!r} has an activation, integral term or noise: no compiled kernel for those")
+    c = tuple(float(x) for x in formula.coefficients)  # type: ignore[attr-defined]
+    known = bool(getattr(solver, "jdot_known", True))
+    newton = getattr(solver, "start", "euler") == "newton"
+    first = len(c) - 2  # the formula runs from k = s − 2
+    if known:
+        full: tuple[float, ...] = (h,)
+        early = full
+        full_from = 0
+    else:
+        d = [float(x) for x in getattr(solver, "difference", (1.0, -1.0))]
+        full = (d[0] + h, *d[1:])
+        early = (1.0 + h, -1.0)
+        full_from = len(d) - 1  # J_{k−p} exists from k = p
+    w = 1.0 if known else 0.0
+    rows = []
+    for k in range(max(first, full_from) + 1):
+        g = full if k >= full_from else early
+        if k < first:
+            rows.append(_newton_row() if newton else Row(h, EULER, g, w))
+        else:
+            rows.append(Row(h, c, g, w))
+    return KernelModel(name, L.ZEAD, tuple(rows), h=h, needs_jdot=known)
