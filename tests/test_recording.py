@@ -36,7 +36,7 @@ from zdpin.recording import (
     show_notebook,
 )
 from zdpin.recording._read import _runs_and_views
-from zdpin.recording._urdf import _JointSet, _urdf_joints
+from zdpin.recording._urdf import JointSet, _urdf_joints
 from zdpin.robot import Robot
 
 PREFIX = "runs/tdtzd-u"
@@ -293,7 +293,7 @@ def test_joint_set_matches_rerun_urdf_transforms(panda: Robot, rng: np.random.Ge
     tree = rr.urdf.UrdfTree.from_file_path(panda.urdf_path)
     joints = _urdf_joints(tree, "")
     values = rng.uniform(-0.02, 0.02, size=(6, len(joints)))
-    t, q = _JointSet(joints).transforms(values)
+    t, q = JointSet(joints).transforms(values)
     for i, (j, uj) in enumerate(zip(joints, tree.joints(), strict=True)):
         for k in range(values.shape[0]):
             ref = uj.compute_transform(values[k, i], clamp=False)
@@ -472,8 +472,10 @@ def test_default_blueprint_needs_a_run() -> None:
 
 @pytest.fixture
 def notebook_viewer(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[bytes]]:
-    """rerun's notebook widget, imported with a dummy asset URL (inlining it takes ~20 s), with
-    the data it is sent captured instead of delivered to a browser."""
+    """Rerun's notebook widget, imported with a dummy asset URL (inlining it takes ~20 s).
+
+    The data it is sent is captured instead of delivered to a browser.
+    """
     pytest.importorskip("rerun_notebook")
     if "rerun_notebook" not in sys.modules:
         monkeypatch.setenv("RERUN_NOTEBOOK_ASSET", "http://127.0.0.1:9/widget.js")
@@ -557,3 +559,27 @@ def main_bind_default() -> str:
     from zdpin.cli import build_parser
 
     return str(build_parser().parse_args(["run"]).bind)
+
+
+def test_a_new_signal_is_one_declaration(planar3: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """One entry in SERIES reaches the blocks, the result, its export columns and the recording.
+
+    Here the guard's σ_min of each tick (a Command field), with no other edit.
+    """
+    from zdpin.control import records
+    from zdpin.recording import Recorder, read_scalar_rows
+
+    monkeypatch.setattr(records, "SERIES", (*records.SERIES, records.Series("guard_sigma", "", "sigma_min")))
+    seen: list[int] = []
+
+    class Probe(Sink):
+        def on_block(self, block: StepBlock) -> None:
+            seen.append(len(block.guard_sigma))  # type: ignore[attr-defined]
+
+    rec = Recorder.to_file(tmp_path / "r.rrd", prefix="run")
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    res = run(planar3, path, "pinv", options=RunOptions(duration=0.5, block=100, progress=False), sinks=[rec, Probe()])
+    assert sum(seen) == res.steps_done == 501
+    assert res.guard_sigma.shape == (501,)  # type: ignore[attr-defined]
+    assert res.columns()["guard_sigma"].shape == (501,)
+    assert read_scalar_rows(tmp_path / "r.rrd", "run/signals/guard_sigma") == 501

@@ -18,8 +18,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from zdpin.cli import main
-from zdpin.control import RunOptions, run
-from zdpin.errors import ConfigError, DivergenceError, RobotFileError, SingularityError, ZdpinError, ZdpinWarning
+from zdpin.control import Run, RunInfo, RunOptions, RunResult, Sink, StepBlock, run
+from zdpin.errors import (
+    ConfigError,
+    DivergenceError,
+    RobotFileError,
+    SingularityError,
+    StateError,
+    ZdpinError,
+    ZdpinWarning,
+)
 from zdpin.io import write_json
 from zdpin.paths import CallablePath, Circle, Line
 from zdpin.planar import planar_urdf
@@ -134,7 +142,9 @@ def _outward(planar3: Robot) -> Line:
 def test_unreachable_path_default_never_returns_nan(planar3: Robot) -> None:
     with pytest.warns(ZdpinWarning, match="near singularity"):
         res = run(planar3, _outward(planar3), "tdtzd-u", options=RunOptions(duration=2.0, kappa=5.0))
-    assert res.status == "ok"
+    # it runs to the end without NaN, and says honestly that it could not follow the path
+    assert res.status == "tracking-lost" and res.steps == 2000
+    assert res.max_error > res.tolerance and f"{res.max_error:.3g}" in (res.error or "")
     assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.qdot))
     assert res.event_count("singular-enter") >= 1 and res.singular_steps > 0 and res.damped_steps > 0
 
@@ -254,9 +264,10 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
         text=True,
     )
     deadline = time.monotonic() + 60
-    while not out_rrd.exists() and time.monotonic() < deadline:  # the recording opens just before the run
+    # the recording is written under a temporary name beside r.rrd until the command ends
+    while not list(tmp_path.glob(".r.rrd.*.partial.rrd")) and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(1.5)  # when exactly does not matter: the run stops at the next block, whatever it was doing
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -266,6 +277,135 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
     from zdpin.recording import read_scalar_rows
 
     assert read_scalar_rows(out_rrd, "run/error/norm") == record["steps"] + 1  # the partial recording
+    assert not list(tmp_path.glob(".*partial*"))  # moved to its name
+
+
+# -- signals at every phase, deterministically: a sink sends the signal to its own process ------------------
+
+_SIGNAL_SCRIPT = """
+import os, signal, sys
+from zdpin.recording import Recorder
+from zdpin.cli import main
+
+phase, signum, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+method = {"start": "on_start", "block": "on_block", "send": "_send", "end": "on_end"}[phase]
+original = getattr(Recorder, method)
+calls = []
+
+def signalling(self, *args):
+    calls.append(1)
+    if phase in ("start", "end") or len(calls) == (1 if phase == "send" else 3):  # set-up, 3rd block, 1st send
+        if phase == "send":  # inside the send: after part of the entities got the block
+            self.recording.send_columns = _interrupting(self.recording.send_columns, signum)
+        else:
+            os.kill(os.getpid(), signum)
+    return original(self, *args)
+
+def _interrupting(send, signum):
+    count = []
+    def wrapped(*a, **k):
+        count.append(1)
+        if len(count) == 4:
+            os.kill(os.getpid(), signum)
+        return send(*a, **k)
+    return wrapped
+
+setattr(Recorder, method, signalling)
+sys.exit(main(["run", "--robot", "planar3", "--duration", "5", "--no-progress", "--json", out + ".json",
+               "--save", out + ".rrd", "--export", out + ".npz"]))
+"""
+
+
+@pytest.mark.parametrize("phase", ["start", "block", "send", "end"])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_every_signal_at_every_phase_leaves_agreeing_outputs(tmp_path: Path, phase: str, signum: int) -> None:
+    out = tmp_path / "r"
+    (tmp_path / "r.json").write_text('{"old": true}')  # an older record is replaced, never left beside
+    proc = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_SCRIPT, phase, str(int(signum)), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 128 + signum, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("zdpin:") and "warning" not in ln]
+    assert len(lines) == 1 and signal.Signals(signum).name in lines[0] and "Traceback" not in proc.stderr
+    record = json.loads((tmp_path / "r.json").read_text())
+    from zdpin.recording import read_scalar_rows
+
+    rows = read_scalar_rows(tmp_path / "r.rrd", "run/error/norm")
+    assert rows == record["steps_done"]  # the JSON and the recording hold the same steps
+    assert np.load(tmp_path / "r.npz")["t"].size == record["steps_done"]
+    if phase == "end":  # the run had finished: it is complete, the command was interrupted after
+        assert record["status"] == "ok" and record["steps_done"] == 5001
+    else:
+        assert record["status"] == "interrupted" and record["steps_done"] < 5001
+        if phase == "start":
+            assert record["steps_done"] == 0
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+class _FailAt(Sink):
+    def __init__(self, phase: str) -> None:
+        self.phase = phase
+
+    def on_start(self, info: RunInfo) -> None:
+        if self.phase == "start":
+            raise RuntimeError("sink failed at start")
+
+    def on_block(self, block: StepBlock) -> None:
+        if self.phase == "block":
+            raise RuntimeError("sink failed at a block")
+
+    def on_end(self, result: RunResult) -> None:
+        if self.phase == "end":
+            raise RuntimeError("sink failed at the end")
+
+
+@pytest.mark.parametrize("phase", ["start", "block", "end"])
+def test_a_sink_failing_at_any_phase_leaves_a_result(planar3: Robot, phase: str) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    job = Run(
+        planar3, path, "pinv", options=RunOptions(duration=0.5, block=100, progress=False), sinks=[_FailAt(phase)]
+    )
+    assert job.result.status == "running"
+    with pytest.raises(RuntimeError, match="sink failed at") as info:
+        job.execute()
+    assert info.value.result is job.result  # type: ignore[attr-defined]
+    assert job.result.status == "failed"
+    assert job.result.steps_done == {"start": 0, "block": 100, "end": 501}[phase]
+
+
+def test_a_recorder_on_a_closed_recording_is_an_error(tmp_path: Path) -> None:
+    from zdpin.recording import Recorder, close_recording, open_recording
+
+    rec = open_recording(save=tmp_path / "r.rrd")
+    close_recording(rec)
+    with pytest.raises(StateError, match="recording was closed"):
+        Recorder(rec)
+
+
+def test_a_failing_recorder_send_loses_no_step(planar3: Robot, tmp_path: Path) -> None:
+    from zdpin.recording import Recorder, read_scalar_rows
+
+    rec = Recorder.to_file(tmp_path / "r.rrd", flush_steps=100, flush_seconds=1e9)
+    send = rec.recording.send_columns
+    calls = []
+
+    def flaky(*args: object, **kwargs: object) -> None:
+        calls.append(1)
+        if len(calls) == 20:  # in the middle of the second send
+            raise KeyboardInterrupt
+        send(*args, **kwargs)  # type: ignore[arg-type]
+
+    rec.recording.send_columns = flaky  # type: ignore[method-assign]
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(planar3, path, "pinv", options=RunOptions(duration=1.0, block=100, progress=False), sinks=[rec])
+    result = info.value.result  # type: ignore[attr-defined]
+    assert result.status == "interrupted"
+    for entity in ("error/norm", "error/eps", "joints/q"):  # before, at and after the interrupted send
+        assert read_scalar_rows(tmp_path / "r.rrd", f"runs/pinv/{entity}") == result.steps_done == 200
 
 
 # -- properties -----------------------------------------------------------------------------------------
@@ -339,3 +479,115 @@ def test_urdf_fuzz_raises_only_library_errors(tmp_path: Path, data: st.DataObjec
         robot.kinematics(robot.q_reference)
     except ZdpinError:
         pass
+
+
+# -- honest status and exit codes -----------------------------------------------------------------------
+
+
+def test_tracking_lost_is_said_and_has_its_exit_code(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.json"
+    args = ["run", "--robot", "planar3", "--duration", "1", "--no-progress", "--json", str(out)]
+    assert main([*args, "--tolerance", "1e-9"]) == 3
+    err = capsys.readouterr().err
+    assert "tracking lost: max ||e|| =" in err and "exceeds the tolerance 1e-09" in err
+    record = json.loads(out.read_text())
+    assert record["status"] == "tracking-lost" and record["max_error"] > 1e-9 and record["max_error_t"] >= 0
+    assert main(args) == 0 and json.loads(out.read_text())["status"] == "ok"
+
+
+def test_singular_start_in_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.json"
+    args = ["run", "--robot", "planar5", "--q0", "0,0,0,0,0", "--duration", "0.5", "--no-progress", "--json", str(out)]
+    assert main([*args, "--on-singular", "stop"]) == 1
+    captured = capsys.readouterr()
+    assert "singular start: sigma_min(J) =" in captured.err and "diverged" not in captured.err
+    assert "no steps" in captured.out and "nan" not in captured.out
+    assert json.loads(out.read_text())["status"] == "singular"
+    code = main(args)  # the default policy starts damped
+    captured = capsys.readouterr()
+    assert code in (0, 3) and "diverged" not in captured.err
+    assert json.loads(out.read_text())["events"][0]["kind"] == "singular-start"
+
+
+def test_help_lists_the_exit_codes(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--help"]) == 0
+    text = capsys.readouterr().out
+    for line in ("0    ok", "1    a run failed", "2    bad input", "3    tracking lost", "130  interrupted"):
+        assert line in text
+
+
+def test_second_order_update_from_the_cli(tmp_path: Path) -> None:
+    out = tmp_path / "r.json"
+    base = ["run", "--robot", "planar3", "--duration", "2", "--no-progress", "--solver", "pinv", "--json", str(out)]
+    assert main(base) == 0
+    euler = json.loads(out.read_text())["max_error"]
+    assert main([*base, "--joint-update", "second-order", "--feedforward", "displacement"]) == 0
+    record = json.loads(out.read_text())
+    assert record["settings"]["joint_update"] == "second-order" and record["max_error"] < 1e-3 * euler
+
+
+class _Signal(Sink):
+    """Sends SIGINT to its own process at a chosen phase (deterministic: the handler runs at once)."""
+
+    def __init__(self, phase: str, block: int = 3) -> None:
+        self.phase, self.block, self.blocks = phase, block, 0
+
+    def _send(self) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def on_start(self, info: RunInfo) -> None:
+        if self.phase == "start":
+            self._send()
+
+    def on_block(self, block: StepBlock) -> None:
+        self.blocks += 1
+        if self.phase == "block" and self.blocks == self.block:
+            self._send()
+
+    def on_end(self, result: RunResult) -> None:
+        if self.phase == "end":
+            self._send()
+
+
+@pytest.mark.skipif(signal.getsignal(signal.SIGINT) is not signal.default_int_handler, reason="SIGINT is handled")
+@pytest.mark.parametrize(
+    ("phase", "done", "status"), [("start", 0, "interrupted"), ("block", 300, "interrupted"), ("end", 1001, "ok")]
+)
+def test_ctrl_c_in_the_python_api_stops_between_blocks(planar3: Robot, phase: str, done: int, status: str) -> None:
+    path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
+    opts = RunOptions(duration=1.0, block=100, progress=False)
+    counter = _Counter()
+    with pytest.raises(KeyboardInterrupt) as info:
+        run(planar3, path, "pinv", options=opts, sinks=[_Signal(phase), counter])
+    result = info.value.result  # type: ignore[attr-defined]
+    assert result.status == status and result.steps_done == done == counter.rows
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+class _Counter(Sink):
+    def __init__(self) -> None:
+        self.rows = 0
+
+    def on_block(self, block: StepBlock) -> None:
+        self.rows += len(block)
+
+
+def test_outputs_are_never_written_over_a_device_or_pipe(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for flag in ("--save", "--json", "--export"):
+        assert main(["run", "--robot", "planar3", "--duration", "0.1", "--no-progress", flag, str(fifo)]) == 2
+        assert "not a regular file" in capsys.readouterr().err
+        assert fifo.is_fifo()
+
+
+def test_a_saved_recording_behind_a_symlink_replaces_the_target(tmp_path: Path) -> None:
+    target = tmp_path / "real.rrd"
+    target.write_bytes(b"old")
+    link = tmp_path / "link.rrd"
+    link.symlink_to(target)
+    assert main(["run", "--robot", "planar3", "--duration", "0.1", "--no-progress", "--save", str(link)]) == 0
+    assert link.is_symlink() and target.stat().st_size > 3
+    from zdpin.recording import read_scalar_rows
+
+    assert read_scalar_rows(link, "run/error/norm") == 101

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, _floats, _UsageError
+from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, _floats, _UsageError
 
 # -- helpers -------------------------------------------------------------------------------------------
 
@@ -24,7 +25,10 @@ def _load_robot(args: argparse.Namespace) -> Any:
             name, _, value = item.partition("=")
             lock[name] = float(_floats(value, f"--lock {name}")[0]) if value else None
     q0 = _floats(args.q0, "--q0") if args.q0 else None
-    return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None), q0
+    from zdpin.cli.inspect import robot_file_kwargs
+
+    kw = robot_file_kwargs(args)  # --package-dir, --xacro-arg
+    return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None, **kw), q0
 
 
 def _make_path(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
@@ -44,6 +48,7 @@ def _make_path(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
 
 
 def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) -> Any:
+    """The run's options; it streams (no per-step arrays) unless ``--export`` needs them."""
     from zdpin.control import RunOptions
 
     vlim = None
@@ -57,6 +62,10 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         kappa=default_kappa if args.kappa is None else args.kappa,
         on_singular=args.on_singular,
         velocity_limit=vlim,
+        joint_update=getattr(args, "joint_update", "euler"),
+        feedforward=getattr(args, "feedforward", "rate"),
+        tolerance=getattr(args, "tolerance", None),
+        keep_arrays=bool(getattr(args, "export", None)) and args.command == "run",
         progress=not args.no_progress,
     )
 
@@ -81,13 +90,29 @@ def _check_outputs(args: argparse.Namespace) -> None:
     for flag in ("json", "export", "save"):
         value = getattr(args, flag, None)
         if value:
-            check_writable(value, f"--{flag}")
+            final = Path(value).resolve()  # through a symlink: its target is what gets written
+            if final.exists() and not final.is_file():
+                raise _UsageError(f"--{flag} {value}: not a regular file (a device, a pipe?); give a file path")
+            check_writable(final, f"--{flag}")
     if getattr(args, "export", None) and Path(args.export).suffix.lower() not in EXPORT_FORMATS:
         raise _UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
 
 
+def _partial_name(save: str) -> Path:
+    """Where a recording is written until the command ends.
+
+    Beside ``save`` (beside its target when it is a symlink), hidden, this process's.
+    """
+    target = Path(save).resolve()
+    return target.with_name(f".{target.name}.{os.getpid()}.partial.rrd")
+
+
 def _open_viewer(args: argparse.Namespace, name: str) -> Any:
-    """A Rerun recording for the requested outputs, or None when none is requested."""
+    """A Rerun recording for the requested outputs, or None when none is requested.
+
+    A saved recording is written under a temporary name (:func:`_partial_name`) and moved over
+    ``--save`` when the command ends, so an older recording stays whole until then.
+    """
     if not (args.save or args.spawn or args.connect or args.serve):
         return None
     from zdpin.recording import open_recording
@@ -95,7 +120,7 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     return open_recording(
         application_id="zdpin",
         recording_name=name,
-        save=args.save,
+        save=_partial_name(args.save) if args.save else None,
         spawn=args.spawn,
         connect=args.connect,
         serve=args.serve,
@@ -105,9 +130,11 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
 
 def _summary_lines(result: Any) -> list[str]:
     s = result.summary()
+    if not result.steps_done:
+        return [f"  status {s['status']}, no steps" + (f" ({s['error']})" if s["error"] else "")]
     lines = [
-        f"  status {s['status']}, {s['steps']} steps, max ||e|| = {s['max_error']:.3e} m, "
-        f"final ||e|| = {s['final_error']:.3e} m, {s['time_per_step_us']:.1f} us/step",
+        f"  status {s['status']}, {s['steps']} steps, max ||e|| = {s['max_error']:.3e} m "
+        f"(t = {s['max_error_t']:g} s), final ||e|| = {s['final_error']:.3e} m, {s['time_per_step_us']:.1f} us/step",
         f"  max ||JX - I|| = {s['max_residual'].get('right_inverse', math.nan):.3e}, "
         f"min sigma(J) = {s['min_sigma']:.3g}",
     ]
@@ -124,20 +151,46 @@ def _summary_lines(result: Any) -> list[str]:
 
 
 def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
-    from zdpin.control import run
-    from zdpin.io import export_timeseries, write_json
-    from zdpin.solvers import make_solver
+    """``zdpin run`` / ``zdpin compare``.
+
+    Signals (SIGINT, SIGTERM, SIGHUP) stop the runs between two blocks; the outputs are written
+    whatever stopped them.
+    """
+    from zdpin.control.interrupts import TERMINATING, deferred_signals
+
+    with deferred_signals(TERMINATING) as pending:
+        status, serving = _run_all(args, solvers, pending)
+    if serving is not None:  # outside the deferral: Ctrl-C stops the served viewer at once
+        from zdpin.recording import wait_for_viewers
+
+        wait_for_viewers(serving)
+    return status
+
+
+def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> tuple[int, Any]:
+    """The runs and their outputs; returns the exit code and the recording to keep serving (or None)."""
+    from zdpin.control import Run
+    from zdpin.errors import ZdpinError
+    from zdpin.solvers import make_solver, solver_class
 
     _check_outputs(args)
     robot, q0 = _load_robot(args)
     path, q = _make_path(args, robot, q0)
     opts = _options(args, robot)
+    # -- robust branch: options that do not apply to this robot, and the task checked before any run
+    from zdpin.cli.parser import check_task_options
+    from zdpin.preflight import check_task
+
+    check_task_options(args, robot)
+    check_task(robot, path, opts.tau, opts.duration, q)
+    # --
     kw = _solver_kw(args)
-    made = [make_solver(name, tau=opts.tau, **({} if name in ("newton", "pinv", "dls") else kw)) for name in solvers]
+    made = [make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {})) for name in solvers]
     nullspace = _nullspace(args, robot)
     rec = _open_viewer(args, f"{args.command} {robot.name}")
     results: list[tuple[str, Any]] = []
     status = 0
+    stopped: BaseException | None = None
     try:
         for solver in made:
             sinks = []
@@ -145,35 +198,36 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
                 from zdpin.recording import Recorder
 
                 sinks.append(Recorder(rec, prefix=f"runs/{solver.name}" if len(made) > 1 else "run"))
+            job = Run(robot, path, solver, q0=q, options=opts, sinks=sinks, nullspace=nullspace)
+            results.append((solver.name, job.result))  # before it can fail: it holds whatever happens
             try:
-                res = run(robot, path, solver, q0=q, options=opts, sinks=sinks, nullspace=nullspace)
-            except KeyboardInterrupt as exc:
-                results.append((solver.name, exc.result))  # type: ignore[attr-defined]
-                print(f"zdpin: interrupted during {solver.name}; partial outputs saved", file=sys.stderr)
-                status = EXIT_INTERRUPTED
+                job.execute()
+            except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (Interrupted)
+                stopped = exc
                 break
             except Exception as exc:
-                from zdpin.errors import ZdpinError
-
-                if not isinstance(exc, ZdpinError) or not hasattr(exc, "result"):
-                    raise
-                results.append((solver.name, exc.result))
+                if not isinstance(exc, ZdpinError):
+                    stopped = exc  # a sink failed (e.g. the disk is full): no more runs
+                    break
                 print(f"zdpin: error: {exc}", file=sys.stderr)
                 status = EXIT_FAILED
                 if len(made) == 1:
                     break
                 continue
-            results.append((solver.name, res))
+            if job.result.status == "tracking-lost":
+                print(f"zdpin: {solver.name}: {job.result.error}", file=sys.stderr)
+                status = status or EXIT_TRACKING_LOST
+    except KeyboardInterrupt as exc:  # between runs, or while a recorder started
+        stopped = exc
     finally:
-        if rec is not None:
-            from zdpin.recording import close_recording
-
-            close_recording(rec)
-        records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
-        if args.json and records:
-            write_json(args.json, records[0] if args.command == "run" else records)
-        if args.export and results and args.command == "run":
-            export_timeseries(results[0][1], args.export)
+        pending.insist = False  # the outputs are written even if the user presses Ctrl-C again
+        status = _write_outputs(args, robot, path, rec, results, status)
+    try:
+        pending.check()  # a signal that came while the last outputs were written
+    except KeyboardInterrupt as exc:
+        stopped = stopped or exc
+    if stopped is not None:
+        status = _report_stop(stopped, results[-1][0] if results else "set-up")
     print(robot.describe())
     if args.command == "run":
         for name, res in results:
@@ -181,11 +235,51 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
             print("\n".join(_summary_lines(res)))
     else:
         print(_compare_table(results))
-    if rec is not None and args.serve:
-        from zdpin.recording import wait_for_viewers
+    return status, rec if rec is not None and args.serve and stopped is None else None
 
-        wait_for_viewers(rec)
-    return status
+
+def _report_stop(stopped: BaseException, during: str) -> int:
+    """One line on stderr for what stopped the runs; the exit code it gives."""
+    from zdpin.control import Interrupted
+
+    if isinstance(stopped, KeyboardInterrupt):
+        how = str(stopped) if isinstance(stopped, Interrupted) else "interrupted"
+        print(f"zdpin: {how} during {during}; partial outputs saved", file=sys.stderr)
+        return stopped.exit_code if isinstance(stopped, Interrupted) else EXIT_INTERRUPTED
+    print(f"zdpin: error: {type(stopped).__name__}: {stopped}; partial outputs saved", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def _write_outputs(
+    args: argparse.Namespace, robot: Any, path: Any, rec: Any, results: list[tuple[str, Any]], status: int
+) -> int:
+    """Close the recording and move it to ``--save``; write the JSON and the export (each attempted).
+
+    Returns:
+        ``status``, or :data:`EXIT_FAILED` if it was 0 and an output could not be written (each
+        failure said on stderr in one line).
+    """
+    from zdpin.io import OutputAttempts, export_runs, write_json
+
+    for _, res in results:
+        if res.status == "running":  # stopped before it began
+            res.status, res.error = "interrupted", res.error or "stopped before the first step"
+    outputs = OutputAttempts()
+    if rec is not None:
+        from zdpin.recording import close_recording
+
+        with outputs.attempt("--save", args.save):
+            close_recording(rec)
+            if args.save:
+                os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link
+    records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
+    if args.json and records:
+        with outputs.attempt("--json", args.json):
+            write_json(args.json, records[0] if args.command == "run" else records)
+    if args.export and results:
+        with outputs.attempt("--export", args.export):
+            export_runs(results, args.export, per_solver=args.command == "compare")
+    return outputs.report(status, EXIT_FAILED)
 
 
 def _compare_table(results: Sequence[tuple[str, Any]]) -> str:
@@ -212,7 +306,7 @@ def _compare_table(results: Sequence[tuple[str, Any]]) -> str:
                 f"{mr.get('right_inverse', math.nan):.2e}",
                 f"{mr.get('zd', math.nan):.2e}",
                 f"{mr.get('min_norm', math.nan):.2e}",
-                f"{s['time_per_step_us']:.1f}",
+                "-" if s["time_per_step_us"] is None else f"{s['time_per_step_us']:.1f}",
             ]
         )
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -15,25 +15,50 @@ from zdpin.robot import Robot
 from zdpin.solvers import Solver
 
 Array = np.ndarray
+#: What a run's status can be: ``running`` until it ends; ``tracking-lost`` when it ran to the end but
+#: its error exceeded the tracking tolerance.
+RunStatus = Literal["running", "ok", "tracking-lost", "diverged", "singular", "interrupted", "failed"]
+STATUSES: tuple[str, ...] = ("running", "ok", "tracking-lost", "diverged", "singular", "interrupted", "failed")
 RESIDUAL_NAMES = diagnostics.Residuals._fields
 
 
-#: The per-step series a StepBlock and a RunResult share (besides the residuals).
-_SERIES = (
-    "t",
-    "q",
-    "qdot",
-    "f",
-    "r_d",
-    "rdot_d",
-    "eps",
-    "error_norm",
-    "sigma_min",
-    "manipulability",
-    "scale",
-    "damped",
-    "nullspace_norm",
+class Series(NamedTuple):
+    """One per-step series of a run: how wide a row is, where it comes from, what fills an empty row."""
+
+    name: str  #: attribute of StepBlock and RunResult, column group of exports and recordings
+    width: str  #: "" (one number per step), "nq", "nv" or "m"
+    source: str  #: the Command field it is taken from, "q" (the measured θ_k) or "" (computed per block)
+    fill: float | bool = math.nan  #: value of rows not (yet) filled
+    dtype: type = float
+    export: str = ""  #: column name in exports (default: ``name``)
+
+
+#: THE declaration of the per-step series (besides the residuals): blocks, results, buffers, the
+#: recorder and the exports take their fields from it. A new signal is one entry here (and a field of
+#: :class:`~zdpin.control.controller.Command` if the tick computes it).
+SERIES: tuple[Series, ...] = (
+    Series("t", "", ""),
+    Series("q", "nq", "q"),
+    Series("qdot", "nv", "qdot"),
+    Series("f", "m", "f"),
+    Series("r_d", "m", ""),
+    Series("rdot_d", "m", ""),
+    Series("eps", "m", "eps"),
+    Series("error_norm", "", ""),
+    Series("sigma_min", "", ""),
+    Series("manipulability", "", ""),
+    Series("scale", "", "scale", 1.0, export="velocity_scale"),
+    Series("damped", "", "damped", False, bool),
+    Series("nullspace_norm", "", "null_norm", 0.0),
 )
+SERIES_NAMES = tuple(s.name for s in SERIES)
+_SERIES = SERIES_NAMES  # the name this list had before
+
+
+def empty_series(n: int, nq: int, nv: int, m: int) -> dict[str, Array]:
+    """Arrays of n rows for every series, filled with each one's empty value."""
+    widths = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,)}
+    return {s.name: np.full((n, *widths[s.width]), s.fill, dtype=s.dtype) for s in SERIES}
 
 
 def residual_names(pinv_error: bool = False) -> tuple[str, ...]:
@@ -59,7 +84,9 @@ class Event:
 
     step: int
     t: float
-    kind: str  #: singular-enter, singular-exit, limit-exit, limit-enter, velocity-scaled, divergence, ...
+    #: singular-enter/-exit, singular-start, damped-start/-stop, reanchor, limit-exit/-enter,
+    #: velocity-scaled/-unscaled, divergence
+    kind: str
     message: str
 
 
@@ -148,7 +175,7 @@ class RunResult:
     max_error: float = math.nan
     final_error: float = math.nan
     wall_time_s: float = 0.0
-    status: str = "ok"  #: ok, diverged, singular, interrupted, failed
+    status: RunStatus = "ok"  #: one of :data:`STATUSES`
     error: str | None = None
     limit_violations: dict[str, dict[str, float]] = field(default_factory=dict)
     singular_steps: int = 0
@@ -156,12 +183,26 @@ class RunResult:
     scaled_steps: int = 0
     max_residual: dict[str, float] = field(default_factory=dict)
     min_sigma: float = math.nan
+    max_error_t: float = math.nan  #: t [s] of the largest ‖ε‖
+    tolerance: float = math.nan  #: the tracking tolerance the run was held to
     nullspace_norm: Array = field(default_factory=lambda: np.zeros(0))  #: ‖(I − XJ) z‖ per step
 
     @property
     def steps(self) -> int:
         """N: the number of steps taken (samples − 1)."""
         return max(self.steps_done - 1, 0)
+
+    def columns(self) -> dict[str, Array]:
+        """Every per-step array as export columns, in :data:`SERIES` order, then ``residual_<name>``.
+
+        Booleans become 0/1 floats; a streamed run has columns of length 0.
+        """
+        cols: dict[str, Array] = {}
+        for s in SERIES:  # this module's global: a series added to it shows here
+            values = getattr(self, s.name)
+            cols[s.export or s.name] = values.astype(float) if s.dtype is bool else values
+        cols.update({f"residual_{k}": v for k, v in self.residuals.items()})
+        return cols
 
     def event_count(self, kind: str) -> int:
         """How many events of one kind happened."""
@@ -173,10 +214,13 @@ class RunResult:
             "status": self.status,
             "error": self.error,
             "steps": self.steps,
+            "steps_done": self.steps_done,
             "max_error": self.max_error,
             "final_error": self.final_error,
             "wall_time_s": self.wall_time_s,
-            "time_per_step_us": 1e6 * self.wall_time_s / max(self.steps_done, 1),
+            "max_error_t": self.max_error_t,
+            "tolerance": self.tolerance,
+            "time_per_step_us": 1e6 * self.wall_time_s / self.steps_done if self.steps_done else None,
             "max_residual": dict(self.max_residual),
             "min_sigma": self.min_sigma,
             "singular_steps": self.singular_steps,
@@ -201,39 +245,20 @@ class RunResult:
         }
 
 
-class _Buffers:
-    """Preallocated block buffers."""
-
-    def __init__(self, B: int, nq: int, nv: int, m: int) -> None:
-        self.q = np.empty((B, nq))
-        self.qdot = np.empty((B, nv))
-        self.f = np.empty((B, m))
-        self.eps = np.empty((B, m))
-        self.J = np.empty((B, m, nv))
-        self.X = np.empty((B, nv, m))
-        self.scale = np.ones(B)
-        self.damped = np.zeros(B, dtype=bool)
-        self.null_norm = np.zeros(B)
+def empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
+    """A result with n empty rows of every series (n = 0: a streamed run), status ``running``."""
+    series: dict[str, Any] = empty_series(n, nq, nv, m)
+    known = {k: v for k, v in series.items() if k in RunResult.__dataclass_fields__}
+    result = RunResult(settings=settings, residuals={k: np.full(n, np.nan) for k in names}, status="running", **known)
+    for name in series.keys() - known.keys():  # a series declared only in SERIES (no typed field yet)
+        setattr(result, name, series[name])
+    return result
 
 
-def _empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
-    def z(*shape: int) -> Array:
-        return np.full(shape, np.nan)
-
-    return RunResult(
-        settings=settings,
-        t=z(n),
-        q=z(n, nq),
-        qdot=z(n, nv),
-        f=z(n, m),
-        r_d=z(n, m),
-        rdot_d=z(n, m),
-        eps=z(n, m),
-        error_norm=z(n),
-        residuals={k: z(n) for k in names},
-        sigma_min=z(n),
-        manipulability=z(n),
-        scale=np.ones(n),
-        damped=np.zeros(n, dtype=bool),
-        nullspace_norm=np.zeros(n),
-    )
+def make_block(k0: int, residuals: dict[str, Array], events: list[Event], columns: dict[str, Array]) -> StepBlock:
+    """A :class:`StepBlock` of the series in ``columns`` (those without a typed field become attributes)."""
+    known = {k: v for k, v in columns.items() if k in StepBlock.__dataclass_fields__}
+    block = StepBlock(k0=k0, residuals=residuals, events=events, **known)
+    for name in columns.keys() - known.keys():
+        setattr(block, name, columns[name])
+    return block

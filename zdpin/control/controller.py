@@ -1,0 +1,437 @@
+"""The controller: one MVN tick at a measured configuration, for your own control loop.
+
+    θ̇ = X (ṙ_d + κ (r_d ⊖ f(θ))) + (I − X J) z,     X ≈ J⁺(θ)
+
+:class:`Controller` is what Pink's and mink's ``solve_ik`` are to their users: call
+:meth:`Controller.step` once per control tick with the configuration you *measured* (a simulator,
+a driver, a state estimate) and send the returned :attr:`Command.qdot` to the arm. It does the
+kinematics, the command, J̇ when the solver needs it, the solver's advance to the next tick, the
+singularity guard (a damped fallback with hysteresis) and the divergence check. The measured q need
+not be the one the previous command would have reached: the estimate is advanced with the Jacobian
+at the q it is given (see ``docs/theory.md#mvn-loop``).
+
+:func:`zdpin.control.run` is a loop over a controller along a known path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+
+from zdpin.control.options import SingularPolicy, check_choice, check_nonneg, check_positive
+from zdpin.control.records import Array, Event, Step
+from zdpin.errors import ConfigError, DivergenceError, SingularityError
+from zdpin.robot import Robot
+from zdpin.solvers import Solver, make_solver
+
+#: A secondary objective z(q, t, J) projected into the null space of the task.
+NullspaceFunction = Callable[[Array, float, Array], Array]
+
+#: With ``check_residual``, ‖J X − I‖_F is checked every this many ticks (and at every guarded tick).
+RESIDUAL_EVERY = 10
+JointUpdate = Literal["euler", "second-order"]
+JOINT_UPDATES: tuple[str, ...] = ("euler", "second-order")
+
+
+class Command(NamedTuple):
+    """What one controller tick computes at the measured θ_k.
+
+    Arrays are the solver's or Pinocchio's; do not write to them.
+    """
+
+    qdot: Array  #: joint velocity command θ̇_k (nv) [rad/s or m/s]
+    f: Array  #: task value f(θ_k)
+    J: Array  #: task Jacobian J_k (m × nv)
+    X: Array  #: the pseudoinverse estimate used (nv × m): the damped one while damped
+    eps: Array  #: task error ε_k = r_d ⊖ f(θ_k)
+    scale: float = 1.0  #: velocity-limit scaling applied (1: none)
+    null_norm: float = 0.0  #: ‖(I − XJ) z‖ after scaling (0: no secondary objective)
+    damped: bool = False  #: the damped fallback made this command
+    sigma_min: float = math.nan  #: σ_min(J_k) when the guard computed it this tick (else NaN)
+    events: tuple[Event, ...] = ()  #: what happened at this tick (damped start/stop, re-anchor)
+
+
+@dataclass(frozen=True)
+class SafetyPolicy:
+    """What the controller does when the estimate or the arm leaves safe ground.
+
+    Attributes:
+        singular_threshold: σ_min(J) below this is a near-singularity [m/rad for position tasks].
+        on_singular: ``damp`` (a damped least-squares command until σ_min(J) is back above twice the
+            threshold, then restart the solver from J⁺; a singular start starts damped), ``continue``
+            (nothing), ``stop`` (raise :class:`~zdpin.errors.SingularityError`, also at the start).
+        damping: λ of the damped fallback Jᵀ(JJᵀ + λ²I)⁻¹.
+        divergence_limit: A tick raises :class:`~zdpin.errors.DivergenceError` when ‖X‖_F or ‖θ̇‖
+            exceeds this (or is not finite).
+        residual_limit: ‖J X − I‖_F above this means the estimate is no longer a right inverse.
+        check_residual: Check ``residual_limit`` every :data:`RESIDUAL_EVERY` ticks (one m×m product;
+            never for a solver damped by design such as ``dls``); :func:`run` checks it per block instead.
+        check_inputs: Check that every measured q is finite (one dot product a tick; :func:`run`, whose
+            q is its own, does not).
+        reanchor_every: Check every this many ticks whether a ZD estimate has drifted off J⁺
+            (0: never).
+        reanchor_limit: Re-anchor the estimate on J⁺ (one SVD) when σ_min(J)‖X‖_F/√m exceeds this
+            (it is at most 1 for any pseudoinverse; the chapter's scenarios stay below 0.9, see
+            ``docs/theory.md#re-anchoring``).
+    """
+
+    singular_threshold: float = 0.05
+    on_singular: SingularPolicy = "damp"
+    damping: float = 0.05
+    divergence_limit: float = 1e8
+    residual_limit: float = 0.5
+    check_residual: bool = True
+    check_inputs: bool = True
+    reanchor_every: int = 50
+    reanchor_limit: float = 1.3
+
+    def __post_init__(self) -> None:
+        check_nonneg("singular_threshold", self.singular_threshold)
+        check_choice("on_singular", self.on_singular, ("damp", "continue", "stop"))
+        for name in ("damping", "divergence_limit", "residual_limit", "reanchor_limit"):
+            check_positive(name, getattr(self, name))
+        if not (isinstance(self.reanchor_every, (int, np.integer)) and self.reanchor_every >= 0):
+            raise ConfigError(f"reanchor_every must be an integer >= 0, got {self.reanchor_every!r}")
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The settings of the loop around the solver (not the solver's own, nor the run's length).
+
+    Attributes:
+        kappa: Position-feedback gain κ [1/s], ≥ 0.
+        velocity_limit: Joint velocity limits (nv) [rad/s]: a command exceeding one is scaled down
+            uniformly (``None``: no scaling).
+        joint_update: ``euler`` (the chapter's: θ̇ = X(ṙ_d + κε)) or ``second-order``
+            (θ̇ = X(ṙ_d + κε − ½τJ̇(θ, θ̇⁰)θ̇⁰) with θ̇⁰ the Euler command: with q ⊕ τθ̇ the task
+            moves by τ(ṙ_d + κε) to O(τ³); see ``docs/theory.md#second-order-update``).
+        safety: The :class:`SafetyPolicy` (singularities, divergence, drift).
+    """
+
+    kappa: float = 0.0
+    velocity_limit: tuple[float, ...] | None = None
+    joint_update: JointUpdate = "euler"
+    safety: SafetyPolicy = field(default_factory=SafetyPolicy)
+
+    def __post_init__(self) -> None:
+        check_nonneg("kappa", self.kappa)
+        check_choice("joint_update", self.joint_update, JOINT_UPDATES)
+        if not isinstance(self.safety, SafetyPolicy):
+            raise ConfigError(f"safety must be a SafetyPolicy, got {type(self.safety).__name__}")
+        if self.velocity_limit is not None:
+            v = np.asarray(self.velocity_limit, dtype=float)
+            if v.ndim != 1 or not np.all(v > 0):
+                raise ConfigError(f"velocity_limit must be a list of values > 0, got {self.velocity_limit!r}")
+
+
+def mvn_step(
+    robot: Robot,
+    X_of: Callable[[Array], Array],
+    q: Array,
+    r_d: Array,
+    rdot_d: Array,
+    kappa: float,
+    nullspace: NullspaceFunction | None = None,
+    t: float = 0.0,
+    velocity_limit: Array | None = None,
+    second_order_tau: float | None = None,
+) -> Step:
+    """One MVN step, pure: f, J, X, ε and θ̇ at configuration q (no guard, no solver advance).
+
+    Args:
+        robot: The arm.
+        X_of: Gives the estimate X_k from J_k (a solver's ``estimate``).
+        q: θ_k (nq).
+        r_d: r_d(t_k) (m).
+        rdot_d: ṙ_d(t_k) (m), or the feed-forward rate in its place.
+        kappa: κ [1/s].
+        nullspace: Optional secondary objective z(q, t, J) (nv); adds (I − XJ) z.
+        t: t_k [s] (for the secondary objective).
+        velocity_limit: Optional joint velocity limits (nv): the command is scaled uniformly so
+            that no joint exceeds its limit.
+        second_order_tau: τ [s] of the second-order joint update θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰),
+            θ̇⁰ = Xv (``None``: the Euler command θ̇ = Xv); see ``docs/theory.md#second-order-update``.
+    """
+    f, J = robot.kinematics(q)
+    eps = robot.task_error(r_d, f)
+    X = X_of(J)
+    v = rdot_d + eps * kappa if kappa else rdot_d
+    # ndarray.dot, not @: on 3×7 operands matmul's ufunc dispatch costs ~0.7 µs more per call
+    qdot = X.dot(v)
+    if second_order_tau is not None:  # one correction pass: (J + ½τJ̇(θ, θ̇)) θ̇ = v to second order
+        qdot = X.dot(v - (0.5 * second_order_tau) * robot.jacobian_dot(q, qdot).dot(qdot))
+    null_norm = 0.0
+    if nullspace is not None:
+        z = nullspace(q, t, J)
+        qdot_null = z - X.dot(J.dot(z))
+        qdot = qdot + qdot_null
+        null_norm = float(np.linalg.norm(qdot_null))
+    scale = 1.0
+    if velocity_limit is not None:
+        ratio = float(np.max(np.abs(qdot) / velocity_limit))
+        if ratio > 1.0:
+            scale = 1.0 / ratio
+            qdot = qdot * scale
+            null_norm *= scale
+    return Step(f, J, X, eps, qdot, scale, null_norm)
+
+
+class Controller:
+    """The MVN loop's tick at a measured configuration: one call per control period.
+
+    Args:
+        robot: The arm (its task sets m).
+        solver: A solver object, or a solver name made with ``tau`` and ``solver_options``.
+        settings: :class:`ControlSettings` (κ, velocity limits, joint update, and its
+            :class:`SafetyPolicy`); keyword arguments of either may be given instead, e.g.
+            ``kappa=10, on_singular="stop"``.
+        nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
+        tau: Sampling period τ [s] when ``solver`` is a name (default 1 ms; a solver object brings its own).
+        **options: Fields of :class:`ControlSettings` and :class:`SafetyPolicy`, then solver options
+            (e.g. ``h=0.3``).
+
+    Example:
+        >>> ctrl = Controller(robot, "tdtzd-u", tau=1e-3, kappa=10.0)  # doctest: +SKIP
+        >>> ctrl.reset(q_measured)  # doctest: +SKIP
+        >>> cmd = ctrl.step(q_measured, r_d, rdot_d, t)  # doctest: +SKIP
+        >>> driver.send_velocity(cmd.qdot)  # doctest: +SKIP
+
+    Raises:
+        ConfigError: A setting outside its range, solver options with a solver object.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        solver: Solver | str = "tdtzd-u",
+        settings: ControlSettings | None = None,
+        *,
+        nullspace: NullspaceFunction | None = None,
+        tau: float | None = None,
+        **options: Any,
+    ) -> None:
+        loop = {k: options.pop(k) for k in list(options) if k in ControlSettings.__dataclass_fields__}
+        safety = {k: options.pop(k) for k in list(options) if k in SafetyPolicy.__dataclass_fields__}
+        if settings is None:
+            if safety and "safety" not in loop:
+                loop["safety"] = SafetyPolicy(**safety)
+            elif safety:
+                raise ConfigError(f"settings {sorted(safety)} given with a SafetyPolicy object")
+            settings = ControlSettings(**loop)
+        elif loop or safety:
+            raise ConfigError(f"settings {sorted(loop) + sorted(safety)} given with a ControlSettings object")
+        if isinstance(solver, str):
+            solver = make_solver(solver, tau=1e-3 if tau is None else tau, **options)
+        elif options:
+            raise ConfigError(f"solver options {sorted(options)} given with a solver object")
+        elif tau is not None and not math.isclose(solver.tau, tau):
+            raise ConfigError(f"the solver was made with tau = {solver.tau} but tau = {tau} was given")
+        vlim = None if settings.velocity_limit is None else np.asarray(settings.velocity_limit, dtype=float)
+        if vlim is not None and vlim.shape != (robot.nv,):  # +inf allowed: a joint without a limit
+            raise ConfigError(f"velocity_limit must have nv = {robot.nv} values, got {vlim.size}")
+        self.robot = robot
+        self.solver = solver
+        self.settings = settings
+        self.safety = safety_ = settings.safety
+        self.nullspace = nullspace
+        self._vlim = vlim
+        self._damped_solver = make_solver("dls", tau=solver.tau, damping=safety_.damping)
+        self._check_q = safety_.check_inputs
+        # a solver that is damped by design is never "lost" for not being an exact right inverse
+        self._check_residual = safety_.check_residual and getattr(solver, "damping", None) is None
+        thr = safety_.singular_threshold
+        # ‖X‖_F ≥ 1/σ_min: σ_min is computed exactly only when ‖X‖_F² exceeds this
+        self._screen = (1.0 / thr) ** 2 if thr > 0 and safety_.on_singular != "continue" else math.inf
+        self._limit2 = safety_.divergence_limit**2
+        self._reanchor_xx = math.inf  # ‖X‖_F² that calls for a drift check before the next due one
+        self._second_order_tau = solver.tau if settings.joint_update == "second-order" else None
+        self._k = -1
+        self._damping = False
+        self._estimate: Callable[[Array], Array] = solver.estimate
+
+    # -- state -----------------------------------------------------------------------------------
+
+    @property
+    def tau(self) -> float:
+        """Sampling period τ [s] (the solver's)."""
+        return self.solver.tau
+
+    @property
+    def ticks(self) -> int:
+        """Ticks since the last :meth:`reset`."""
+        return self._k + 1
+
+    @property
+    def damping_active(self) -> bool:
+        """Whether the damped fallback is commanding (until σ_min(J) recovers)."""
+        return self._damping
+
+    def reset(self, q: Sequence[float] | Array) -> tuple[Event, ...]:
+        """Start (again) at the measured configuration q: the solver restarts from J(q)⁺.
+
+        A singular or near-singular start is handled by the singularity policy from the first
+        tick: ``damp`` starts damped, ``stop`` raises, ``continue`` starts from J⁺ regardless.
+
+        Returns:
+            The events of the start (``singular-start`` when it starts damped).
+
+        Raises:
+            SingularityError: ``on_singular="stop"`` and σ_min(J(q)) below the threshold.
+        """
+        q = self.robot.check_q(q, "q")
+        _, J = self.robot.kinematics(q)
+        self._k = -1
+        self._damping = False
+        self._estimate = self.solver.estimate
+        self._damped_solver.reset(J)
+        s = self.safety
+        sig = float(np.linalg.svd(J, compute_uv=False)[-1])
+        self._reanchor_xx = s.reanchor_limit**2 * J.shape[0] / sig**2 if sig > 0 else math.inf
+        if sig < s.singular_threshold and s.on_singular != "continue":
+            if s.on_singular == "stop":
+                raise SingularityError(
+                    f"singular start: sigma_min(J) = {sig:.3g} < {s.singular_threshold:g} at q0", step=0
+                )
+            self._damping = True
+            self._estimate = self._damped_solver.estimate
+            return (Event(0, 0.0, "singular-start", f"sigma_min(J) = {sig:.3g}: starting damped"),)
+        self.solver.reset(J)
+        return ()
+
+    # -- the tick --------------------------------------------------------------------------------
+
+    def step(self, q: Array, r_d: Array, rdot_d: Array, t: float = 0.0) -> Command:
+        """One tick at the measured θ_k: the command θ̇_k, and the solver advanced to t_{k+1}.
+
+        Args:
+            q: The measured configuration θ_k (nq), e.g. from a driver; need not be the one the
+                last command aimed for.
+            r_d: Desired task value r_d(t_k) (m) [m].
+            rdot_d: Its rate ṙ_d(t_k) (m) [m/s], or the feed-forward in its place.
+            t: t_k [s], for the secondary objective and the events.
+
+        Raises:
+            DivergenceError: ‖X‖_F or ‖θ̇‖ above the divergence limit or not finite, or (with
+                ``check_residual``) ‖J X − I‖_F above the residual limit.
+            SingularityError: ``on_singular="stop"`` and σ_min(J) below the threshold.
+            StateError: Before :meth:`reset`.
+        """
+        self._k += 1
+        if self._check_q and not math.isfinite(q.dot(q)):  # a measurement may be NaN (0.3 µs)
+            self._check_inputs(q, r_d, rdot_d)
+        cmd = self._command(q, r_d, rdot_d, t, self._estimate)
+        X, qdot = cmd.X, cmd.qdot
+        xx = float(np.vdot(X, X))
+        if not (xx < self._limit2 and qdot.dot(qdot) < self._limit2):
+            self._check_inputs(q, r_d, rdot_d)  # only now: a NaN measurement is not the solver's fault
+            raise self._diverged(xx, qdot, t)
+        if xx > self._screen or self._damping:  # rare: near a singularity, or damped
+            cmd = self._guard(cmd, q, r_d, rdot_d, t)
+        elif self._check_residual and self._k % RESIDUAL_EVERY == 0:
+            self._check_right_inverse(cmd)
+        if not self._damping:
+            self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
+            every = self.safety.reanchor_every
+            # ‖X‖_F² against the σ_min(J)² of the last check: one comparison per tick
+            if every and (xx > self._reanchor_xx or self._k % every == every - 1):
+                event = self._reanchor_if_drifted(cmd.J, t)
+                if event is not None:
+                    cmd = cmd._replace(events=(*cmd.events, event))
+        return cmd
+
+    def _command(self, q: Array, r_d: Array, rdot_d: Array, t: float, estimate: Callable[[Array], Array]) -> Command:
+        st = mvn_step(
+            self.robot,
+            estimate,
+            q,
+            r_d,
+            rdot_d,
+            self.settings.kappa,
+            self.nullspace,
+            t,
+            self._vlim,
+            self._second_order_tau,
+        )
+        return Command(st.qdot, st.f, st.J, st.X, st.eps, st.scale, st.null_norm, self._damping)
+
+    def _guard(self, cmd: Command, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
+        """The singularity guard: σ_min(J) exactly, the damped fallback in and out (hysteresis)."""
+        s = self.safety
+        sig = float(np.linalg.svd(cmd.J, compute_uv=False)[-1])
+        events: tuple[Event, ...] = ()
+        if sig < s.singular_threshold:
+            if s.on_singular == "stop":
+                raise SingularityError(
+                    f"sigma_min(J) = {sig:.3g} < {s.singular_threshold:g} at step {self._k} (t = {t:g} s)",
+                    step=self._k,
+                )
+            if not self._damping:
+                self._damping = True
+                self._estimate = self._damped_solver.estimate
+                # the damped command keeps the null-space term and the velocity limit
+                cmd = self._command(q, r_d, rdot_d, t, self._estimate)
+                events = (Event(self._k, t, "damped-start", f"sigma_min(J) = {sig:.3g}: damped fallback"),)
+        elif self._damping and sig > 2.0 * s.singular_threshold:  # leave well clear of the region
+            self._damping = False
+            self._estimate = self.solver.estimate
+            self.solver.reset(cmd.J)
+            events = (Event(self._k, t, "damped-stop", f"sigma_min(J) = {sig:.3g}: solver restarted from J+"),)
+        elif self._check_residual and not self._damping:
+            self._check_right_inverse(cmd)
+        return cmd._replace(sigma_min=sig, events=events)
+
+    def _check_right_inverse(self, cmd: Command) -> None:
+        R = cmd.J.dot(cmd.X)
+        R.flat[:: R.shape[0] + 1] -= 1.0
+        r = math.sqrt(float(np.vdot(R, R)))
+        if not r <= self.safety.residual_limit:
+            raise DivergenceError(
+                f"solver {self.solver.name!r} diverged at step {self._k}: it lost the pseudoinverse, "
+                f"||J X - I||_F = {r:.3g} > {self.safety.residual_limit:g}",
+                step=self._k,
+                solver=self.solver.name,
+            )
+
+    def _reanchor_if_drifted(self, J: Array, t: float) -> Event | None:
+        """Restart the estimate from J⁺ when it has drifted to a much larger right inverse.
+
+        A ZD estimate started at J_0⁺ stays in the row space of J_0 and follows J_0ᵀ(J_k J_0ᵀ)⁻¹,
+        which grows without bound as J_k turns away from J_0 (see ``docs/theory.md#row-space-drift``).
+        Every pseudoinverse has σ_min(J)‖J⁺‖_F ≤ √m; the estimate is re-anchored when σ_min(J)‖X‖_F
+        exceeds ``reanchor_limit``·√m. σ_min comes from the m×m Gram matrix every ``reanchor_every``
+        ticks; in between, a tick whose ‖X‖_F² exceeds the bound at the last σ_min checks at once.
+        """
+        X = self.solver.X  # the stored estimate X_{k+1}: nothing is computed for direct solvers
+        m = J.shape[0]
+        sig2 = max(float(np.linalg.eigvalsh(J.dot(J.T))[0]), 0.0)
+        limit = self.safety.reanchor_limit
+        ratio = math.sqrt(sig2 * float(np.vdot(X, X)) / m)
+        self._reanchor_xx = limit**2 * m / sig2 if sig2 > 0 else math.inf
+        if not ratio > limit:
+            return None
+        self.solver.reset(J)
+        return Event(
+            self._k + 1,
+            t + self.tau,
+            "reanchor",
+            f"sigma_min(J) ||X||_F / sqrt(m) = {ratio:.3g} > {limit:g}: estimate restarted from J+",
+        )
+
+    def _check_inputs(self, q: Array, r_d: Array, rdot_d: Array) -> None:
+        for name, value in (("q", q), ("r_d", r_d), ("rdot_d", rdot_d)):
+            if not np.all(np.isfinite(value)):
+                raise ConfigError(f"{name} given at tick {self._k} is not finite: {np.asarray(value).tolist()}")
+
+    def _diverged(self, xx: float, qdot: Array, t: float) -> DivergenceError:
+        k = self._k
+        return DivergenceError(
+            f"solver {self.solver.name!r} diverged at step {k} (t = {t:g} s): "
+            f"||X||_F = {math.sqrt(xx) if math.isfinite(xx) else xx:.3g}, "
+            f"||qdot|| = {float(np.linalg.norm(qdot)):.3g}",
+            step=k,
+            solver=self.solver.name,
+        )
