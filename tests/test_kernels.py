@@ -130,6 +130,26 @@ def test_allocate_checks_the_velocity_limits_and_block() -> None:
         allocate(model, L.BufferLayout(7, 7, 3), TickSettings(tau=TAU, steps=1), block=0)
 
 
+def test_a_solver_with_zd_options_is_refused() -> None:
+    from types import SimpleNamespace
+
+    class WithOptions:
+        name = "edtzd-k"
+        h = 0.3
+        options = SimpleNamespace(plain=False)
+
+    class Activated:
+        name = "ctzd"
+        h = 0.3
+        activation = SimpleNamespace(is_linear=False)
+
+    for solver in (WithOptions(), Activated()):
+        with pytest.raises(ConfigError, match="has an activation, integral term or noise"):
+            model_for(solver)
+    WithOptions.options = SimpleNamespace(plain=True)
+    assert model_for(WithOptions()).kind == L.ZEAD
+
+
 def test_a_solver_without_kernel_is_refused_with_the_list() -> None:
     class Mine:  # model_for reads the name (and h, options) of any solver object
         name = "mine"

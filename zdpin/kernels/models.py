@@ -134,16 +134,25 @@ TAYLOR_DIFFERENCE = (11.0 / 6.0, -3.0, 1.5, -1.0 / 3.0)
 
 
 def model_for(solver: object) -> KernelModel:
-    """The kernel model of a solver object of today's registry.
+    """The kernel model of a solver object of the registry.
 
     Args:
         solver: A :class:`zdpin.solvers.Solver` (its ``name``, ``h``, ``tau`` and options are read).
 
     Raises:
-        ConfigError: A solver the kernels do not know (the message lists those they do).
+        ConfigError: A solver the kernels do not know (the message lists those they do), or one with
+            an activation, an integral term or noise (the kernels have the plain models only).
     """
     name = str(getattr(solver, "name", type(solver).__name__))
     h = float(getattr(solver, "h", math.nan))
+    options = getattr(solver, "options", None)
+    activation = getattr(solver, "activation", None)
+    if (options is not None and not getattr(options, "plain", True)) or (
+        activation is not None and not getattr(activation, "is_linear", True)
+    ):
+        raise ConfigError(
+            f"solver {name!r} has an activation, integral term or noise: the kernels have the plain models only"
+        )
     formula = getattr(solver, "zead", None)
     if formula is not None and hasattr(formula, "coefficients"):
         return _zead_model(solver, name, h, formula)
@@ -187,12 +196,7 @@ def _zead_model(solver: object, name: str, h: float, formula: object) -> KernelM
     Its schedule: before the formula has its history (k < s − 2) Euler or Newton steps (``start``);
     J̇ known, or by the difference ``difference`` once J_{k−p} exists and J_k − J_{k−1} before.
 
-    Raises:
-        ConfigError: An activation, an integral term or noise (not in the kernel).
     """
-    options = getattr(solver, "options", None)
-    if options is not None and not getattr(options, "plain", True):
-        raise ConfigError(f"solver {name!r} has an activation, integral term or noise: no compiled kernel for those")
     c = tuple(float(x) for x in formula.coefficients)  # type: ignore[attr-defined]
     known = bool(getattr(solver, "jdot_known", True))
     newton = getattr(solver, "start", "euler") == "newton"
