@@ -193,6 +193,8 @@ class _Run:
         rotation = data.oMf[fid].rotation
         concat, log3 = np.concatenate, pin.log3
         nullspace = self.nullspace
+        plain = not pose and nullspace is None
+        NEED_CORRECTION, NEED_JDOT, LAST_STEP = L.NEED_CORRECTION, L.NEED_JDOT, L.LAST_STEP
         z = view(S, L.O_Z, nv)
         v, dq = view(S, L.O_V, nv), view(S, L.O_DQ, nv)
         in_kernel = self.settings.integrate
@@ -227,22 +229,25 @@ class _Run:
                 filled = 0
                 for i in range(count):
                     J6 = jac(model, data, q, fid, _LWA)
-                    fe = concat((position, log3(rotation))) if pose else position
-                    if nullspace is not None:
-                        z[:] = nullspace(q, float(t_blk[i]), J6[:m])
-                    code = tick(S, J6, fe, q)
-                    while code == L.NEED_CORRECTION:
-                        jtv(model, data, q, v)
-                        ufp(model, data, fid)
-                        code = correct(S, gjtv(model, data, fid, _LWA), q)
+                    if plain:  # position task, no null space: the common case, nothing else per step
+                        code = tick(S, J6, position, q)
+                    else:
+                        fe = concat((position, log3(rotation))) if pose else position
+                        if nullspace is not None:
+                            z[:] = nullspace(q, float(t_blk[i]), J6[:m])
+                        code = tick(S, J6, fe, q)
                     if code:
-                        if code == L.NEED_JDOT:
+                        while code == NEED_CORRECTION:
+                            jtv(model, data, q, v)
+                            ufp(model, data, fid)
+                            code = correct(S, gjtv(model, data, fid, _LWA), q)
+                        if code == NEED_JDOT:
                             jtv(model, data, q, v)
                             ufp(model, data, fid)
                             advance(S, gjtv(model, data, fid, _LWA), q)
-                        elif code == L.LAST_STEP:
+                        elif code == LAST_STEP:
                             break
-                        else:
+                        elif code:
                             raise self._failure(code, k0 + i)
                     if not in_kernel:
                         q = integ(model, q, dq)
