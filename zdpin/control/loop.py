@@ -172,7 +172,7 @@ def run(
     Raises:
         DivergenceError: the estimate or the command blew up; ``exc.result`` holds the steps before.
         SingularityError: with ``on_singular="stop"``; ``exc.result`` likewise.
-        Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
+        Exception: Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
     """
     opts = options or RunOptions()
     if isinstance(solver, str):
