@@ -1,4 +1,4 @@
-"""Residual and conditioning diagnostics of a pseudoinverse estimate (SPEC §2).
+"""Residual and conditioning diagnostics of a pseudoinverse estimate (docs/theory.md#diagnostics).
 
 Every function takes one step (J of shape (m, n), X of shape (n, m)) or a stack of steps
 (J of shape (..., m, n), X of shape (..., n, m)) and works on the whole stack with batched

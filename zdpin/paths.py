@@ -1,4 +1,4 @@
-"""Desired end-effector paths r_d(t) with analytic velocity ṙ_d(t) (SPEC §4).
+"""Desired end-effector paths r_d(t) with analytic velocity ṙ_d(t) (docs/theory.md#paths).
 
 Every path is placed relative to the arm's start: it begins at ``start`` (the initial
 end-effector position) and moves in the plane spanned by two unit vectors ``u``, ``w``
@@ -117,7 +117,7 @@ class PlanarShape(DesiredPath):
 
 
 class Square(PlanarShape):
-    """The chapter's square (SPEC §4).
+    """The chapter's square (docs/theory.md#paths).
 
     The start is the square's top-right corner; the path runs counterclockwise, first −u, then
     −w, then +u, then +w, each side in ``period``/4 at constant speed, and repeats with that period.

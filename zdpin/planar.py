@@ -163,7 +163,7 @@ def planar_urdf(
 
 
 def planar_tip(lengths: Sequence[float], q: np.ndarray) -> np.ndarray:
-    """Analytic tip position (x, y) [m] of a planar chain (SPEC §3)."""
+    """Analytic tip position (x, y) [m] of a planar chain (docs/theory.md#robots)."""
     phi = np.cumsum(np.asarray(q, dtype=float))
     ls = np.asarray(lengths, dtype=float)
     return np.array([np.sum(ls * np.cos(phi)), np.sum(ls * np.sin(phi))])

@@ -1,4 +1,4 @@
-"""The chapter's two reference scenarios (SPEC §5) as presets, and the measured-vs-stated table.
+"""The chapter's two reference scenarios (docs/theory.md#scenarios) as presets, and the measured-vs-stated table.
 
 S1: five-link arm, square of side 2.4 m in T = 20 s, τ = 1 ms, h = 0.3, κ = 0; models
 ``tdtzd-u`` (main), ``edtzd-u``, ``edtzd-k``, ``newton``.
@@ -63,7 +63,7 @@ class Scenario:
         return self.period
 
     def path(self, robot: Robot) -> Square:
-        """The square from the arm's initial tip position (its top-right corner, SPEC §4)."""
+        """The square from the arm's initial tip position (its top-right corner, docs/theory.md#paths)."""
         return Square(robot.fk(np.array(self.q0)), self.side, self.period)
 
 
@@ -160,7 +160,7 @@ def run_scenario(
         sinks: Gives the sinks of each model run (e.g. a recorder with one entity prefix per model).
         progress: Progress bar per run.
         **overrides: Change a setting of every run (``tau``, ``kappa``, ``h``) — for the studies that
-            explain a difference (SPEC §5), never to make a figure match.
+            explain a difference (docs/theory.md#s1), never to make a figure match.
 
     Returns:
         One :class:`ScenarioResult` per model run.
@@ -237,7 +237,7 @@ def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> 
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths)), *(fmt.format(*row) for row in rows)])
 
 
-#: The studies that explain where a scenario's error comes from (SPEC §5): the same runs with the
+#: The studies that explain where a scenario's error comes from (docs/theory.md#s1): the same runs with the
 #: exact pseudoinverse (what the forward-Euler joint update alone costs), with τ/10 (an O(τ) share
 #: shrinks tenfold), and with position feedback κ > 0.
 EXPLAIN_KAPPA = 10.0

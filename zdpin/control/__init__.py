@@ -1,4 +1,4 @@
-"""The pseudoinverse-based minimum-velocity-norm (MVN) loop with position feedback (SPEC §1).
+"""The pseudoinverse-based minimum-velocity-norm (MVN) loop with position feedback (docs/theory.md#mvn-loop).
 
     θ̇ = X (ṙ_d + κ (r_d − f(θ))) + (I − X J) z,     X ≈ J⁺(θ)
 

@@ -133,7 +133,7 @@ def _warn_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOpt
     if opts.kappa > 0 and gamma is not None and gamma < 10 * opts.kappa:
         warnings.warn(
             f"gamma = h/tau = {gamma:g} 1/s is not much larger than kappa = {opts.kappa:g} 1/s: the cascade "
-            "of SPEC §1 needs the inner (pseudoinverse) loop much faster than the outer one (gamma >= 10 kappa)",
+            "of docs/theory.md#mvn-loop needs the inner (X) loop much faster than the outer one (gamma >= 10 kappa)",
             ZdpinWarning,
             stacklevel=3,
         )
@@ -153,7 +153,7 @@ def run(
     nullspace: NullspaceFunction | None = None,
     **solver_options: Any,
 ) -> RunResult:
-    """Run the MVN scheme of SPEC §1 along ``path``.
+    """Run the MVN scheme of docs/theory.md#mvn-loop along ``path``.
 
     Args:
         robot: The arm (its task sets m).

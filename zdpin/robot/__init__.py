@@ -4,7 +4,7 @@ A :class:`Robot` holds one Pinocchio model and data (fixed base, chosen joints l
 frame and the task kind, and offers what the MVN loop needs at each step: f(q), J(q) in
 ``LOCAL_WORLD_ALIGNED`` rows, J̇(q, v), the configuration step q ⊕ v·dt, limits, singular values.
 
-Tasks (SPEC §3):
+Tasks (docs/theory.md#robots):
 
 - ``planar``: the frame origin's (x, y), m = 2;
 - ``position``: the frame origin's (x, y, z), m = 3;

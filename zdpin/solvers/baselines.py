@@ -1,4 +1,4 @@
-"""Baselines and the library's own models (beyond the chapter, SPEC §2).
+"""Baselines and the library's own models (beyond the chapter, docs/theory.md#models).
 
 - ``pinv``: X_k = J_k⁺ by SVD, the conventional baseline (chapter).
 - ``dls``: damped least squares X_k = J_kᵀ (J_k J_kᵀ + λ² I)⁻¹ (beyond the chapter).

@@ -1,4 +1,4 @@
-"""The chapter's zeroing-dynamics (ZD) pseudoinverse models (SPEC §2).
+"""The chapter's zeroing-dynamics (ZD) pseudoinverse models (docs/theory.md#models).
 
 All of them zero the residual X J X − X of the Getz–Marsden dynamics
 

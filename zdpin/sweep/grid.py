@@ -5,7 +5,7 @@ Cartesian product of its axes, and the grid is the union of its products in orde
 come out identical are kept once). A point is a dict with every name of :data:`PARAMS`
 (``None`` where the point leaves the default of the run to the library).
 
-A ``scenario`` point (SPEC §5) takes the robot, q_0, the square path, T and κ of the preset.
+A ``scenario`` point (docs/theory.md#scenarios) takes the robot, q_0, the square path, T and κ of the preset.
 Its solver, τ and h are the grid's where given; the rest come from the preset's runs, one point
 per run: ``scenario=S2`` alone is the chapter's four S2 runs, ``scenario=S2, solver=edtzd-k``
 its two ``edtzd-k`` runs (τ = 10 ms and 1 ms), ``scenario=S1, tau=1e-2`` the four S1 models at
@@ -50,7 +50,7 @@ class Param:
 
 
 PARAMS: dict[str, Param] = {
-    "scenario": Param("str", None, "a preset of SPEC §5 (S1, S2): robot, q0, square path, T and κ"),
+    "scenario": Param("str", None, "a preset of docs/theory.md#scenarios (S1, S2): robot, q0, square path, T and κ"),
     "robot": Param("str", "planar5", "a named arm (`zdpin robots`) or a URDF path"),
     "task": Param("str", None, "planar, position or pose (default per robot)"),
     "frame": Param("str", None, "task frame (default: the robot's tool frame)"),
