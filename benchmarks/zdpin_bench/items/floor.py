@@ -1,0 +1,63 @@
+"""Item 2: the whole zdpin step vs the Pinocchio floor (FK + frame Jacobian + integrate)."""
+
+from __future__ import annotations
+
+from zdpin_bench import cases
+from zdpin_bench.harness import Bench, median, median_ratio, ratio_spread
+from zdpin_bench.table import Row
+
+NUMBER = 2
+TITLE = "The whole zdpin step vs the Pinocchio floor on planar5 (S1) and the Panda (circle)."
+
+
+def available() -> str | None:
+    """Always available."""
+    return None
+
+
+def run(bench: Bench, quick: bool) -> list[Row]:
+    """The zdpin step, the floor and the bare Python MVN loop, interleaved."""
+    duration, repeats = (2.0, 3) if quick else (10.0, 9)
+    steps = round(duration / cases.TAU)
+    robot5, path5, q05 = cases.s1()
+    pr, pp = cases.panda_circle()
+    rows = []
+    for label, robot, path, q0, kappa in (
+        ("planar5 S1 square", robot5, path5, q05, 0.0),
+        ("Panda circle κ=10", pr, pp, pr.q_reference, 10.0),
+    ):
+        times = bench.interleaved(
+            {
+                "zdpin": cases.zdpin_run(bench, robot, path, q0, duration, kappa),
+                "floor": cases.floor(bench, robot, q0, steps),
+                "bare": cases.bare_loop(bench, robot, path, q0, steps, kappa),
+            },
+            repeats,
+        )
+        ratio = median_ratio(times["zdpin"], times["floor"])
+        floor = 1e6 * median(times["floor"])
+        rows.append(
+            Row(
+                "2 floor",
+                f"{label}: zdpin step (tdtzd-u) vs FK + J + integrate",
+                1e6 * median(times["zdpin"]),
+                floor,
+                "µs",
+                ratio,
+                "≤ 8× floor",
+                ratio <= 8.0,
+                ratio_spread(times["zdpin"], times["floor"]),
+            )
+        )
+        rows.append(
+            Row(
+                "2 floor",
+                f"{label}: bare Python MVN loop (no checks, buffers, diagnostics)",
+                1e6 * median(times["bare"]),
+                floor,
+                "µs",
+                median_ratio(times["bare"], times["floor"]),
+                spread=ratio_spread(times["bare"], times["floor"]),
+            )
+        )
+    return rows

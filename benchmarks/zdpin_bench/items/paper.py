@@ -1,0 +1,32 @@
+"""Item 5: end to end, ``zdpin paper`` (S1 and S2, every model) in a fresh process."""
+
+from __future__ import annotations
+
+import tempfile
+
+from zdpin_bench import cases
+from zdpin_bench.harness import Bench, median
+from zdpin_bench.table import Row
+
+NUMBER = 5
+TITLE = "zdpin paper (S1 and S2, every model) wall time, start-up included."
+
+
+def available() -> str | None:
+    """Always available."""
+    return None
+
+
+def run(bench: Bench, quick: bool) -> list[Row]:
+    """Wall and CPU time (user + system) of ``zdpin paper --no-progress``, median of the repeats."""
+    repeats = 1 if quick else 3
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [
+            bench.subprocess_times([*cases.zdpin_command(), "paper", "--no-progress"], cwd=tmp) for _ in range(repeats)
+        ]
+    wall = median([w for w, _ in runs])
+    cpu = median([c for _, c in runs])
+    return [
+        Row("5 end to end", "zdpin paper (S1 + S2, 168k steps), wall", wall, 5.0, "s", wall / 5.0, "< 5 s", wall < 5.0),
+        Row("5 end to end", "zdpin paper, CPU time (user + sys)", cpu, 5.0, "s", cpu / 5.0, "< 5 s", cpu < 5.0),
+    ]
