@@ -125,3 +125,38 @@ def test_integration_enhanced_and_settling_figures(stability: ModuleType) -> Non
     taylor = stability.FORMULAS["taylor (4-instant, a = 1/2)"]
     assert f"0 < h₂ < {stability.h2_limit(taylor, 0.1):.4f}" in text
     assert f"{stability.sbp_settling_bound(0.5):.4f}" in text
+
+
+@pytest.mark.parametrize("name", ["edtzd-k", "tdtzd-u"])
+def test_chapter_models_follow_the_oblique_right_inverse(name: str) -> None:
+    """docs/theory.md#row-space-drift: from J_0⁺ the estimate follows J_0ᵀ(J_k J_0ᵀ)⁻¹, not J_k⁺."""
+    import numpy as np
+
+    from zdpin.solvers import make_solver
+
+    rng = np.random.default_rng(3)
+    A, B = 2.0 * rng.standard_normal((2, 5)), rng.standard_normal((2, 5))
+    tau, steps = 1e-2, 300
+    solver = make_solver(name, tau=tau, h=0.3)
+    solver.reset(A)
+    for k in range(steps):
+        t = k * tau
+        solver.estimate(A + B * np.sin(t))
+        solver.step(A + B * np.sin(t), B * np.cos(t))
+    J = A + B * np.sin(steps * tau)
+    X = solver.estimate(J)
+    oblique = A.T @ np.linalg.inv(J @ A.T)
+    to_oblique, to_pinv = np.linalg.norm(X - oblique), np.linalg.norm(X - np.linalg.pinv(J))
+    assert to_oblique < 1e-2 * to_pinv, (to_oblique, to_pinv)
+
+
+def test_stated_noise_figures(stability: ModuleType) -> None:
+    """docs/theory.md#noise-tolerant: c/γ, rejection by the integral, b/λ, and the h₂ edge."""
+    euler = stability.FORMULAS["euler"]
+    taylor = stability.FORMULAS["taylor (4-instant, a = 1/2)"]
+    assert stability.simulate_scalar(euler, 0.3, noise=1e-3) == pytest.approx(1e-3 / 0.3, rel=1e-9)
+    assert abs(stability.simulate_scalar(euler, 0.3, 0.1, noise=1e-3)) < 1e-12
+    assert stability.simulate_scalar(euler, 0.3, 0.1, b=1e-6) == pytest.approx(1e-5, rel=1e-6)
+    edge = stability.h2_limit(taylor, 0.1)
+    assert abs(stability.simulate_scalar(taylor, 0.1, 0.98 * edge)) < 1e-6
+    assert not abs(stability.simulate_scalar(taylor, 0.1, 1.02 * edge)) < 1e6

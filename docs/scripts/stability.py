@@ -145,6 +145,47 @@ def residual_slopes(c: list[Frac], h: float, taus: tuple[float, ...] = (1e-2, 5e
     return out
 
 
+def simulate_scalar(c: list[Frac], h: float, h2: float = 0.0, noise: float = 0.0, b: float = 0.0, steps: int = 20000):
+    """The linearised scalar rule Σ_j c_j e_{k+1−j} = −h e_k − h₂ Σ_{i≤k} e_i + ν_k, from e = 1.
+
+    ν_k = noise + b k is the additive noise already multiplied by τ (constant ``noise``, linear slope ``b``).
+    Returns the last value of e.
+    """
+    cf = [float(x) for x in c]
+    hist = [1.0] * (len(cf) - 1)  # newest first
+    total = 0.0
+    for k in range(steps):
+        total += hist[0]
+        rhs = -h * hist[0] - h2 * total + noise + b * k - sum(cf[j] * hist[j - 1] for j in range(1, len(cf)))
+        hist = [rhs / cf[0], *hist[:-1]]
+        if not math.isfinite(hist[0]) or abs(hist[0]) > 1e12:
+            return math.inf
+    return hist[0]
+
+
+def drift_check(tau: float = 1e-2, steps: int = 300, h: float = 0.3) -> tuple[float, float, float]:
+    """Euler rule (J̇ exact) on a smooth 2×5 J(t) from X_0 = J_0⁺: distances at the end.
+
+    Returns (‖X − J_0ᵀ(J J_0ᵀ)⁻¹‖, ‖X − J⁺‖, ‖J X − I‖), all Frobenius: the first at the model's error, the
+    second of the order of how far J has turned (docs/theory.md#row-space-drift).
+    """
+    rng = np.random.default_rng(3)
+    A, B = 2.0 * rng.standard_normal((2, 5)), rng.standard_normal((2, 5))
+    J0 = A
+    X = np.linalg.pinv(J0)
+    for k in range(steps):
+        t = k * tau
+        J, Jd = A + B * np.sin(t), B * np.cos(t)
+        X = X - tau * X @ Jd @ X - h * (X @ J @ X - X)
+    J = A + B * np.sin(steps * tau)
+    oblique = J0.T @ np.linalg.inv(J @ J0.T)
+    return (
+        float(np.linalg.norm(X - oblique)),
+        float(np.linalg.norm(X - np.linalg.pinv(J))),
+        float(np.linalg.norm(J @ X - np.eye(2))),
+    )
+
+
 def sbp_settling_bound(r: float = 0.5) -> float:
     """γ·T for ė = −γ ½(|e|^r + |e|^{1/r}) sgn e from e(0) → ∞: 2 ∫_0^∞ de / (e^r + e^{1/r})."""
     from scipy.integrate import quad
@@ -184,6 +225,23 @@ def main() -> None:
     print()
     for name, h in (("taylor (4-instant, a = 1/2)", 0.1), ("taylor (4-instant, a = 1/2)", 0.3), ("euler", 0.3)):
         print(f"integration-enhanced {name} at h = {h}: 0 < h2 < {h2_limit(FORMULAS[name], h):.4f}")
+    print()
+    d_obl, d_pinv, res = drift_check()
+    print(f"row-space drift (Euler rule, smooth J, 300 steps of 1e-2): |X - J0^T (J J0^T)^-1| = {d_obl:.2e}, ", end="")
+    print(f"|X - J^+| = {d_pinv:.2e}, |J X - I| = {res:.2e}")
+    euler = FORMULAS["euler"]
+    taylor = FORMULAS["taylor (4-instant, a = 1/2)"]
+    h, c, slope = 0.3, 1e-3, 1e-6
+    plain, enhanced = simulate_scalar(euler, h, noise=c), simulate_scalar(euler, h, 0.1, noise=c)
+    print(f"constant noise {c} (times tau), Euler rule, h = {h}: steady e = {plain:.4e} (predicted c/h = {c / h:.4e})")
+    print(f"  the same with h2 = 0.1: {enhanced:.2e}")
+    linear = simulate_scalar(euler, h, 0.1, b=slope)
+    print(f"linear noise {slope} k, Euler, h2 = 0.1: e -> {linear:.4e} (predicted b/h2 = {slope / 0.1:.4e})")
+    edge = h2_limit(taylor, 0.1)
+    print(
+        f"Taylor h = 0.1: e after 20000 steps at h2 = 0.98 edge: {simulate_scalar(taylor, 0.1, 0.98 * edge):.2e}, "
+        f"at 1.02 edge: {simulate_scalar(taylor, 0.1, 1.02 * edge):.2e}"
+    )
     print()
     print(f"sign-bi-power r = 1/2: gamma * settling time < {sbp_settling_bound(0.5):.4f} for any e(0)")
     print()
