@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 import re
 import time
@@ -15,13 +16,14 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock
+from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
-from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, Array, _check_prefix, run_label
-from zdpin.recording._streams import _RUNS, close_recording, default_blueprint, open_recording
+from zdpin.recording._common import APPLICATION_ID, MARGINS, STEP, TIME, Array, check_prefix, run_label
+from zdpin.recording._runs import close, is_closed, recorded_runs
+from zdpin.recording._streams import default_blueprint, open_recording
 from zdpin.recording._urdf import _JointSet, _package_path, _urdf_joints
-from zdpin.recording._values import _camera, _flat, _jsonable, _nullspace_norm, _task_positions
+from zdpin.recording._values import camera, flat, jsonable, nullspace_norm, task_positions
 
 if TYPE_CHECKING:
     from zdpin.robot import Robot
@@ -42,7 +44,16 @@ _EVENT_LEVEL = {
     "limit-exit": rr.TextLogLevel.WARN,
     "velocity-scaled": rr.TextLogLevel.INFO,
     "divergence": rr.TextLogLevel.ERROR,
+    "singular-start": rr.TextLogLevel.WARN,
+    "damped-start": rr.TextLogLevel.WARN,
+    "reanchor": rr.TextLogLevel.WARN,
 }
+#: The run's series this recorder draws in its own entities (below); any other series of
+#: :data:`zdpin.control.SERIES` is recorded as it is under ``P/signals/<name>`` (a new signal needs no edit here).
+_DRAWN = frozenset(
+    {"t", "q", "qdot", "f", "r_d", "eps", "error_norm", "sigma_min", "manipulability", "scale", "damped"}
+    | {"nullspace_norm", "rdot_d"}
+)
 _SCALAR_SERIES = (
     "error/norm",
     "error/log10_norm",
@@ -53,6 +64,16 @@ _SCALAR_SERIES = (
     "diagnostics/conditioning",
     "diagnostics/command",
 )
+
+
+def _is_integer(value: object) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_real(value: object) -> bool:
+    """A Python or numpy number, not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 class Recorder(Sink):
@@ -91,19 +112,23 @@ class Recorder(Sink):
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
             raise ConfigError(f"recording must be a rerun.RecordingStream, got {type(recording).__name__}")
-        if path_samples < 2:
-            raise ConfigError(f"path_samples must be >= 2, got {path_samples!r}")
-        if not (isinstance(flush_steps, int) and flush_steps >= 1):
+        if is_closed(recording):
+            raise StateError(
+                "the recording was closed (close_recording): nothing more can be written to it; open a new one"
+            )
+        if not (_is_integer(path_samples) and path_samples >= 2):
+            raise ConfigError(f"path_samples must be an integer >= 2, got {path_samples!r}")
+        if not (_is_integer(flush_steps) and flush_steps >= 1):
             raise ConfigError(f"flush_steps must be an integer >= 1, got {flush_steps!r}")
-        if not (math.isfinite(flush_seconds) and flush_seconds >= 0):
+        if not (_is_real(flush_seconds) and math.isfinite(flush_seconds) and flush_seconds >= 0):
             raise ConfigError(f"flush_seconds must be a finite value >= 0, got {flush_seconds!r}")
         self.recording = recording
-        self.prefix = _check_prefix(prefix) if prefix is not None else None
+        self.prefix = check_prefix(prefix) if prefix is not None else None
         self.log_robot = robot
         self.send_blueprint = blueprint
         self.close_at_end = close
         self.path_samples = int(path_samples)
-        self.flush_steps = flush_steps
+        self.flush_steps = int(flush_steps)
         self.flush_seconds = float(flush_seconds)
         self.steps_logged = 0  #: steps sent to the recording so far
         self._pending: list[dict[str, Array]] = []
@@ -115,6 +140,7 @@ class Recorder(Sink):
         self._closed = False
         self._events_logged = 0
         self._frames: dict[int, tuple[pa.Array, pa.Array]] = {}
+        self._batch: tuple[dict[str, Array], set[str]] | None = None  # the send under way
 
     @classmethod
     def to_file(
@@ -141,7 +167,11 @@ class Recorder(Sink):
             raise StateError("a Recorder records one run; make a new Recorder for the next run")
         self._started = True
         self.prefix = self.prefix or "runs/" + re.sub(r"[^A-Za-z0-9_.\-]", "_", info.solver.name)
-        runs = _RUNS.setdefault(self.recording.get_recording_id(), {})
+        if is_closed(self.recording):
+            raise StateError(
+                "the recording was closed (close_recording): nothing more can be written to it; open a new one"
+            )
+        runs = recorded_runs(self.recording)
         if self.prefix in runs:
             raise ConfigError(
                 f"entity prefix {self.prefix!r} is already used in this recording; give each run its own prefix"
@@ -152,8 +182,11 @@ class Recorder(Sink):
         self._info = info
         self._robot = info.robot
         self._tau = info.options.tau
-        self._coords = _task_positions(info.robot, info.q0)
+        self._coords = task_positions(info.robot, info.q0)
         self._limited = limited_joints(info.robot)
+        self._margins = getattr(info.robot, "limit_margins", None) or (lambda Q: limit_margins(info.robot, Q))
+        self._other_series = [s.name for s in records.SERIES if s.name not in _DRAWN]
+        self._signal_entities = tuple(f"signals/{name}" for name in self._other_series)
         self._label = run_label(self._P)
         # pinv_error is only computed on request (an SVD per step)
         self._residual_names = [r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error]
@@ -172,7 +205,7 @@ class Recorder(Sink):
                 self._joint_columns = []
         path_points = self._log_path(info)
         self._log_styles(info.robot)
-        runs[self._P] = view = _camera(info.robot, info.q0, path_points)
+        runs[self._P] = view = camera(info.robot, info.q0, path_points)
         self.recording.send_property(self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1]))
         self._last_send = time.perf_counter()
         if self.send_blueprint:
@@ -181,8 +214,11 @@ class Recorder(Sink):
             )
 
     def on_block(self, block: StepBlock) -> None:
-        """Take one block of steps; send what has gathered once it is ``flush_steps`` long or
-        ``flush_seconds`` old (a few ``send_columns`` calls)."""
+        """Take one block of steps.
+
+        What has gathered is sent once it is ``flush_steps`` long or ``flush_seconds`` old (a few
+        ``send_columns`` calls).
+        """
         if self._closed:
             return
         n = len(block)
@@ -198,10 +234,12 @@ class Recorder(Sink):
             "joints/qdot": np.array(block.qdot, dtype=float),
             "diagnostics/residuals": self._residuals(block),
             "diagnostics/conditioning": np.column_stack([block.sigma_min, block.manipulability]),
-            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), _nullspace_norm(block)]),
+            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), nullspace_norm(block)]),
         }
         if self._limited:
-            part[_MARGINS] = limit_margins(self._robot, block.q)
+            part[MARGINS] = self._margins(block.q)
+        for name in self._other_series:
+            part[f"signals/{name}"] = np.asarray(getattr(block, name), dtype=float)
         if self._pending and block.k0 != self._pending_k0 + self._pending_steps:
             self._send()  # not contiguous (should not happen): send what came before
         if not self._pending:
@@ -213,17 +251,24 @@ class Recorder(Sink):
             self._send()
 
     def _send(self) -> None:
-        """Send the gathered steps: one ``send_columns`` call per entity."""
+        """Send the gathered steps: one ``send_columns`` call per entity.
+
+        The gathered block is cleared only once every entity has it: a send that fails or is
+        interrupted part-way resumes at the first entity that has not got it, so the recording never
+        loses (nor doubles) a step the run handed on.
+        """
         if not self._pending:
             return
         parts, k0, n = self._pending, self._pending_k0, self._pending_steps
-        self._pending, self._pending_steps = [], 0
-        data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        if self._batch is None:
+            data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+            self._batch = (data, set())
+        data, sent = self._batch
         P, rec = self._P, self.recording
         steps = np.arange(k0, k0 + n)
         idx = [rr.TimeColumn(STEP, sequence=steps), rr.TimeColumn(TIME, duration=data["t"])]
-        if self._joint_columns:  # all moving joints in one entity: row k·J + j is joint j at step k
-            J = len(self._joint_columns)
+        if self._joint_columns and "robot/joints" not in sent:  # all moving joints in one entity
+            J = len(self._joint_columns)  # row k·J + j is joint j at step k
             t, q = self._joints.transforms(data["joints/q"][:, self._joint_columns])
             parent, child = self._frame_columns(n)
             cols = rr.Transform3D.columns(
@@ -237,14 +282,21 @@ class Recorder(Sink):
                 rr.TimeColumn(TIME, duration=np.repeat(data["t"], J)),
             ]
             rec.send_columns(f"{P}/robot/joints", indexes=rep, columns=cols)
+            sent.add("robot/joints")
         for name in ("ee", "trace", "target"):
-            positions = data["target" if name == "target" else "ee"]
-            rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
-        for name in (*_SCALAR_SERIES, _MARGINS) if self._limited else _SCALAR_SERIES:
-            cols = rr.Scalars.columns(scalars=data[name])
-            rec.send_columns(f"{P}/{name}", indexes=idx, columns=cols)
-        events, self._pending_events = self._pending_events, []
-        self._log_events(events)
+            if name not in sent:
+                positions = data["target" if name == "target" else "ee"]
+                rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
+                sent.add(name)
+        scalars = (*_SCALAR_SERIES, *((MARGINS,) if self._limited else ()), *self._signal_entities)
+        for name in scalars:
+            if name not in sent:
+                rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Scalars.columns(scalars=data[name]))
+                sent.add(name)
+        if "events" not in sent:
+            self._log_events(self._pending_events)
+            sent.add("events")
+        self._pending, self._pending_steps, self._pending_events, self._batch = [], 0, [], None
         self.steps_logged = k0 + n
         self._last_send = time.perf_counter()
 
@@ -268,20 +320,20 @@ class Recorder(Sink):
         if self._closed:
             return
         self._closed = True
-        close_recording(self.recording)
+        close(self.recording)
 
     # -- static content ---------------------------------------------------------------------------
 
     def _log_settings(self, info: RunInfo) -> None:
-        settings = _jsonable(info.settings)
+        settings = jsonable(info.settings)
         text = f"# Run `{self._P}`\n\n```json\n{json.dumps(settings, indent=2)}\n```\n"
         self.recording.log(
             f"{self._P}/settings",
             rr.TextDocument(text, media_type="text/markdown"),
             static=True,
         )
-        flat = {"prefix": self._P, **_flat(info.settings)}
-        self.recording.send_property(self._property_name("settings"), rr.AnyValues(**flat))
+        values = {"prefix": self._P, **flat(info.settings)}
+        self.recording.send_property(self._property_name("settings"), rr.AnyValues(**values))
 
     def _property_name(self, what: str) -> str:
         return f"{self._P.replace('/', '.')}.{what}"
@@ -363,7 +415,7 @@ class Recorder(Sink):
             "diagnostics/command": [f"velocity scale {lab}", f"damped {lab}", f"‖(I − XJ) z‖ {lab}"],
         }
         if self._limited:
-            styles[_MARGINS] = [f"{j} margin" for j in self._limited]
+            styles[MARGINS] = [f"{j} margin" for j in self._limited]
         for name, names in styles.items():
             single = len(names) == 1
             rec.log(
@@ -417,7 +469,7 @@ class Recorder(Sink):
         raw = result.summary()
         raw.pop("events", None)  # logged one by one
         raw["steps_recorded"] = self.steps_logged
-        summary = _jsonable(raw)
+        summary = jsonable(raw)
         # at the last step recorded, or after a divergence at the step that failed
         last = max([self.steps_logged - 1, 0, *(int(e.step) for e in result.events)])
         level = rr.TextLogLevel.INFO if result.status == "ok" else rr.TextLogLevel.ERROR
@@ -437,4 +489,4 @@ class Recorder(Sink):
         body = json.dumps(summary, indent=2)
         doc = f"# Run `{self._P}`: {result.status}\n\n```json\n{body}\n```\n"
         self.recording.log(f"{self._P}/summary", rr.TextDocument(doc, media_type="text/markdown"), static=True)
-        self.recording.send_property(self._property_name("summary"), rr.AnyValues(**_flat(raw)))
+        self.recording.send_property(self._property_name("summary"), rr.AnyValues(**flat(raw)))
