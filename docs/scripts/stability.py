@@ -126,7 +126,7 @@ def residual_slopes(c: list[Frac], h: float, taus: tuple[float, ...] = (1e-2, 5e
     cf = [float(x) for x in c]
     out = []
     for tau in taus:
-        steps = round(4.0 / tau)
+        steps = round(8.0 / tau)
         hist = [np.linalg.pinv(J(0.0))]  # newest first
         worst = 0.0
         for k in range(steps):
@@ -139,7 +139,7 @@ def residual_slopes(c: list[Frac], h: float, taus: tuple[float, ...] = (1e-2, 5e
             else:
                 Xn = (F_k - sum(cf[j] * hist[j - 1] for j in range(1, len(cf)))) / cf[0]
             hist = [Xn, *hist][: len(cf) - 1]
-            if k * tau > 1.0:
+            if k * tau > 4.0:  # the start-up transient of the slow (small-h) rules decays by then
                 worst = max(worst, float(np.linalg.norm(J(t + tau) @ Xn - np.eye(2))))
         out.append(worst)
     return out

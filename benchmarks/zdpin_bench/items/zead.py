@@ -26,7 +26,7 @@ def available() -> str | None:
     return None if _names() else "no zead* solver registered in this installation"
 
 
-def max_residual(name: str, tau: float, duration: float = 4.0, settle: float = 1.0) -> float:
+def max_residual(name: str, tau: float, duration: float = 8.0, settle: float = 4.0) -> float:
     """Max ‖J_k X_k − I‖_F after ``settle`` s on J(t) = A + B sin 4t + C cos 4t (J̇ exact), default h."""
     from zdpin.solvers import make_solver
 
@@ -55,7 +55,7 @@ def run(bench: Bench, quick: bool) -> list[Row]:
     rows = []
     taus = TAUS[:2] if quick else TAUS
     for name in _names():
-        res = [max_residual(name, tau, duration=2.0 if quick else 4.0) for tau in taus]
+        res = [max_residual(name, tau) for tau in taus]  # 4 s of start-up transient left out
         slope = float(np.polyfit(np.log(taus), np.log(res), 1)[0])
         order = ORDERS[name.split("-")[0]]
         rows.append(
