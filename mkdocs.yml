@@ -14,6 +14,8 @@ nav:
       - Robot: api/robot.md
       - Paths: api/paths.md
       - Null space: api/nullspace.md
+      - Preflight: api/preflight.md
+      - Activations and noise: api/noise.md
       - Diagnostics: api/diagnostics.md
       - Recording: api/recording.md
       - Scenarios: api/scenarios.md
