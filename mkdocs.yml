@@ -16,6 +16,7 @@ nav:
       - Null space: api/nullspace.md
       - Preflight: api/preflight.md
       - Activations and noise: api/noise.md
+      - Kernels: api/kernels.md
       - Diagnostics: api/diagnostics.md
       - Recording: api/recording.md
       - Scenarios: api/scenarios.md

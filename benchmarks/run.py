@@ -19,6 +19,7 @@ says how). Items (one module each in ``zdpin_bench/items``):
  10. The second-order joint update's cost vs Euler's          (needs RunOptions.joint_update).
  11. The ZeaD models' residual orders                         (needs the zead* solvers).
  12. Second-order + displacement feed-forward vs a look-ahead Pink (needs both, and Pink).
+ 13. The compiled kernel's step vs the floor and the numpy engine (needs zdpin.kernels, numba).
 
 An item whose feature or peer is missing here is skipped with the reason printed under the table.
 Item 4 and 12 need the bench extra (pip install "zdpin[bench]": pin-pink, daqp); threadpoolctl, if

@@ -29,6 +29,7 @@ MODULES = (
     "second_order",
     "zead",
     "pink_lookahead",
+    "kernel",
 )
 
 
