@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from zdpin.cli import main
 from zdpin.control import RunOptions, RunResult, run
-from zdpin.errors import DivergenceError, ZdpinWarning
+from zdpin.errors import SingularityError, ZdpinWarning
 from zdpin.io import (
     EXPORT_FORMATS,
     OutputPathError,
@@ -153,7 +153,7 @@ def _cli(option: str) -> Callable[[str], Any]:
     def write(path: str) -> None:
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            code = main(["run", "--duration", "0.01", "--no-progress", option, path])
+            code = main(["run", "--duration", "0.02", "--period", "10", "--no-progress", option, path])
         if code == 2:
             raise OutputPathError(err.getvalue())
         assert code == 0, err.getvalue()
@@ -280,11 +280,11 @@ def test_cli_full_disk_reports_each_output_and_writes_the_others(tmp_path: Path)
 
 @pytest.fixture(scope="module")
 def singular_result(planar5: Robot) -> RunResult:
-    """A run that fails at its first step (0 samples): planar5 stretched out, bypassing the pre-flight check."""
+    """A run that stops before its first sample: planar5 stretched out, ``on_singular="stop"``."""
     q = np.zeros(5)
     path = make_path("circle", planar5.fk(q), 0.5)
-    with pytest.raises(DivergenceError) as info:
-        run(planar5, path, "tdtzd-u", q0=q, options=RunOptions(duration=0.5, progress=False))
+    with pytest.raises(SingularityError) as info:
+        run(planar5, path, "tdtzd-u", q0=q, options=RunOptions(duration=0.5, on_singular="stop", progress=False))
     result: RunResult = info.value.result  # type: ignore[attr-defined]
     assert result.t.size == 0
     return result

@@ -124,14 +124,13 @@ def test_check_path_property(path: str, size: float, period: float, tau: float) 
 @pytest.mark.parametrize(
     ("argv", "words"),
     [
-        (["--q0", "0,0,0,0,0"], "singular start"),
         (["--robot", "planar3", "--frame", "joint2"], "at any configuration"),
         (["--radius", "1e6"], "unreachable path"),
         (["--period", "1e-9"], "path too fast for tau"),
     ],
 )
 def test_cli_blames_the_task(argv: list[str], words: str, capsys: pytest.CaptureFixture[str]) -> None:
-    """The issue's four cases: one line naming the task's fault, no "solver ... diverged"."""
+    """The issue's cases refused before the run: one line naming the task's fault, no "solver ... diverged"."""
     code = main(["run", *argv, *SHORT])
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if not ln.startswith("zdpin: warning:")]
@@ -139,12 +138,19 @@ def test_cli_blames_the_task(argv: list[str], words: str, capsys: pytest.Capture
     assert "diverged" not in err and "solver '" not in err  # the old message: solver 'tdtzd-u' diverged ...
 
 
-def test_planar_urdf_at_its_neutral_pose(tmp_path: object, capsys: pytest.CaptureFixture[str]) -> None:
-    """A planar arm at q = 0 (its neutral pose) is stretched out: a singular start, not a solver failure."""
-    robot = load_robot("planar3")
-    code = main(["run", "--urdf", str(robot.urdf_path), "--task", "planar", "--q0", "0,0,0", *SHORT])
+@pytest.mark.parametrize("urdf", [False, True])
+def test_cli_singular_start_is_left_to_the_policy(urdf: bool, capsys: pytest.CaptureFixture[str]) -> None:
+    """A singular start (planar5 stretched out, a planar URDF at its neutral pose) passes the pre-flight
+    check, since other configurations are not singular: ``--on-singular stop`` stops with "singular start",
+    never "diverged" (the default policy starts damped: the controller's tests)."""
+    robot = load_robot("planar3") if urdf else load_robot("planar5")
+    source = ["--urdf", str(robot.urdf_path), "--task", "planar"] if urdf else ["--robot", "planar5"]
+    q0 = ",".join("0" for _ in range(robot.nq))
+    code = main(["run", *source, "--q0", q0, *SHORT, "--on-singular", "stop"])
     err = capsys.readouterr().err
-    assert code == 2 and "singular start" in err, err
+    assert code == 1 and "singular start" in err and "diverged" not in err, err
+    with pytest.raises(SingularStartError, match="singular start"):  # the strict library check says so too
+        check_start(robot, np.zeros(robot.nq))
 
 
 def test_check_task_returns_q0(planar5: Robot) -> None:
@@ -155,6 +161,17 @@ def test_check_task_returns_q0(planar5: Robot) -> None:
 def test_sweep_rows_blame_the_task() -> None:
     from zdpin.sweep import Grid, run_point
 
-    (point,) = Grid.of({"solver": "tdtzd-u", "q0": [[0.0, 0.0, 0.0, 0.0, 0.0]], "duration": 0.5}).points()
+    grid = {"solver": "tdtzd-u", "robot": "planar3", "frame": "joint2", "duration": 0.5}
+    (point,) = Grid.of(grid).points()
     row = run_point(point)
     assert row["status"] == "failed" and row["error_type"] == "SingularStartError", row
+    assert "at any configuration" in row["error"]
+    (far,) = Grid.of({"solver": "tdtzd-u", "path": "circle", "size": 1e6, "duration": 0.5}).points()
+    assert run_point(far)["error_type"] == "UnreachablePathError"
+
+
+def test_allow_singular_still_refuses_a_frame_singular_everywhere(planar5: Robot) -> None:
+    np.testing.assert_array_equal(check_start(planar5, np.zeros(5), allow_singular=True), np.zeros(5))
+    robot = load_robot("planar3", frame="joint2")
+    with pytest.raises(SingularStartError, match="at any configuration"):
+        check_start(robot, robot.q_reference, allow_singular=True)

@@ -41,7 +41,16 @@ class OutputPathError(ConfigError):
 
 
 class OutputWriteError(ZdpinError, OSError):
-    """An output that could not be written (disk full, file too large, I/O error); names the file."""
+    """An output that could not be written (disk full, file too large, I/O error); names the file.
+
+    Attributes:
+        reason: Why, without the file's name (``None``: only the message says), so that a caller
+            may name the file as the user gave it (e.g. not a temporary name).
+    """
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 def _kind(mode: int) -> str | None:
@@ -74,7 +83,9 @@ def _regular_target(path: str | os.PathLike[str], what: str) -> Path:
         kind = _kind(target.stat().st_mode)
         if kind is not None:
             via = f" (the target of the symbolic link {p})" if p.is_symlink() else ""
-            raise OutputPathError(f"{what} {target}{via} is {kind}; zdpin writes regular files only")
+            raise OutputPathError(
+                f"{what} {target}{via} is {kind}, not a regular file; zdpin writes regular files only"
+            )
     if not target.parent.is_dir():
         raise OutputPathError(f"cannot write {what} {p}: folder {target.parent} does not exist")
     return target
@@ -156,7 +167,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     try:
         fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.")
     except OSError as exc:
-        raise OutputWriteError(f"cannot write {path}: {_reason(exc)}") from exc
+        raise OutputWriteError(f"cannot write {path}: {_reason(exc)}", reason=_reason(exc)) from exc
     if old_mode is None:
         umask = os.umask(0)
         os.umask(umask)
@@ -172,7 +183,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         if isinstance(exc, OSError) and not isinstance(exc, ZdpinError):
-            raise OutputWriteError(f"cannot write {path}: {_reason(exc)}") from exc
+            raise OutputWriteError(f"cannot write {path}: {_reason(exc)}", reason=_reason(exc)) from exc
         raise
 
 
@@ -193,9 +204,14 @@ class OutputAttempts:
         try:
             yield
         except (OSError, RuntimeError, ZdpinError) as exc:  # RuntimeError: Rerun's file writer
+            reason = getattr(exc, "reason", None) if isinstance(exc, OutputWriteError) else None
             text = _reason(exc)
-            named = isinstance(exc, OutputWriteError) or path is None or str(path) in text
-            self.failures.append(text if named else f"cannot write {what} {path}: {text}")
+            if path is not None and reason is not None:  # the file as the user named it, not a temporary one
+                self.failures.append(f"cannot write {what} {path}: {reason}")
+            elif isinstance(exc, OutputWriteError) or path is None or str(path) in text:
+                self.failures.append(text)
+            else:
+                self.failures.append(f"cannot write {what} {path}: {text}")
 
     def report(self, status: int, failed: int = 1) -> int:
         """Print the failures (one line each) and return ``status``, or ``failed`` if it was 0."""

@@ -6,7 +6,9 @@ sampling period fails at its first steps whatever the pseudoinverse model; the l
 anything runs:
 
 - :func:`check_start`: J(q_0) has full row rank (else :class:`SingularStartError`; a task frame
-  that no configuration can move in every task direction is named as such);
+  that no configuration can move in every task direction is named as such). The command line and
+  sweeps let a singular start through to the run's ``on_singular`` policy (a damped start, or a
+  "singular start" stop) and refuse only a frame that is singular everywhere;
 - :func:`check_path`: every point of r_d lies within the arm's reach (else
   :class:`UnreachablePathError`, with how far out) and the path moves less than a tenth of the
   reach per step of τ and is sampled at least :data:`MIN_STEPS_PER_PERIOD` times per period
@@ -105,8 +107,15 @@ def _random_configurations(robot: Robot, count: int, seed: int = 20261215) -> li
     return [pin.integrate(robot.model, q0, rng.uniform(-math.pi, math.pi, robot.nv)) for _ in range(count)]
 
 
-def check_start(robot: Robot, q0: Any) -> np.ndarray:
+def check_start(robot: Robot, q0: Any, *, allow_singular: bool = False) -> np.ndarray:
     """Fail when J(q_0) is rank-deficient; return q_0 checked (nq).
+
+    Args:
+        robot: The arm.
+        q0: The start configuration.
+        allow_singular: Let a singular start pass when some configuration is not singular: the run's
+            ``on_singular`` policy handles it (``damp`` starts damped, ``stop`` stops with "singular
+            start"). A task frame that is singular everywhere is refused all the same.
 
     Raises:
         TaskError: the task has more rows than the arm has joints.
@@ -131,6 +140,8 @@ def check_start(robot: Robot, q0: Any) -> np.ndarray:
             sigma_min,
             True,
         )
+    if allow_singular:
+        return q
     raise SingularStartError(
         f"singular start: at q0 the arm is at a singularity (sigma_min(J) = {sigma_min:.3g}; e.g. stretched out "
         f"or folded), so no solver can start there; choose another start (--q0), away from it",
@@ -233,12 +244,17 @@ def check_path(robot: Robot, path: DesiredPath, tau: float, q0: Any = None, dura
         )
 
 
-def check_task(robot: Robot, path: DesiredPath, tau: float, duration: float, q0: Any = None) -> np.ndarray:
+def check_task(
+    robot: Robot, path: DesiredPath, tau: float, duration: float, q0: Any = None, *, allow_singular: bool = False
+) -> np.ndarray:
     """Every check before a run: the start (:func:`check_start`), then the path (:func:`check_path`).
+
+    ``allow_singular`` is :func:`check_start`'s (the CLI and sweeps pass ``True``: the run's
+    singularity policy handles a singular start).
 
     Returns:
         q_0 checked (nq): ``q0``, or the robot's reference configuration.
     """
-    q = check_start(robot, robot.q_reference if q0 is None else q0)
+    q = check_start(robot, robot.q_reference if q0 is None else q0, allow_singular=allow_singular)
     check_path(robot, path, tau, duration=duration)
     return q

@@ -65,7 +65,7 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         joint_update=getattr(args, "joint_update", "euler"),
         feedforward=getattr(args, "feedforward", "rate"),
         tolerance=getattr(args, "tolerance", None),
-        keep_arrays=bool(getattr(args, "export", None)) and args.command == "run",
+        keep_arrays=bool(getattr(args, "export", None)),  # run and compare (one file per solver) export arrays
         progress=not args.no_progress,
     )
 
@@ -182,7 +182,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     from zdpin.preflight import check_task
 
     check_task_options(args, robot)
-    check_task(robot, path, opts.tau, opts.duration, q)
+    check_task(robot, path, opts.tau, opts.duration, q, allow_singular=True)  # the policy handles a singular q0
     # --
     kw = _solver_kw(args)
     made = [make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {})) for name in solvers]

@@ -96,7 +96,7 @@ def open_recording(
         rec.set_sinks(*sinks)
     if recording_name:
         rec.send_recording_name(recording_name)
-    _OUTPUTS[rec.get_recording_id()] = (None if save is None else str(save), problems)
+    _OUTPUTS[rec.get_recording_id()] = (None if save is None else str(save), problems, [])
     return rec
 
 
@@ -106,7 +106,8 @@ SPAWN_TIMEOUT = 15.0
 _GRPC_SCHEMES = ("rerun", "rerun+http", "rerun+https")
 _GRPC_FORM = "rerun+http://HOST:PORT/proxy (e.g. rerun+http://127.0.0.1:9876/proxy)"
 # the file and the failed outputs of each open recording (by recording id), for close_recording
-_OUTPUTS: dict[str, tuple[str | None, list[str]]] = {}
+# (the .rrd file, the failed outputs' messages, why the file failed)
+_OUTPUTS: dict[str, tuple[str | None, list[str], list[str]]] = {}
 
 
 def _check_grpc_url(url: str) -> str:
@@ -324,8 +325,10 @@ def flush_recording(recording: rr.RecordingStream) -> None:
     try:
         recording.flush()
     except RuntimeError as exc:  # Rerun's file writer: "No space left on device", "File too large", ...
-        save, problems = _OUTPUTS.setdefault(recording.get_recording_id(), (None, []))
+        save, problems, file_reasons = _OUTPUTS.setdefault(recording.get_recording_id(), (None, [], []))
         problems.append(f"cannot write the recording {save}: {exc}" if save else f"cannot send the recording: {exc}")
+        if save:
+            file_reasons.append(str(exc))
 
 
 def close_recording(recording: rr.RecordingStream) -> None:
@@ -340,12 +343,13 @@ def close_recording(recording: rr.RecordingStream) -> None:
         flush_recording(recording)
     finally:
         recording.disconnect()
-    _, problems = _OUTPUTS.pop(rid, (None, []))
+    _, problems, file_reasons = _OUTPUTS.pop(rid, (None, [], []))
     problems = list(dict.fromkeys(problems))  # the same failure seen by two flushes, once
     if problems:
         from zdpin.io import OutputWriteError
 
-        raise OutputWriteError("; ".join(problems))
+        only_file = len(problems) == len(dict.fromkeys(file_reasons))  # no viewer failed: the reason alone
+        raise OutputWriteError("; ".join(problems), reason=file_reasons[0] if only_file else None)
 
 
 def open_recording_from_args(args: Any, application_id: str = APPLICATION_ID) -> rr.RecordingStream:

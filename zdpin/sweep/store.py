@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from zdpin.control import STATUSES as RUN_STATUSES
 from zdpin.errors import ZdpinWarning
 from zdpin.io import atomic_open, check_writable_dir, output_target, write_json
 
@@ -164,7 +165,9 @@ class ResultStore:
         return written
 
 
-STATUSES = ("ok", "diverged", "singular", "failed")
+#: The status of a logged row: a run that ended (:data:`zdpin.control.STATUSES` without ``running``, and
+#: without ``interrupted``: an interrupted point has no row, it runs again).
+STATUSES = tuple(s for s in RUN_STATUSES if s not in ("running", "interrupted"))
 
 
 def _is_number(v: Any) -> bool:

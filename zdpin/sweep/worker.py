@@ -188,7 +188,7 @@ def run_point(point: Mapping[str, Any], record: str | None = None) -> dict[str, 
             q0: Any = robot.q_reference if point["q0"] is None else point["q0"]
             q = robot.check_q(q0, "q0")
             path = _path(point, robot, q)
-            check_task(robot, path, point["tau"], point["duration"], q)  # blame the task, not the solver
+            check_task(robot, path, point["tau"], point["duration"], q, allow_singular=True)  # blame the task
             opts = RunOptions(
                 tau=point["tau"],
                 duration=point["duration"],
