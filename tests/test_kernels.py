@@ -1,0 +1,709 @@
+"""The compiled kernels against the numpy engine: same estimates, trajectories, diagnostics, decisions."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import os
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from zdpin import diagnostics
+from zdpin.control import RunOptions, RunResult, run
+from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
+from zdpin.kernels import CompiledTick, KernelModel, model_for, run_compiled
+from zdpin.kernels import layout as L  # noqa: N812
+from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
+from zdpin.kernels.models import TAYLOR
+from zdpin.kernels.tick import TickSettings, allocate, buffer, estimate, start, view
+from zdpin.kernels.update import update
+from zdpin.paths import Circle, Line, PosePath
+from zdpin.robot import Robot
+from zdpin.scenarios import get_scenario
+from zdpin.solvers import make_solver, solver_names
+
+TAU = 1e-3
+KERNEL_SOLVERS = [
+    n
+    for n in solver_names()
+    if n in {"ctzd", "dls", "edtzd-k", "edtzd-u", "gd", "newton", "pinv", "tdtzd-k", "tdtzd-u", "zd-mp-k", "zd-mp-u"}
+]
+
+
+def _smooth_jacobian(rng: np.random.Generator, m: int, n: int):  # type: ignore[no-untyped-def]
+    A0, A1, A2 = rng.normal(size=(3, m, n))
+    A0 += 3.0 * np.eye(m, n)  # well conditioned along the whole motion
+
+    def J(t: float) -> np.ndarray:
+        return A0 + np.sin(3 * t) * A1 + np.cos(2 * t) * A2
+
+    def Jdot(t: float) -> np.ndarray:
+        return 3 * np.cos(3 * t) * A1 - 2 * np.sin(2 * t) * A2
+
+    return J, Jdot
+
+
+def _state(model: KernelModel, m: int, n: int) -> np.ndarray:
+    return allocate(model, L.BufferLayout(n, n, m), TickSettings(tau=TAU, steps=10**6), block=4)
+
+
+# -- the update alone ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", [(2, 5), (3, 7), (6, 7)])
+@pytest.mark.parametrize("name", [n for n in KERNEL_SOLVERS if n not in ("pinv", "dls")])
+def test_update_equals_the_solver(name: str, shape: tuple[int, int], rng: np.random.Generator) -> None:
+    m, n = shape
+    J, Jdot = _smooth_jacobian(rng, m, n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        solver = make_solver(name, tau=TAU)
+    S = _state(model_for(solver), m, n)
+    start(S, solver.reset(J(0.0)), J(0.0))
+    Jk = view(S, L.O_JK, m * n)
+    worst = 0.0
+    for k in range(300):
+        t = k * TAU
+        Jk[:] = J(t).ravel()
+        Jd6 = np.zeros((6, n))
+        Jd6[:m] = Jdot(t)
+        solver.step(J(t), Jdot(t))
+        update(S, Jd6)
+        worst = max(worst, float(np.max(np.abs(estimate(S) - solver.X)) / np.max(np.abs(solver.X))))
+    assert worst < 1e-12, f"{name}: relative difference {worst:.2e}"
+
+
+def test_taylor_from_coefficients_is_tdtzd_k(rng: np.random.Generator) -> None:
+    m, n = 3, 7
+    J, Jdot = _smooth_jacobian(rng, m, n)
+    from zdpin.kernels.models import Row
+
+    newton = Row(1.0, (1.0, -1.0), (1.0,))
+    general = KernelModel.zead("taylor", TAYLOR, 0.3, startup=(newton, newton))
+    S1, S2 = _state(general, m, n), _state(model_for(make_solver("tdtzd-k", tau=TAU, h=0.3)), m, n)
+    for S in (S1, S2):
+        start(S, np.linalg.pinv(J(0.0)), J(0.0))
+    for k in range(50):
+        for S in (S1, S2):
+            view(S, L.O_JK, m * n)[:] = J(k * TAU).ravel()
+            update(S, np.vstack([Jdot(k * TAU), np.zeros((6 - m, n))]))
+    np.testing.assert_array_equal(estimate(S1), estimate(S2))
+
+
+def test_zead_rejects_bad_coefficients() -> None:
+    with pytest.raises(ConfigError, match="c_0 != 0"):
+        KernelModel.zead("bad", (0.0, 1.0), 0.3)
+    with pytest.raises(ConfigError, match="needs the difference coefficients"):
+        KernelModel.zead("bad", (1.0, -1.0), 0.3, jdot="difference")
+    with pytest.raises(ConfigError, match="'known' or 'difference'"):
+        KernelModel.zead("bad", (1.0, -1.0), 0.3, jdot="sometimes")
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("tau", 0.0, "tau must be a finite value > 0, got 0.0"),
+        ("kappa", -1.0, "kappa must be a finite value >= 0, got -1.0"),
+        ("steps", 1.5, "steps must be an integer >= 0, got 1.5"),
+        ("on_singular", "pray", "on_singular must be one of damp, continue, stop, got 'pray'"),
+        ("velocity_limit", (1.0, 0.0), r"velocity_limit must be values > 0, got \(1.0, 0.0\)"),
+    ],
+)
+def test_tick_settings_are_validated(field: str, value: object, message: str) -> None:
+    settings = {"tau": TAU, "steps": 10, field: value}
+    with pytest.raises(ConfigError, match=message):
+        TickSettings(**settings)  # type: ignore[arg-type]
+
+
+def test_allocate_checks_the_velocity_limits_and_block() -> None:
+    model = model_for(make_solver("pinv", tau=TAU))
+    with pytest.raises(ConfigError, match="velocity_limit must have nv = 7 values, got 2"):
+        allocate(model, L.BufferLayout(7, 7, 3), TickSettings(tau=TAU, steps=1, velocity_limit=(1.0, 1.0)))
+    with pytest.raises(ConfigError, match="block must be an integer >= 1, got 0"):
+        allocate(model, L.BufferLayout(7, 7, 3), TickSettings(tau=TAU, steps=1), block=0)
+
+
+def test_a_solver_with_zd_options_is_refused() -> None:
+    from types import SimpleNamespace
+
+    class WithOptions:
+        name = "edtzd-k"
+        h = 0.3
+        options = SimpleNamespace(plain=False)
+
+    class Activated:
+        name = "ctzd"
+        h = 0.3
+        activation = SimpleNamespace(is_linear=False)
+
+    for solver in (WithOptions(), Activated()):
+        with pytest.raises(ConfigError, match="has an activation, integral term or noise"):
+            model_for(solver)
+    WithOptions.options = SimpleNamespace(plain=True)
+    assert model_for(WithOptions()).kind == L.ZEAD
+
+
+def test_a_solver_without_kernel_is_refused_with_the_list() -> None:
+    class Mine:  # model_for reads the name (and h, options) of any solver object
+        name = "mine"
+        h = 0.3
+
+    with pytest.raises(ConfigError, match=r"no compiled kernel for solver 'mine'; the kernels cover: ctzd, dls"):
+        model_for(Mine())
+
+
+def test_so3_exp_and_log_equal_pinocchios(rng: np.random.Generator) -> None:
+    import numba
+    import pinocchio as pin
+
+    from zdpin.kernels.so3 import exp3, log3
+
+    @numba.njit
+    def both(w: np.ndarray, R: np.ndarray, out: np.ndarray) -> None:
+        exp3(w, 0, out, 0)
+        log3(R.ravel(), 0, out, 9)
+
+    out = np.zeros(12)
+    # not within 0.1 of a half turn: there the rotation vector itself is ill-defined (see so3's docstring)
+    for angle in (1e-9, 1e-6, 1e-3, 0.3, 1.5, 3.0):
+        for _ in range(50):
+            axis = rng.normal(size=3)
+            w = angle * axis / np.linalg.norm(axis)
+            R = pin.exp3(w)
+            both(w, np.ascontiguousarray(R), out)
+            np.testing.assert_allclose(out[:9].reshape(3, 3), R, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(out[9:], pin.log3(R), rtol=0, atol=1e-12)  # 7e-14 seen at 3 rad
+
+
+# -- block diagnostics -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", [(2, 5), (3, 7), (6, 7)])
+def test_block_diagnostics_equal_the_numpy_ones(shape: tuple[int, int], rng: np.random.Generator) -> None:
+    m, n = shape
+    B = 40
+    J, _ = _smooth_jacobian(rng, m, n)
+    Js = np.array([J(0.01 * k) for k in range(B)])
+    Xs = np.linalg.pinv(Js) + 1e-3 * rng.normal(size=(B, n, m))  # not exactly J⁺: every residual ≠ 0
+    Js[-1, -1] *= 1e-6  # one ill-conditioned row
+    lay = L.BufferLayout(n, n, m)
+    S = allocate(model_for(make_solver("pinv", tau=TAU)), lay, TickSettings(tau=TAU, steps=B), block=B)
+    buf = buffer(S)
+    buf[:, slice(*_span(lay, "J"))] = Js.reshape(B, -1)
+    buf[:, slice(*_span(lay, "X"))] = Xs.reshape(B, -1)
+    out = np.zeros((B, len(COLUMNS)))
+    block_diagnostics(S, B, True, out)
+    col = {name: out[:, i] for i, name in enumerate(COLUMNS)}
+    ref = diagnostics.residuals(Js, Xs, pinv_error=True)
+    scale = np.linalg.norm(Js, axis=(1, 2)) * np.linalg.norm(Xs, axis=(1, 2))
+    for name in ("right_inverse", "zd", "min_norm", "penrose1", "penrose3", "penrose4"):
+        err = np.abs(col[name] - getattr(ref, name)) / np.maximum(scale, 1.0)
+        assert np.max(err) < 1e-12, f"{name}: {np.max(err):.2e}"
+    # J⁺ itself is only defined to ε κ(J) ‖J⁺‖ (perturbation bound): compare in those units
+    s = np.linalg.svd(Js, compute_uv=False)
+    pinv_scale = np.maximum(s[:, 0] / s[:, -1] ** 2, 1.0)
+    err = np.abs(col["pinv_error"] - ref.pinv_error) / pinv_scale
+    assert np.max(err) < 1e-12, f"pinv_error: {np.max(err):.2e}"
+    # singular values: any SVD is exact to ε σ_max (backward stable), i.e. σ_min to ε κ(J) relative
+    cond = diagnostics.conditioning(Js)
+    kappa = cond.sigma_max / cond.sigma_min
+    for name, unit in (("sigma_min", cond.sigma_max), ("sigma_max", cond.sigma_max), ("manipulability", None)):
+        ref_v = getattr(cond, name)
+        err = np.abs(col[name] - ref_v) / (unit if unit is not None else ref_v * kappa)
+        assert np.max(err) < 1e-12, f"{name}: {np.max(err):.2e}"
+    well = kappa < 100
+    assert np.count_nonzero(well) >= B - 1
+    rel = np.abs(col["sigma_min"] - cond.sigma_min)[well] / cond.sigma_min[well]
+    assert np.max(rel) < 1e-12, f"sigma_min, well-conditioned rows: {np.max(rel):.2e}"
+
+
+def _span(lay: L.BufferLayout, name: str) -> tuple[int, int]:
+    first, size = lay.columns[name]
+    return first, first + size
+
+
+# -- whole runs: the two engines ------------------------------------------------------------------------
+
+
+#: The event kinds both engines report (a loop may add its own, e.g. damped-start, reanchor).
+COMMON_EVENTS = {"singular-enter", "singular-exit", "velocity-scaled", "velocity-unscaled", "limit-exit",
+                 "limit-enter", "divergence"}  # fmt: skip
+#: A loop that checks ‖J X − I‖ only every few ticks (not every step as run_compiled's block check)
+#: reports a lost estimate up to that many steps later.
+RESIDUAL_EVERY = int(getattr(importlib.import_module("zdpin.control"), "RESIDUAL_EVERY", 1))
+if importlib.util.find_spec("zdpin.control.controller") is not None:
+    RESIDUAL_EVERY = int(getattr(importlib.import_module("zdpin.control.controller"), "RESIDUAL_EVERY", 1))
+
+
+def _events(result: RunResult) -> list[tuple[int, str]]:
+    return [(int(e.step), e.kind) for e in result.events if e.kind in COMMON_EVENTS]
+
+
+def _same_run(a: RunResult, b: RunResult, tol: float = 1e-12) -> None:
+    """The kernel's run b reproduces the numpy engine's a: the same decisions and the same numbers."""
+    assert (a.status, a.damped_steps, a.scaled_steps) == (b.status, b.damped_steps, b.scaled_steps)
+    if a.status == "diverged":  # an unstable model amplifies rounding: 1e-12 up to 50 steps before it is lost
+        assert b.steps_done <= a.steps_done <= b.steps_done + RESIDUAL_EVERY - 1
+        n = max(b.steps_done - 50, 0)
+        _same_arrays(a, b, slice(0, n), tol)
+        _same_arrays(a, b, slice(n, b.steps_done), 1e3 * tol)
+        assert [e for e in _events(a) if e[0] < b.steps_done] == [e for e in _events(b) if e[0] < b.steps_done]
+    else:
+        assert a.steps_done == b.steps_done
+        assert _events(a) == _events(b)
+        _same_arrays(a, b, slice(None), tol)
+
+
+def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
+    for name in ("q", "qdot", "f", "eps", "error_norm", "scale", "nullspace_norm"):
+        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=tol, atol=tol, err_msg=name)
+    np.testing.assert_array_equal(a.damped[rows], b.damped[rows])
+    for name in a.residuals:
+        np.testing.assert_allclose(b.residuals[name][rows], a.residuals[name][rows], rtol=tol, atol=tol, err_msg=name)
+    # the numpy engine takes σ from the Gram matrix J Jᵀ (its stated accuracy: 1e-8 relative), and
+    # any SVD gives σ_min only to ε σ_max absolute (1e-12 here: σ_max ≈ 1 to 3)
+    for name in ("sigma_min", "manipulability"):
+        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=1e-8, atol=1e-12, err_msg=name)
+
+
+def _options(**opts: object) -> RunOptions:
+    """RunOptions for both engines.
+
+    A loop's own policies beyond the kernel's (a tracking tolerance, drift re-anchoring) are
+    switched off where RunOptions has them.
+    """
+    fields = {f.name for f in dataclasses.fields(RunOptions)}
+    extra: dict[str, object] = {"tolerance": 1e9, "reanchor": False}
+    return RunOptions(**{k: v for k, v in extra.items() if k in fields}, **opts)  # type: ignore[arg-type]
+
+
+def _both(robot: Robot, path, solver: str, q0=None, **opts):  # type: ignore[no-untyped-def]
+    options = _options(tau=TAU, progress=False, block=128, **opts)
+    results = []
+    for engine in (run, run_compiled):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ZdpinWarning)
+            try:
+                results.append(engine(robot, path, solver, q0=q0, options=options))
+            except (DivergenceError, SingularityError) as exc:  # e.g. gd loses J⁺ on the pose task
+                results.append(exc.result)  # type: ignore[attr-defined]
+    return results[0], results[1]
+
+
+@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
+def test_engines_agree_on_s1(solver: str, planar5: Robot) -> None:
+    sc = get_scenario("S1")
+    _same_run(*_both(planar5, sc.path(planar5), solver, q0=np.array(sc.q0), duration=0.4))
+
+
+@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
+def test_engines_agree_on_the_panda(solver: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
+    _same_run(*_both(panda, path, solver, duration=0.3, kappa=10.0))
+
+
+@pytest.fixture(scope="module")
+def panda_pose() -> Robot:
+    from zdpin.robot import load_robot
+
+    return load_robot("panda", task="pose")
+
+
+@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
+def test_engines_agree_on_the_panda_pose(solver: str, panda_pose: Robot) -> None:
+    M = panda_pose.placement(panda_pose.q_reference)
+    path = PosePath(Circle(M.translation, 0.1, 2.0), M.rotation, omega=(0.0, 0.0, 0.3))
+    _same_run(*_both(panda_pose, path, solver, duration=0.3, kappa=10.0))
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k", "zd-mp-k", "pinv"])
+def test_engines_agree_with_nullspace_and_velocity_limits(solver: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.1, 1.0)
+    centre = panda.q_reference.copy()
+
+    def towards_centre(q: np.ndarray, t: float, J: np.ndarray) -> np.ndarray:
+        return 2.0 * (centre + 0.3 * np.sin(t) - q)
+
+    options = _options(tau=TAU, duration=0.3, kappa=10.0, velocity_limit=(0.3,) * 7, progress=False, block=100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        a = run(panda, path, solver, options=options, nullspace=towards_centre)
+        b = run_compiled(panda, path, solver, options=options, nullspace=towards_centre)
+    assert a.scaled_steps > 0 and np.max(a.nullspace_norm) > 0  # both features are exercised
+    _same_run(a, b)
+
+
+def test_engines_agree_on_a_continuous_joint_arm(kinova: Robot) -> None:
+    path = Circle(kinova.fk(kinova.q_reference), 0.05, 2.0)
+    for solver in ("tdtzd-u", "edtzd-k"):
+        _same_run(*_both(kinova, path, solver, duration=0.3, kappa=10.0))
+
+
+def test_integrate_in_the_kernel_is_pinocchio_bit_for_bit(planar5: Robot, panda: Robot) -> None:
+    for robot in (planar5, panda):
+        path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
+        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False)
+        a = run_compiled(robot, path, "tdtzd-u", options=options)
+        b = run_compiled(robot, path, "tdtzd-k", options=options, integrate="kernel")
+        c = run_compiled(robot, path, "tdtzd-k", options=options)
+        assert a.status == b.status == "ok"
+        np.testing.assert_array_equal(b.q, c.q)
+
+
+def test_integrate_in_the_kernel_needs_an_additive_chain(kinova: Robot) -> None:
+    path = Circle(kinova.fk(kinova.q_reference), 0.05, 2.0)
+    with pytest.raises(ConfigError, match="integrate='kernel' needs a chain of revolute/prismatic joints"):
+        run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="kernel")
+    with pytest.raises(ConfigError, match="integrate must be one of pinocchio, kernel, got 'rk4'"):
+        run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="rk4")
+
+
+# -- the second-order joint update ---------------------------------------------------------------------
+
+
+def _second_order_reference(  # type: ignore[no-untyped-def]
+    robot: Robot, path, solver_name: str, steps: int, kappa: float, displacement: bool = False
+) -> np.ndarray:
+    """θ̇⁰ = Xv, θ̇ = X(v − ½τJ̇(θ, θ̇⁰)θ̇⁰), written out with the numpy solver and Robot's calls.
+
+    With ``displacement``, v's feed-forward is (r_d(t_{k+1}) ⊖ r_d(t_k))/τ instead of ṙ_d(t_k).
+    """
+    solver = make_solver(solver_name, tau=TAU)
+    q = robot.q_reference.copy()
+    solver.reset(robot.jacobian(q))
+    R, V = path.evaluate(TAU * np.arange(steps + 2))
+    if displacement:
+        V = np.array([robot.task_error(R[k + 1], R[k]) / TAU for k in range(steps + 1)])
+    out = []
+    for k in range(steps + 1):
+        f, J = robot.kinematics(q)
+        X = solver.estimate(J)
+        v = V[k] + robot.task_error(R[k], f) * kappa
+        qdot0 = X.dot(v)
+        qdot = X.dot(v - (0.5 * TAU) * robot.jacobian_dot(q, qdot0).dot(qdot0))
+        out.append(q)
+        if k == steps:
+            break
+        solver.step(J, robot.jacobian_dot(q, qdot) if solver.needs_jdot else None)
+        q = robot.integrate(q, qdot, TAU)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k", "pinv", "zd-mp-k"])
+def test_second_order_update_equals_its_formula(solver: str, planar5: Robot, panda: Robot) -> None:
+    for robot in (planar5, panda):
+        path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
+        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False, block=128)
+        got = run_compiled(robot, path, solver, options=options, joint_update="second-order")
+        ref = _second_order_reference(robot, path, solver, options.steps, 10.0)
+        np.testing.assert_allclose(got.q, ref, rtol=1e-12, atol=1e-12)
+        euler = run_compiled(robot, path, solver, options=options)
+        assert np.max(np.abs(euler.q - got.q)) > 1e-9  # the correction is applied
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
+def test_displacement_feedforward_equals_its_formula(solver: str, planar5: Robot, panda_pose: Robot) -> None:
+    for robot in (planar5, panda_pose):
+        start = robot.fk(robot.q_reference)
+        if robot.task == "pose":
+            M = robot.placement(robot.q_reference)
+            path = PosePath(Circle(M.translation, 0.1, 2.0), M.rotation, omega=(0.0, 0.0, 0.3))
+        else:
+            path = Circle(start, 0.1, 2.0)
+        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False, block=128)
+        got = run_compiled(
+            robot, path, solver, options=options, joint_update="second-order", feedforward="displacement"
+        )
+        ref = _second_order_reference(robot, path, solver, options.steps, 10.0, displacement=True)
+        np.testing.assert_allclose(got.q, ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(got.rdot_d, path.evaluate(got.t)[1])  # the record keeps ṙ_d
+        assert got.settings["feedforward"] == "displacement"
+
+
+def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None:
+    opts = RunOptions(duration=1.2, kappa=5.0, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        res = run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="second-order")
+    assert res.status == "ok" and res.damped_steps > 0 and np.all(np.isfinite(res.qdot))
+    assert res.settings["joint_update"] == "second-order"
+    with pytest.raises(ConfigError, match="joint_update must be one of euler, second-order, got 'rk2'"):
+        run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="rk2")
+    with pytest.raises(ConfigError, match="feedforward must be one of rate, displacement, got 'guess'"):
+        run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, feedforward="guess")
+
+
+# -- CompiledTick: the controller's handle ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "euler"), ("edtzd-k", "second-order")]
+)
+def test_compiled_tick_driven_as_a_loop_is_run_compiled(solver: str, joint_update: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
+    options = RunOptions(tau=TAU, duration=0.25, kappa=10.0, progress=False, block=100)
+    ref = run_compiled(panda, path, solver, options=options, joint_update=joint_update)
+    N = options.steps
+    settings = TickSettings(tau=TAU, steps=N, kappa=10.0, second_order=joint_update == "second-order")
+    ct = CompiledTick(panda, make_solver(solver, tau=TAU), settings, block=N + 1)
+    q = panda.q_reference.copy()
+    ct.reset(q)
+    R, V = path.evaluate(TAU * np.arange(N + 1))
+    qs = []
+    for k in range(N + 1):
+        code = ct.step(q, R[k], V[k])
+        qs.append(q)
+        if code == L.LAST_STEP:
+            break
+        assert code == L.OK
+        q = ct.next_q(q)
+    np.testing.assert_array_equal(np.array(qs), ref.q)
+    diag = ct.diagnostics()
+    np.testing.assert_allclose(diag["right_inverse"], ref.residuals["right_inverse"], rtol=1e-12, atol=1e-15)
+    assert ct.rows == 0
+
+
+def test_compiled_tick_at_a_measured_configuration(panda: Robot, rng: np.random.Generator) -> None:
+    """Noise and one tick of latency on q: the same numbers as the numpy step at the same measured q."""
+    from zdpin.control import mvn_step
+
+    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
+    N = 200
+    R, V = path.evaluate(TAU * np.arange(N + 1))
+    numpy_solver = make_solver("edtzd-k", tau=TAU)
+    ct = CompiledTick(panda, make_solver("edtzd-k", tau=TAU), TickSettings(tau=TAU, steps=10**9, kappa=10.0), block=64)
+    q_true = panda.q_reference.copy()
+    ct.reset(q_true)
+    numpy_solver.reset(panda.jacobian(q_true))
+    previous = q_true.copy()
+    for k in range(N):
+        measured = previous + 1e-4 * rng.normal(size=panda.nq)  # one tick late, noisy
+        assert ct.step(measured, R[k], V[k]) == L.OK
+        st = mvn_step(panda, numpy_solver.estimate, measured, R[k], V[k], 10.0)
+        numpy_solver.step(st.J, panda.jacobian_dot(measured, st.qdot))
+        np.testing.assert_allclose(ct.qdot, st.qdot, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ct.row("X"), st.X, rtol=1e-12, atol=1e-12)
+        previous = q_true
+        q_true = panda.integrate(q_true, ct.qdot, TAU)
+        if ct.rows == 64:
+            ct.diagnostics()
+
+
+def test_compiled_tick_refuses_a_full_block_and_a_wrong_task(panda: Robot, panda_pose: Robot) -> None:
+    ct = CompiledTick(panda, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=100), block=2)
+    q = panda.q_reference.copy()
+    ct.reset(q)
+    r = panda.fk(q)
+    ct.step(q, r, np.zeros(3))
+    ct.step(q, r, np.zeros(3))
+    with pytest.raises(ConfigError, match=r"the block buffer is full \(2 rows\)"):
+        ct.step(q, r, np.zeros(3))
+    ct.new_block()
+    assert ct.step(q, r, np.zeros(3)) == L.OK
+    with pytest.raises(ConfigError, match=r"settings\.eps_given must be True for the pose task"):
+        CompiledTick(panda_pose, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
+
+
+def _drift_reference(robot: Robot, path, solver_name: str, steps: int, every: int, limit: float):  # type: ignore[no-untyped-def]
+    """The drift re-anchoring policy written out in numpy.
+
+    After the update, at k % every == every − 1 or when ‖X_k‖_F² exceeds the bound of the last
+    check, restart from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m > limit.
+    """
+    from zdpin.control import mvn_step
+
+    solver = make_solver(solver_name, tau=TAU)
+    q = robot.q_reference.copy()
+    J0 = robot.jacobian(q)
+    solver.reset(J0)
+    m = robot.m
+    bound = limit**2 * m / np.linalg.svd(J0, compute_uv=False)[-1] ** 2
+    R, V = path.evaluate(TAU * np.arange(steps))
+    qdots, anchors = [], []
+    for k in range(steps):
+        st = mvn_step(robot, solver.estimate, q, R[k], V[k], 10.0)
+        xx = float(np.vdot(st.X, st.X))
+        solver.step(st.J, robot.jacobian_dot(q, st.qdot) if solver.needs_jdot else None)
+        if xx > bound or k % every == every - 1:
+            sig = np.linalg.svd(st.J, compute_uv=False)[-1]
+            bound = limit**2 * m / sig**2
+            if np.sqrt(sig**2 * float(np.vdot(solver.X, solver.X)) / m) > limit:
+                solver.reset(st.J)
+                anchors.append(k)
+        qdots.append(st.qdot)
+        q = robot.integrate(q, st.qdot, TAU)
+    return np.array(qdots), anchors
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
+def test_compiled_tick_reanchors_as_the_policy_says(solver: str, panda: Robot) -> None:
+    path = Circle(panda.fk(panda.q_reference), 0.25, 3.0)  # a large circle: the estimate drifts off J⁺
+    steps = 2400
+    ref_qdot, ref_anchors = _drift_reference(panda, path, solver, steps, 50, 1.3)
+    assert len(ref_anchors) >= 1
+    settings = TickSettings(tau=TAU, steps=10**9, kappa=10.0, reanchor_every=50, reanchor_limit=1.3)
+    ct = CompiledTick(panda, make_solver(solver, tau=TAU), settings, block=steps)
+    q = panda.q_reference.copy()
+    ct.reset(q)
+    R, V = path.evaluate(TAU * np.arange(steps))
+    anchors = []
+    for k in range(steps):
+        assert ct.step(q, R[k], V[k]) == L.OK
+        np.testing.assert_allclose(ct.qdot, ref_qdot[k], rtol=1e-12, atol=1e-12)
+        if ct.reanchored:
+            anchors.append(k)
+        q = panda.integrate(q, ct.qdot, TAU)
+    assert anchors == ref_anchors
+
+
+def test_compiled_tick_checks_the_residual_every_few_ticks(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    opts = RunOptions(duration=2.0, block=64, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        with pytest.raises(DivergenceError, match="lost the pseudoinverse") as info:
+            run_compiled(planar5, path, "edtzd-u", options=opts, h=2.5)  # checks every step
+        solver = make_solver("edtzd-u", tau=TAU, h=2.5)
+    lost_at = info.value.step
+    ct = CompiledTick(planar5, solver, TickSettings(tau=TAU, steps=10**9, residual_every=10), block=4000)
+    q = planar5.q_reference.copy()
+    ct.reset(q)
+    R, V = path.evaluate(TAU * np.arange(2000))
+    for k in range(2000):
+        code = ct.step(q, R[k], V[k])
+        if code == L.LOST:
+            break
+        q = ct.next_q(q)
+    assert code == L.LOST and k == 10 * -(-lost_at // 10) and ct.residual > 0.5  # the next multiple of 10
+
+
+ZEAD_SOLVERS = [n for n in solver_names() if n.startswith("zead") and n[4:5].isdigit()]
+
+
+@pytest.mark.skipif(not ZEAD_SOLVERS, reason="no ZeaD models registered here")
+@pytest.mark.parametrize("solver", ZEAD_SOLVERS or ["none"])
+def test_engines_agree_on_the_zead_models(solver: str, planar5: Robot, panda: Robot) -> None:  # once merged
+    sc = get_scenario("S1")
+    _same_run(*_both(planar5, sc.path(planar5), solver, q0=np.array(sc.q0), duration=0.4))
+    _same_run(*_both(panda, Circle(panda.fk(panda.q_reference), 0.1, 2.0), solver, duration=0.3, kappa=10.0))
+
+
+@pytest.mark.skipif(importlib.util.find_spec("zdpin.control.controller") is None, reason="no Controller here")
+def test_compiled_tick_equals_the_controller() -> None:  # runs once the controller branch is merged
+    controller = importlib.import_module("zdpin.control.controller")
+    from zdpin.robot import load_robot
+
+    panda = load_robot("panda")
+    path = Circle(panda.fk(panda.q_reference), 0.25, 3.0)
+    steps = 2400
+    R, V = path.evaluate(TAU * np.arange(steps))
+    ctrl = controller.Controller(panda, make_solver("tdtzd-u", tau=TAU), controller.ControlSettings(kappa=10.0))
+    settings = TickSettings(
+        tau=TAU, steps=10**9, kappa=10.0, residual_every=controller.RESIDUAL_EVERY, reanchor_every=50
+    )
+    ct = CompiledTick(panda, make_solver("tdtzd-u", tau=TAU), settings, block=steps)
+    q = panda.q_reference.copy()
+    ctrl.reset(q)
+    ct.reset(q)
+    for k in range(steps):
+        cmd = ctrl.step(q, R[k], V[k], k * TAU)
+        assert ct.step(q, R[k], V[k]) == L.OK
+        np.testing.assert_allclose(ct.qdot, cmd.qdot, rtol=1e-12, atol=1e-12)
+        assert ct.reanchored == any(e.kind == "reanchor" for e in cmd.events)
+        q = panda.integrate(q, cmd.qdot, TAU)
+
+
+# -- the same decisions ----------------------------------------------------------------------------------
+
+
+def _outward(planar3: Robot) -> Line:
+    start = planar3.fk(planar3.q_reference)
+    return Line(start, 2.0 * start / np.linalg.norm(start), 2.0)
+
+
+@pytest.mark.parametrize(
+    ("policy", "solver"),
+    # not pinv under "continue": it commands up to 1.6e3 rad/s through the singularity, where the
+    # trajectory depends on every rounding (the two engines part within 5 steps of σ_min < 0.05)
+    [("damp", "tdtzd-u"), ("damp", "pinv"), ("damp", "edtzd-k"), ("continue", "tdtzd-u"), ("continue", "edtzd-k")],
+)
+def test_same_singularity_handling(policy: str, solver: str, planar3: Robot) -> None:
+    # 1.2 s: the arm reaches the outstretched singularity at ~0.55 s and is held there (σ_min down to
+    # 4e-11) by a target out of reach; from ~1.3 s that state amplifies rounding ~1e8 per 100 steps,
+    # so any two engines (or two BLAS builds) part there, and only the decisions can be compared
+    a, b = _both(planar3, _outward(planar3), solver, duration=1.2, kappa=5.0, on_singular=policy)
+    assert a.event_count("singular-enter") >= 1
+    if policy == "damp":
+        assert a.damped_steps > 0 and np.min(a.sigma_min) < 1e-6
+    # steps at σ_min ~ 1e-11 (damped: ‖(JJᵀ + λ²I)⁻¹‖ = 1/λ² = 400) amplify rounding: 1e-9 there
+    _same_run(a, b, tol=1e-12 if policy == "continue" else 1e-9)
+    a, b = _both(planar3, _outward(planar3), solver, duration=2.0, kappa=5.0, on_singular=policy)
+    n = min(a.steps_done, b.steps_done)
+    assert [e for e in _events(a) if e[0] < n] == [e for e in _events(b) if e[0] < n]
+    np.testing.assert_array_equal(a.damped[:n], b.damped[:n])
+
+
+def test_same_singularity_stop(planar3: Robot) -> None:
+    opts = _options(duration=2.0, kappa=5.0, on_singular="stop", progress=False)
+    errors = []
+    for engine in (run, run_compiled):
+        with pytest.raises(SingularityError) as info:
+            engine(planar3, _outward(planar3), "pinv", options=opts)
+        errors.append(info.value)
+    assert errors[0].step == errors[1].step
+    assert errors[0].result.steps_done == errors[1].result.steps_done  # type: ignore[attr-defined]
+
+
+# h = 2.5: J⁺ lost (the residual screen); limit 0.62: ‖X‖_F (0.59 to 0.65 here) crosses it mid-run
+@pytest.mark.parametrize(("h", "limit"), [(2.5, 1e8), (0.3, 0.62)])
+def test_same_divergence(h: float, limit: float, planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
+    opts = _options(duration=2.0, block=64, divergence_limit=limit, progress=False)
+    errors = []
+    for engine in (run, run_compiled):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ZdpinWarning)
+            with pytest.raises(DivergenceError) as info:
+                engine(planar5, path, "edtzd-u", options=opts, h=h)
+        errors.append(info.value)
+    a, b = (e.result for e in errors)  # type: ignore[attr-defined]
+    assert errors[1].step <= errors[0].step <= errors[1].step + RESIDUAL_EVERY - 1
+    assert ("lost the pseudoinverse" in str(errors[0])) == ("lost the pseudoinverse" in str(errors[1]))
+    _same_run(a, b, tol=1e-9)
+
+
+# -- imports --------------------------------------------------------------------------------------------
+
+
+def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) -> None:  # type: ignore[no-untyped-def]
+    path = Circle(planar3.fk(planar3.q_reference), 0.05, 1.0)
+    opts = RunOptions(duration=0.003, progress=False)
+    run_compiled(planar3, path, "edtzd-k", options=opts, joint_update="second-order")  # every entry point
+    ct = CompiledTick(planar3, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
+    ct.reset(planar3.q_reference)
+    ct.step(planar3.q_reference, planar3.fk(planar3.q_reference), np.zeros(2))
+    code = "import zdpin.kernels as k; print(k.ready())"
+    for env, expected in (({}, "True"), ({"NUMBA_CACHE_DIR": str(tmp_path)}, "False")):
+        proc = subprocess.run(
+            [sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True, timeout=120
+        )
+        assert proc.stdout.strip() == expected, proc.stderr
+
+
+def test_import_zdpin_and_help_do_not_load_numba() -> None:
+    code = (
+        "import sys, zdpin, zdpin.kernels\n"
+        "from zdpin.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "assert 'numba' not in sys.modules, 'numba was imported'\n"
+        "assert zdpin.kernels.available()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
