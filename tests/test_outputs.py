@@ -153,8 +153,7 @@ def _cli(option: str) -> Callable[[str], Any]:
     def write(path: str) -> None:
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            # a slow path (period 10 s): the 10 steps track it, status ok
-            code = main(["run", "--duration", "0.01", "--period", "10", "--no-progress", option, path])
+            code = main(["run", "--duration", "0.02", "--period", "10", "--no-progress", option, path])
         if code == 2:
             raise OutputPathError(err.getvalue())
         assert code == 0, err.getvalue()
@@ -281,12 +280,11 @@ def test_cli_full_disk_reports_each_output_and_writes_the_others(tmp_path: Path)
 
 @pytest.fixture(scope="module")
 def singular_result(planar5: Robot) -> RunResult:
-    """A run that fails at its first step (0 samples): planar5 stretched out, bypassing the pre-flight check."""
+    """A run that stops before its first sample: planar5 stretched out, ``on_singular="stop"``."""
     q = np.zeros(5)
     path = make_path("circle", planar5.fk(q), 0.5)
-    # a singular start is handled by the policy from step 0: "stop" raises before the first sample
     with pytest.raises(SingularityError) as info:
-        run(planar5, path, "tdtzd-u", q0=q, options=RunOptions(duration=0.5, progress=False, on_singular="stop"))
+        run(planar5, path, "tdtzd-u", q0=q, options=RunOptions(duration=0.5, on_singular="stop", progress=False))
     result: RunResult = info.value.result  # type: ignore[attr-defined]
     assert result.t.size == 0
     return result

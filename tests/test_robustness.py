@@ -498,20 +498,17 @@ def test_tracking_lost_is_said_and_has_its_exit_code(tmp_path: Path, capsys: pyt
 def test_singular_start_in_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.json"
     base = ["run", "--robot", "planar5", "--duration", "0.5", "--no-progress", "--json", str(out)]
-    # exactly rank-deficient (stretched out): bad input, refused before any run by the preflight checks
-    assert main([*base, "--q0", "0,0,0,0,0"]) == 2
-    assert "singular start" in capsys.readouterr().err and not out.exists()
-    # near-singular (sigma_min far below 0.05, not zero): the --on-singular policy from step 0, never "diverged"
-    near = [*base, "--q0", "0,0.001,0,0,0"]
-    assert main([*near, "--on-singular", "stop"]) == 1
-    captured = capsys.readouterr()
-    assert "singular start: sigma_min(J) =" in captured.err and "diverged" not in captured.err
-    assert "no steps" in captured.out and "nan" not in captured.out
-    assert json.loads(out.read_text())["status"] == "singular"
-    code = main(near)  # the default policy starts damped
-    captured = capsys.readouterr()
-    assert code in (0, 3) and "diverged" not in captured.err
-    assert json.loads(out.read_text())["events"][0]["kind"] == "singular-start"
+    # exactly rank-deficient (stretched out) and near-singular: the --on-singular policy from step 0
+    for q0 in ("0,0,0,0,0", "0,0.001,0,0,0"):
+        assert main([*base, "--q0", q0, "--on-singular", "stop"]) == 1
+        captured = capsys.readouterr()
+        assert "singular start: sigma_min(J) =" in captured.err and "diverged" not in captured.err
+        assert "no steps" in captured.out and "nan" not in captured.out
+        assert json.loads(out.read_text())["status"] == "singular"
+        code = main([*base, "--q0", q0])  # the default policy starts damped
+        captured = capsys.readouterr()
+        assert code in (0, 3) and "diverged" not in captured.err
+        assert json.loads(out.read_text())["events"][0]["kind"] == "singular-start"
 
 
 def test_help_lists_the_exit_codes(capsys: pytest.CaptureFixture[str]) -> None:

@@ -191,8 +191,8 @@ class Run:
         """Run it to the end and return :attr:`result`.
 
         Raises:
-            DivergenceError, SingularityError, KeyboardInterrupt, Interrupted, or a sink's exception,
-            each with ``exc.result`` (the partial result, also :attr:`result`).
+            Exception: DivergenceError, SingularityError, KeyboardInterrupt, Interrupted, or a sink's
+                exception, each with ``exc.result`` (the partial result, also :attr:`result`).
         """
         if self.result.status != "running" or self._started:
             raise ConfigError("a Run executes once; make a new Run (or call run()) for the next one")
@@ -345,6 +345,6 @@ def run(
     Raises:
         DivergenceError: the estimate or the command blew up; ``exc.result`` holds the steps before.
         SingularityError: with ``on_singular="stop"`` (also at a singular start); ``exc.result`` likewise.
-        Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
+        Exception: Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
     """
     return Run(robot, path, solver, q0, options, sinks, nullspace, **solver_options).execute()
