@@ -1,7 +1,8 @@
-"""Measurements behind notes/solvers.md: orders, stable ranges, activations, noise.
+"""Measurements behind the README's solver tables: orders, stable ranges, activations, noise.
 
-Run from the tree root:  PYTHONPATH=$PWD python notes/solvers_measure.py [orders|ranges|activations|sbp|noise]
-(no argument: everything, about two minutes on two cores). Prints Markdown tables.
+Run from the tree root:  python benchmarks/measure_solvers.py [SECTION ...], sections orders, ranges,
+activations, activation-orders, sbp, noise, loop (no argument: everything, about two minutes on two
+cores). Prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def smooth(m: int, n: int, tau: float, span: float, seed: int = 0) -> tuple[np.n
 
 
 def steady_residual(name: str, tau: float, span: float, **kw: object) -> float:
+    """Max ||J X - I|| over the second half of a run on the smooth J(t)."""
     Js, Jds = smooth(2, 5, tau, span)
     s = make_solver(name, tau=tau, **kw)
     s.reset(Js[0])
@@ -42,10 +44,12 @@ def steady_residual(name: str, tau: float, span: float, **kw: object) -> float:
 
 
 def slope(taus: list[float], values: list[float]) -> float:
+    """Least-squares log-log slope of values against taus."""
     return float(np.polyfit(np.log10(taus), np.log10(values), 1)[0])
 
 
 def orders() -> None:
+    """The residual orders table."""
     print("### Residual orders: max steady-state ||J X - I|| on the smooth 2x5 J(t), default h\n")
     taus = [1e-2, 5e-3, 2.5e-3, 1e-3, 1e-4]
     print(
@@ -71,6 +75,7 @@ def orders() -> None:
 
 
 def ranges() -> None:
+    """The stable intervals of h and h2."""
     print("### Stable intervals, computed from the characteristic polynomials\n")
     print("| formula | c (newest first) | q | residual order | stable h | h2 range at h = 0.1 | at h = 0.3 |")
     print("|---|---|---|---|---|---|---|")
@@ -123,6 +128,7 @@ def large_error_run(
 
 
 def activations() -> None:
+    """Time to a residual of 1e-6 from a large initial error, per activation."""
     gamma, tau = 10.0, 1e-4
     specs = ["linear", "power:3", "sigmoid:4", "power-sigmoid:3,4", "sinh:1", "sign-bi-power:0.5"]
     for name in ("zd-mp-u", "edtzd-u"):
@@ -143,6 +149,7 @@ def activations() -> None:
 
 
 def sbp() -> None:
+    """The sign-bi-power settling time as the initial error grows."""
     gamma = 10.0
     print(
         "### sign-bi-power r = 0.5 (zd-mp-u): settling time [s] to max|E| < 1e-3 / < 1e-6 as e0 grows, "
@@ -161,6 +168,7 @@ def sbp() -> None:
 
 
 def noise() -> None:
+    """Plain vs integration-enhanced residuals under each noise kind (fixed J)."""
     rng = np.random.default_rng(0)
     J = rng.standard_normal((2, 5))
     tau = 1e-3
@@ -195,6 +203,7 @@ def noise() -> None:
 
 
 def activation_orders() -> None:
+    """Where an activation keeps or loses the model's order."""
     print("### Orders with activations (edtzd-k, h = 0.3, smooth J(t), 1 s): steady ||J X - I||\n")
     print("| activation | tau = 1e-2 | 1e-3 | 1e-4 | slope |")
     print("|---|---|---|---|---|")
@@ -205,6 +214,7 @@ def activation_orders() -> None:
 
 
 def loop() -> None:
+    """The tracking error in the MVN loop under each noise kind, plain vs enhanced."""
     from zdpin.control import RunOptions, run
     from zdpin.paths import make_path
     from zdpin.robot import load_robot
