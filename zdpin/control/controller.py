@@ -18,15 +18,19 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
-from zdpin.control.options import SingularPolicy, check_choice, check_nonneg, check_positive
+from zdpin.control.options import ENGINES, SingularPolicy, check_choice, check_nonneg, check_positive
 from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
+
+if TYPE_CHECKING:
+    from zdpin.kernels import CompiledTick
 
 #: A secondary objective z(q, t, J) projected into the null space of the task.
 NullspaceFunction = Callable[[Array, float, Array], Array]
@@ -51,10 +55,57 @@ def solver_fixed_point(solver: Solver) -> str:
     return "exact" if math.isnan(getattr(solver, "default_h", 0.3)) else "right inverse"
 
 
+@lru_cache(maxsize=1)
+def _kernels_ready() -> bool:
+    from zdpin import kernels
+
+    return kernels.ready()
+
+
+def kernel_coverage(solver: Solver) -> str | None:
+    """Why the compiled kernels cannot run ``solver`` (``None``: they can).
+
+    Imports numba only when it is installed (``zdpin.kernels.model_for`` builds the model's table).
+    """
+    from zdpin import kernels
+
+    if not kernels.available():
+        return "numba is not installed (pip install numba)"
+    try:
+        kernels.model_for(solver)
+    except ConfigError as exc:
+        return str(exc)
+    return None
+
+
+def choose_engine(engine: str, solver: Solver) -> tuple[str, str | None]:
+    """The engine that runs ``solver`` for the requested one, and why it is numpy when it is.
+
+    ``numpy`` is numpy; ``numba`` is numba or a :class:`~zdpin.errors.ConfigError` naming what the
+    kernels do not cover; ``auto`` is numba when the solver is covered and numba's on-disk cache
+    holds the compiled kernels (so no 10-15 s compilation happens here), else numpy.
+
+    Raises:
+        ConfigError: An unknown engine, or ``numba`` for a solver the kernels do not cover.
+    """
+    check_choice("engine", engine, ENGINES)
+    if engine == "numpy":
+        return "numpy", None
+    reason = kernel_coverage(solver)
+    if engine == "numba":
+        if reason is not None:
+            raise ConfigError(f"engine 'numba' cannot run solver {solver.name!r}: {reason}; use engine 'numpy' or 'auto'")
+        return "numba", None
+    if reason is None and not _kernels_ready():
+        reason = "the compiled kernels are not in numba's cache yet (python -m zdpin.kernels fills it)"
+    return ("numpy", reason) if reason is not None else ("numba", None)
+
+
 class Command(NamedTuple):
     """What one controller tick computes at the measured θ_k.
 
-    Arrays are the solver's or Pinocchio's; do not write to them.
+    Arrays are the solver's or Pinocchio's (with ``engine="numba"``: rows of the kernel's buffer,
+    valid for ``block`` ticks); do not write to them.
     """
 
     qdot: Array  #: joint velocity command θ̇_k (nv) [rad/s or m/s]
@@ -205,6 +256,11 @@ class Controller:
             ``kappa=10, on_singular="stop"``.
         nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
         tau: Sampling period τ [s] when ``solver`` is a name (default 1 ms; a solver object brings its own).
+        engine: ``numpy`` (the reference), ``numba`` (the compiled tick of :mod:`zdpin.kernels`: the
+            same commands to rounding; a solver it does not cover is a ConfigError) or ``auto``
+            (numba when covered and compiled in numba's cache, else numpy); :attr:`engine` says
+            which runs, :attr:`engine_reason` why numpy when ``auto`` chose it.
+        block: With the numba engine, the ticks a :class:`Command`'s arrays stay valid (its buffer's rows).
         **options: Fields of :class:`ControlSettings` and :class:`SafetyPolicy`, then solver options
             (e.g. ``h=0.3``).
 
@@ -226,6 +282,8 @@ class Controller:
         *,
         nullspace: NullspaceFunction | None = None,
         tau: float | None = None,
+        engine: str = "numpy",
+        block: int = 1000,
         **options: Any,
     ) -> None:
         loop = {k: options.pop(k) for k in list(options) if k in ControlSettings.__dataclass_fields__}
@@ -269,6 +327,37 @@ class Controller:
         self._k = -1
         self._damping = False
         self._estimate: Callable[[Array], Array] = solver.estimate
+        #: The engine that runs the tick (``numpy`` or ``numba``), and why numpy if ``auto`` chose it.
+        self.engine, self.engine_reason = choose_engine(engine, solver)
+        self._tick: CompiledTick | None = None
+        if self.engine == "numba":
+            self._compiled(block)
+
+    def _compiled(self, block: int) -> None:
+        """Build the compiled tick with this controller's settings and its per-row views."""
+        from zdpin.kernels import CompiledTick, TickSettings
+
+        st, s = self.settings, self.safety
+        vlim = None if self._vlim is None else tuple(float(v) for v in self._vlim)
+        tick_settings = TickSettings(
+            tau=float(self.solver.tau),
+            steps=10**15,  # no last sample: a controller runs until its caller stops
+            kappa=float(st.kappa),
+            singular_threshold=float(s.singular_threshold),
+            on_singular=s.on_singular,
+            damping=float(s.damping),
+            divergence_limit=float(s.divergence_limit),
+            velocity_limit=vlim,
+            nullspace=self.nullspace is not None,
+            eps_given=self.robot.task == "pose",
+            second_order=st.joint_update == "second-order",
+            residual_every=RESIDUAL_EVERY if self._check_residual else 0,
+            residual_limit=float(s.residual_limit),
+            reanchor_every=int(self._reanchor_every),
+            reanchor_limit=float(s.reanchor_limit),
+        )
+        self._tick = tick = CompiledTick(self.robot, self.solver, tick_settings, block=block)
+        self._rows = tuple(tick.rows_of(name) for name in ("qdot", "f", "J", "X", "eps"))
 
     # -- state -----------------------------------------------------------------------------------
 
@@ -285,7 +374,7 @@ class Controller:
     @property
     def damping_active(self) -> bool:
         """Whether the damped fallback is commanding (until σ_min(J) recovers)."""
-        return self._damping
+        return self._damping if self._tick is None else self._tick.damping
 
     def reset(self, q: Sequence[float] | Array) -> tuple[Event, ...]:
         """Start (again) at the measured configuration q: the solver restarts from J(q)⁺.
@@ -315,9 +404,22 @@ class Controller:
                 )
             self._damping = True
             self._estimate = self._damped_solver.estimate
+            if self._tick is not None:
+                self._reset_compiled(q, damped=True)
             return (Event(0, 0.0, "singular-start", f"sigma_min(J) = {sig:.3g}: starting damped"),)
+        if self._tick is not None:
+            self._reset_compiled(q, damped=False)
+            return ()
         self.solver.reset(J)
         return ()
+
+    def _reset_compiled(self, q: Array, damped: bool) -> None:
+        from zdpin.kernels import layout
+
+        tick = self._tick
+        assert tick is not None
+        tick.reset(q)
+        tick.S[layout.DAMPING] = 1.0 if damped else 0.0
 
     # -- the tick --------------------------------------------------------------------------------
 
@@ -340,6 +442,8 @@ class Controller:
         self._k += 1
         if self._check_q and not math.isfinite(q.dot(q)):  # a measurement may be NaN (0.3 µs)
             self._check_inputs(q, r_d, rdot_d)
+        if self._tick is not None:
+            return self._step_compiled(q, r_d, rdot_d, t)
         cmd = self._command(q, r_d, rdot_d, t, self._estimate)
         X, qdot = cmd.X, cmd.qdot
         xx = float(np.vdot(X, X))
@@ -359,6 +463,57 @@ class Controller:
                 if event is not None:
                     cmd = cmd._replace(events=(*cmd.events, event))
         return cmd
+
+    def _step_compiled(self, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
+        """:meth:`step` on the compiled tick: the same command, events and errors as numpy's."""
+        from zdpin.kernels import layout as L  # noqa: N812
+
+        tick = self._tick
+        assert tick is not None
+        S = tick.S
+        if S[L.ROW] >= tick.block:
+            tick.new_block()
+        before = S[L.DAMPING] != 0.0
+        code = tick.step(q, r_d, rdot_d, self.nullspace, t)
+        k = self._k
+        if code >= L.DIVERGED and code != L.NEED_CORRECTION:
+            if code == L.DIVERGED:
+                self._check_inputs(q, r_d, rdot_d)
+                raise self._diverged(float(S[L.XX]), tick.qdot, t)
+            s = self.safety
+            if code == L.SINGULAR:
+                raise SingularityError(
+                    f"sigma_min(J) = {S[L.SIG]:.3g} < {s.singular_threshold:g} at step {k} (t = {t:g} s)", step=k
+                )
+            raise DivergenceError(
+                f"solver {self.solver.name!r} diverged at step {k}: it lost the pseudoinverse, "
+                f"||J X - I||_F = {S[L.RES]:.3g} > {s.residual_limit:g}",
+                step=k,
+                solver=self.solver.name,
+            )
+        now = S[L.DAMPING] != 0.0
+        screened = before or S[L.XX] > S[L.SCREEN]
+        sig = float(S[L.SIG]) if screened else math.nan
+        events: tuple[Event, ...] = ()
+        if now != before:
+            events = (
+                (Event(k, t, "damped-start", f"sigma_min(J) = {sig:.3g}: damped fallback"),)
+                if now
+                else (Event(k, t, "damped-stop", f"sigma_min(J) = {sig:.3g}: solver restarted from J+"),)
+            )
+        if S[L.REANCHORED]:
+            events = (
+                *events,
+                Event(
+                    k + 1,
+                    t + self.tau,
+                    "reanchor",
+                    f"sigma_min(J) ||X||_F / sqrt(m) > {self.safety.reanchor_limit:g}: estimate restarted from J+",
+                ),
+            )
+        i = int(S[L.ROW]) - 1
+        qd, f, J, X, eps = self._rows
+        return Command(qd[i], f[i], J[i], X[i], eps[i], float(S[L.SC]), float(S[L.NU]), before or now, sig, events)
 
     def _command(self, q: Array, r_d: Array, rdot_d: Array, t: float, estimate: Callable[[Array], Array]) -> Command:
         st = mvn_step(

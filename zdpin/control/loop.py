@@ -167,7 +167,9 @@ class Run:
             raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
         q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
         _warn_settings(robot, path, solver, opts, q)
-        self.controller = Controller(robot, solver, opts.control(check_residual=False), nullspace=nullspace)
+        self.controller = Controller(
+            robot, solver, opts.control(check_residual=False), nullspace=nullspace, engine=opts.engine, block=opts.block
+        )
         names = residual_names(opts.pinv_error)
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
         self.robot, self.path, self.solver, self.options, self.q0 = robot, path, solver, opts, q
@@ -175,6 +177,9 @@ class Run:
         settings = _settings(robot, path, solver, opts, q)
         self.tolerance = _tolerance(path, opts)
         settings["tolerance"] = self.tolerance
+        settings["engine"] = self.controller.engine
+        if self.controller.engine_reason is not None:  # auto chose numpy
+            settings["engine_fallback"] = self.controller.engine_reason
         self.info = RunInfo(robot, path, solver, opts, q.copy(), opts.steps, settings)
         #: The run's result: status ``running`` until it ends; arrays (when kept) allocated on start.
         self.result: RunResult = empty_result(settings, 0, robot.nq, robot.nv, robot.m, names)

@@ -19,6 +19,9 @@ SingularPolicy = Literal["damp", "continue", "stop"]
 _POLICIES = ("damp", "continue", "stop")
 Feedforward = Literal["rate", "displacement"]
 FEEDFORWARDS: tuple[str, ...] = ("rate", "displacement")
+Engine = Literal["numpy", "numba", "auto"]
+#: The engines of a tick: numpy (the reference), numba (the compiled kernels), auto (numba when ready).
+ENGINES: tuple[str, ...] = ("numpy", "numba", "auto")
 #: The default tracking tolerance as a share of the path's size (the diagonal of its bounding box).
 TOLERANCE_SHARE = 0.1
 #: The most steps a run takes (about 2 days at 20 µs a step): more is refused as a mistake.
@@ -98,6 +101,10 @@ class RunOptions:
         keep_arrays: Keep every step's arrays in the result; ``False`` is the streaming mode for long
             runs (sinks still see every block, the result keeps the summary and the events).
         pinv_error: Also compute ‖X − J⁺‖ per step (an SVD per step).
+        engine: ``numpy`` (the reference engine), ``numba`` (the compiled kernels of
+            :mod:`zdpin.kernels` for the tick; a solver or option they do not cover is a
+            :class:`~zdpin.errors.ConfigError`) or ``auto`` (numba when its on-disk cache is filled and
+            the solver is covered, else numpy; the settings record which ran and why).
         progress: Show a progress bar when the run takes longer than a second (``None``: only when
             the output is a terminal — tqdm's default).
     """
@@ -119,6 +126,7 @@ class RunOptions:
     keep_arrays: bool = True
     pinv_error: bool = False
     progress: bool | None = True
+    engine: Engine = "numpy"
 
     def __post_init__(self) -> None:
         def store(name: str, value: object) -> None:
@@ -133,6 +141,7 @@ class RunOptions:
         check_choice("on_singular", self.on_singular, _POLICIES)
         check_choice("joint_update", self.joint_update, ("euler", "second-order"))
         check_choice("feedforward", self.feedforward, FEEDFORWARDS)
+        check_choice("engine", self.engine, ENGINES)
         if isinstance(self.block, (bool, np.bool_)) or not isinstance(self.block, numbers.Integral) or self.block < 1:
             raise ConfigError(f"block must be an integer >= 1, got {self.block!r}")
         store("block", int(self.block))

@@ -9,6 +9,8 @@ buffer holds the rest (``row()``); :meth:`diagnostics` gives the block's residua
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pinocchio as pin
 
@@ -84,14 +86,23 @@ class CompiledTick:
         J0 = pin.computeFrameJacobian(robot.model, robot.data, q, robot.frame_id, _LWA)[: robot.m]
         start(self.S, self.solver.reset(J0) if X0 is None else X0, J0)
 
-    def step(self, q: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray, z: np.ndarray | None = None) -> int:
+    def step(
+        self,
+        q: np.ndarray,
+        r_d: np.ndarray,
+        rdot_d: np.ndarray,
+        z: np.ndarray | Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None,
+        t: float = 0.0,
+    ) -> int:
         """One tick at the (measured) configuration q; returns the tick's code.
 
         Args:
             q: θ_k (nq).
             r_d: r_d(t_k) (m).
             rdot_d: The feed-forward (m): ṙ_d(t_k), or the displacement rate.
-            z: The null-space objective's vector (nv), when the settings say ``nullspace``.
+            z: The null-space objective's vector (nv), when the settings say ``nullspace``, or the
+                objective z(q, t, J) itself (called with this tick's task Jacobian).
+            t: t_k [s], for a callable ``z``.
 
         Returns:
             ``L.OK``, ``L.LAST_STEP`` (sample N: no update), ``L.DIVERGED``, ``L.SINGULAR`` or
@@ -104,9 +115,9 @@ class CompiledTick:
         S = self.S
         if S[L.ROW] >= self.block:
             raise ConfigError(f"the block buffer is full ({self.block} rows): call diagnostics() or new_block()")
-        if z is not None:
-            self._z[:] = z
         J6 = pin.computeFrameJacobian(self._model, self._data, q, self._fid, _LWA)
+        if z is not None:
+            self._z[:] = z(q, t, J6[: self.robot.m]) if callable(z) else z
         fe = np.concatenate((self._position, pin.log3(self._rotation))) if self._pose else self._position
         code = tick_at(S, J6, fe, q, r_d, rdot_d)
         if code:
@@ -120,6 +131,14 @@ class CompiledTick:
     def next_q(self, q: np.ndarray) -> np.ndarray:
         """θ_k ⊕ τθ̇_k by Pinocchio's ``integrate`` (after :meth:`step` at q)."""
         return np.asarray(pin.integrate(self._model, q, self._dq))
+
+    def rows_of(self, name: str) -> list[np.ndarray]:
+        """One view per buffer row of a field (J as m × nv, X as nv × m, scalars as 0-d arrays)."""
+        first, size = self.layout.columns[name]
+        shape = {"J": (self.robot.m, self.robot.nv), "X": (self.robot.nv, self.robot.m)}.get(name, (size,))
+        if size == 1:
+            shape = ()
+        return [self.buf[i, first : first + size].reshape(shape) for i in range(self.block)]
 
     def row(self, name: str) -> np.ndarray:
         """The last step's value of a buffer field (``q``, ``qdot``, ``f``, ``eps``, ``J``, ``X``, ``scale``, …)."""
