@@ -193,6 +193,13 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         "default %(default)s)",
     )
     g.add_argument(
+        "--engine",
+        choices=["numpy", "numba", "auto"],
+        default="numpy",
+        help="the tick's engine: numpy (the reference), numba (compiled kernels; the first use compiles "
+        "for ~15 s, cached on disk), auto (numba once its cache is filled, else numpy; default %(default)s)",
+    )
+    g.add_argument(
         "--feedforward",
         choices=["rate", "displacement"],
         default="rate",

@@ -64,6 +64,7 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         velocity_limit=vlim,
         joint_update=getattr(args, "joint_update", "euler"),
         feedforward=getattr(args, "feedforward", "rate"),
+        engine=getattr(args, "engine", "numpy"),
         tolerance=getattr(args, "tolerance", None),
         keep_arrays=bool(getattr(args, "export", None)),  # run and compare (one file per solver) export arrays
         progress=not args.no_progress,

@@ -94,7 +94,9 @@ def choose_engine(engine: str, solver: Solver) -> tuple[str, str | None]:
     reason = kernel_coverage(solver)
     if engine == "numba":
         if reason is not None:
-            raise ConfigError(f"engine 'numba' cannot run solver {solver.name!r}: {reason}; use engine 'numpy' or 'auto'")
+            raise ConfigError(
+                f"engine 'numba' cannot run solver {solver.name!r}: {reason}; use engine 'numpy' or 'auto'"
+            )
         return "numba", None
     if reason is None and not _kernels_ready():
         reason = "the compiled kernels are not in numba's cache yet (python -m zdpin.kernels fills it)"

@@ -135,9 +135,8 @@ class CompiledTick:
     def rows_of(self, name: str) -> list[np.ndarray]:
         """One view per buffer row of a field (J as m × nv, X as nv × m, scalars as 0-d arrays)."""
         first, size = self.layout.columns[name]
-        shape = {"J": (self.robot.m, self.robot.nv), "X": (self.robot.nv, self.robot.m)}.get(name, (size,))
-        if size == 1:
-            shape = ()
+        shapes: dict[str, tuple[int, ...]] = {"J": (self.robot.m, self.robot.nv), "X": (self.robot.nv, self.robot.m)}
+        shape = shapes.get(name, (size,) if size > 1 else ())
         return [self.buf[i, first : first + size].reshape(shape) for i in range(self.block)]
 
     def row(self, name: str) -> np.ndarray:
