@@ -73,20 +73,41 @@ class BlockDiagnostics:
         for series in records.SERIES:
             if series.source and series.source != "q":
                 cols[series.name] = np.array([getattr(c, series.source) for c in cmds], dtype=series.dtype)
-        J = np.array([c.J for c in cmds])
-        res = diagnostics.residuals(J, np.array([c.X for c in cmds]), pinv_error=self.opts.pinv_error)
+        ticked = [(i, e) for i, c in enumerate(cmds) if c.events for e in c.events]
+        J, X = np.array([c.J for c in cmds]), np.array([c.X for c in cmds])
+        self.flush_columns(result, cols, J, X, ticked, k0, t, R, V, sinks)
+
+    def flush_columns(
+        self,
+        result: RunResult,
+        cols: dict[str, Array],
+        J: Array,
+        X: Array,
+        ticked: list[tuple[int, Event]],
+        k0: int,
+        t: Array,
+        R: Array,
+        V: Array,
+        sinks: Sequence[Sink],
+    ) -> None:
+        """:meth:`flush` from the block's columns (the series with a source, J, X) and the ticks' events.
+
+        ``ticked`` pairs each controller event with the index of the tick in the block that made it.
+        """
+        res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
         residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
         failure = self._lost(k0, t, residuals["right_inverse"], cols["damped"])
-        n = len(cmds) if failure is None else failure.step - k0
-        if n < len(cmds):  # keep only the steps before the estimate was lost
-            J, cmds = J[:n], cmds[:n]
+        count = len(J)
+        n = count if failure is None else failure.step - k0
+        if n < count:  # keep only the steps before the estimate was lost
+            J, ticked = J[:n], [(i, e) for i, e in ticked if i < n]
             residuals = {name: v[:n] for name, v in residuals.items()}
             cols = {name: v[:n] for name, v in cols.items()}
         cond = diagnostics.gram_conditioning(J)
         err = np.linalg.norm(cols["eps"], axis=1)
         cols.update(t=t[:n], r_d=R[:n], rdot_d=V[:n], error_norm=err)
         cols.update(sigma_min=cond.sigma_min, manipulability=cond.manipulability)
-        block = make_block(k0, residuals, self._block_events(k0, cols, cmds), cols)
+        block = make_block(k0, residuals, self._block_events(k0, cols, [e for _, e in ticked]), cols)
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)
             for name in (series.name for series in records.SERIES):
@@ -117,10 +138,9 @@ class BlockDiagnostics:
             raise failure
         return failure
 
-    def _block_events(self, k0: int, cols: dict[str, Array], cmds: list[Command]) -> list[Event]:
+    def _block_events(self, k0: int, cols: dict[str, Array], ticked: list[Event]) -> list[Event]:
         """The block's events: transitions found in its series, and the controller's own (first at a step)."""
         events = self._events(k0, cols["t"], cols["q"], cols["sigma_min"], cols["scale"])
-        ticked = [e for c in cmds if c.events for e in c.events]
         if not ticked:
             return events
         merged = sorted(ticked + events, key=lambda e: e.step)

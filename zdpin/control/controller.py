@@ -26,11 +26,14 @@ import numpy as np
 from zdpin.control.options import ENGINES, SingularPolicy, check_choice, check_nonneg, check_positive
 from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
+from zdpin.kernels import layout as L  # noqa: N812 (numba-free: the kernels' state indices)
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
 
 if TYPE_CHECKING:
     from zdpin.kernels import CompiledTick
+
+_DAMPING, _REANCHORED = L.DAMPING, L.REANCHORED  # read every compiled tick
 
 #: A secondary objective z(q, t, J) projected into the null space of the task.
 NullspaceFunction = Callable[[Array, float, Array], Array]
@@ -360,6 +363,8 @@ class Controller:
         )
         self._tick = tick = CompiledTick(self.robot, self.solver, tick_settings, block=block)
         self._rows = tuple(tick.rows_of(name) for name in ("qdot", "f", "J", "X", "eps"))
+        self._S = tick.S
+        self._tick_step = tick.step
 
     # -- state -----------------------------------------------------------------------------------
 
@@ -372,6 +377,11 @@ class Controller:
     def ticks(self) -> int:
         """Ticks since the last :meth:`reset`."""
         return self._k + 1
+
+    @property
+    def compiled_tick(self) -> CompiledTick | None:
+        """The numba engine's :class:`~zdpin.kernels.CompiledTick` (its state and block buffer), else None."""
+        return self._tick
 
     @property
     def damping_active(self) -> bool:
@@ -416,12 +426,10 @@ class Controller:
         return ()
 
     def _reset_compiled(self, q: Array, damped: bool) -> None:
-        from zdpin.kernels import layout
-
         tick = self._tick
         assert tick is not None
         tick.reset(q)
-        tick.S[layout.DAMPING] = 1.0 if damped else 0.0
+        tick.S[L.DAMPING] = 1.0 if damped else 0.0
 
     # -- the tick --------------------------------------------------------------------------------
 
@@ -441,11 +449,11 @@ class Controller:
             SingularityError: ``on_singular="stop"`` and σ_min(J) below the threshold.
             StateError: Before :meth:`reset`.
         """
+        if self._tick is not None:
+            return self._step_compiled(q, r_d, rdot_d, t)
         self._k += 1
         if self._check_q and not math.isfinite(q.dot(q)):  # a measurement may be NaN (0.3 µs)
             self._check_inputs(q, r_d, rdot_d)
-        if self._tick is not None:
-            return self._step_compiled(q, r_d, rdot_d, t)
         cmd = self._command(q, r_d, rdot_d, t, self._estimate)
         X, qdot = cmd.X, cmd.qdot
         xx = float(np.vdot(X, X))
@@ -468,42 +476,47 @@ class Controller:
 
     def _step_compiled(self, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
         """:meth:`step` on the compiled tick: the same command, events and errors as numpy's."""
-        from zdpin.kernels import layout as L  # noqa: N812
-
-        tick = self._tick
+        S, tick = self._S, self._tick
         assert tick is not None
-        S = tick.S
-        if S[L.ROW] >= tick.block:
+        if S[L.ROW] >= tick.block:  # Commands stay valid for a block of ticks
             tick.new_block()
         before = S[L.DAMPING] != 0.0
-        code = tick.step(q, r_d, rdot_d, self.nullspace, t)
+        events = self.advance_compiled(q, r_d, rdot_d, t)
+        i = int(S[L.ROW]) - 1
+        qd, f, J, X, eps = self._rows
+        sig = float(S[L.SIG]) if before or S[L.XX] > S[L.SCREEN] else math.nan
+        damped = before or S[L.DAMPING] != 0.0
+        return Command(qd[i], f[i], J[i], X[i], eps[i], float(S[L.SC]), float(S[L.NU]), damped, sig, events)
+
+    def advance_compiled(self, q: Array, r_d: Array, rdot_d: Array, t: float) -> tuple[Event, ...]:
+        """The numba engine's tick without a :class:`Command`: the tick's events (the rest is in its buffer).
+
+        For a loop that reads the kernel's block buffer itself (:class:`zdpin.control.Run`, which
+        starts a new block of the buffer for each of its blocks).
+
+        Raises:
+            As :meth:`step`.
+        """
+        self._k += 1
+        if self._check_q and not math.isfinite(q.dot(q)):  # a measurement may be NaN (0.3 µs)
+            self._check_inputs(q, r_d, rdot_d)
+        S = self._S
+        before = S[_DAMPING]
+        code = self._tick_step(q, r_d, rdot_d, self.nullspace, t)
+        if code:  # not OK: an error
+            self._raise_compiled(code, q, r_d, rdot_d, t)
+        if S[_DAMPING] == before and not S[_REANCHORED]:  # the common tick: nothing happened
+            return ()
         k = self._k
-        if code >= L.DIVERGED and code != L.NEED_CORRECTION:
-            if code == L.DIVERGED:
-                self._check_inputs(q, r_d, rdot_d)
-                raise self._diverged(float(S[L.XX]), tick.qdot, t)
-            s = self.safety
-            if code == L.SINGULAR:
-                raise SingularityError(
-                    f"sigma_min(J) = {S[L.SIG]:.3g} < {s.singular_threshold:g} at step {k} (t = {t:g} s)", step=k
-                )
-            raise DivergenceError(
-                f"solver {self.solver.name!r} diverged at step {k}: it lost the pseudoinverse, "
-                f"||J X - I||_F = {S[L.RES]:.3g} > {s.residual_limit:g}",
-                step=k,
-                solver=self.solver.name,
-            )
-        now = S[L.DAMPING] != 0.0
-        screened = before or S[L.XX] > S[L.SCREEN]
-        sig = float(S[L.SIG]) if screened else math.nan
         events: tuple[Event, ...] = ()
-        if now != before:
+        if S[_DAMPING] != before:
+            sig = float(S[L.SIG])
             events = (
                 (Event(k, t, "damped-start", f"sigma_min(J) = {sig:.3g}: damped fallback"),)
-                if now
+                if S[_DAMPING]
                 else (Event(k, t, "damped-stop", f"sigma_min(J) = {sig:.3g}: solver restarted from J+"),)
             )
-        if S[L.REANCHORED]:
+        if S[_REANCHORED]:
             events = (
                 *events,
                 Event(
@@ -513,9 +526,25 @@ class Controller:
                     f"sigma_min(J) ||X||_F / sqrt(m) > {self.safety.reanchor_limit:g}: estimate restarted from J+",
                 ),
             )
-        i = int(S[L.ROW]) - 1
-        qd, f, J, X, eps = self._rows
-        return Command(qd[i], f[i], J[i], X[i], eps[i], float(S[L.SC]), float(S[L.NU]), before or now, sig, events)
+        return events
+
+    def _raise_compiled(self, code: int, q: Array, r_d: Array, rdot_d: Array, t: float) -> None:
+        """The error of a compiled tick that returned ``code`` (DIVERGED, SINGULAR or LOST)."""
+        S, k, s = self._S, self._k, self.safety
+        if code == L.DIVERGED:
+            self._check_inputs(q, r_d, rdot_d)
+            raise self._diverged(float(S[L.XX]), self._tick.qdot, t)  # type: ignore[union-attr]
+        if code == L.SINGULAR:
+            raise SingularityError(
+                f"sigma_min(J) = {S[L.SIG]:.3g} < {s.singular_threshold:g} at step {k} (t = {t:g} s)", step=k
+            )
+        if code == L.LOST:
+            raise DivergenceError(
+                f"solver {self.solver.name!r} diverged at step {k}: it lost the pseudoinverse, "
+                f"||J X - I||_F = {S[L.RES]:.3g} > {s.residual_limit:g}",
+                step=k,
+                solver=self.solver.name,
+            )
 
     def _command(self, q: Array, r_d: Array, rdot_d: Array, t: float, estimate: Callable[[Array], Array]) -> Command:
         st = mvn_step(

@@ -190,6 +190,7 @@ class Run:
         self._qs: list[Array] = []
         self._cmds: list[Command] = []
         self._block: tuple[int, Array, Array, Array] | None = None
+        self._ticked: list[tuple[int, Event]] | None = None  # numba: the block's events by tick
         self._start_events: tuple[Event, ...] = ()
 
     def execute(self) -> RunResult:
@@ -233,8 +234,8 @@ class Run:
     # -- the phases ------------------------------------------------------------------------------
 
     def _steps(self, pending: Any) -> None:
-        opts, robot, path = self.options, self.robot, self.path
-        N, tau, B = opts.steps, opts.tau, opts.block
+        opts, robot = self.options, self.robot
+        N, tau = opts.steps, opts.tau
         n_total = N + 1
         if opts.keep_arrays:  # inside the run: an interrupt here leaves an (empty) result too
             names = tuple(self.result.residuals)
@@ -248,18 +249,13 @@ class Run:
         pending.check()
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
+        if ctrl.compiled_tick is not None:
+            self._steps_compiled(pending)
+            return
         step, integrate = ctrl.step, robot.integrate
-        displacement = opts.feedforward == "displacement"
         q = self.q0
-        for k0 in range(0, n_total, B):
-            count = min(B, n_total - k0)
-            t_blk = tau * np.arange(k0, k0 + count + displacement)
-            R, V = path.evaluate(t_blk)
-            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(V))):
-                bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
-                raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
-            F = self._displacement(R) if displacement else V
-            t_blk, R, V = t_blk[:count], R[:count], V[:count]
+        for k0, t_blk, R, V, F in self._blocks():
+            count = len(t_blk)
             qs, cmds = self._qs, self._cmds = [], []
             self._block = (k0, t_blk, R, V)
             for i in range(count):
@@ -272,6 +268,63 @@ class Run:
             self._flush()
             pending.check()
 
+    def _blocks(self) -> Any:
+        """Per block: k0, its times, r_d, ṙ_d and the feed-forward (ṙ_d or the displacement rate)."""
+        opts = self.options
+        N, tau, B = opts.steps, opts.tau, opts.block
+        displacement = opts.feedforward == "displacement"
+        for k0 in range(0, N + 1, B):
+            count = min(B, N + 1 - k0)
+            t_blk = tau * np.arange(k0, k0 + count + displacement)
+            R, V = self.path.evaluate(t_blk)
+            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(V))):
+                bad = int(np.flatnonzero(~(np.isfinite(R).all(1) & np.isfinite(V).all(1)))[0])
+                raise ConfigError(f"the path gave a non-finite r_d or rdot_d at t = {t_blk[bad]:g} s")
+            F = self._displacement(R) if displacement else V
+            yield k0, t_blk[:count], R[:count], V[:count], F
+
+    def _steps_compiled(self, pending: Any) -> None:
+        """The numba engine's loop: the kernel's tick, its buffer read once per block (no Command per tick)."""
+        ctrl, N = self.controller, self.options.steps
+        tick = ctrl.compiled_tick
+        assert tick is not None
+        advance, next_q = ctrl.advance_compiled, tick.next_q
+        q = self.q0
+        for k0, t_blk, R, V, F in self._blocks():
+            tick.new_block()
+            ticked: list[tuple[int, Event]] = [(0, e) for e in self._start_events]
+            self._start_events = ()
+            self._ticked, self._block = ticked, (k0, t_blk, R, V)
+            for i in range(len(t_blk)):
+                events = advance(q, R[i], F[i], t_blk[i])
+                if events:
+                    ticked.extend((i, e) for e in events)
+                if k0 + i == N:
+                    break
+                q = next_q(q)
+            self._flush()
+            pending.check()
+
+    def _flush_compiled(self, ticked: list[tuple[int, Event]]) -> None:
+        """Hand the kernel buffer's rows of the block to the diagnostics (copies: the buffer is reused)."""
+        tick = self.controller.compiled_tick
+        assert tick is not None
+        k0, t_blk, R, V = self._block  # type: ignore[misc]
+        self._block, self._ticked = None, None  # handed on once, even if a sink fails
+        n = tick.rows
+        if n == 0:
+            return
+        view, buf = tick.layout.view, tick.buf
+        cols: dict[str, Array] = {}
+        for series in records.SERIES:
+            if series.source:
+                cols[series.name] = np.array(view(buf, series.name, n), dtype=series.dtype)
+        for i, e in ticked:  # the tick that leaves the damped fallback made its command damped
+            if e.kind == "damped-stop":
+                cols["damped"][i] = True
+        J, X = np.array(view(buf, "J", n)), np.array(view(buf, "X", n))
+        self._diag.flush_columns(self.result, cols, J, X, ticked, k0, t_blk, R, V, self._started)
+
     def _displacement(self, R: Array) -> Array:
         """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row: the path's own difference (rotations by log3)."""
         tau = self.options.tau
@@ -282,6 +335,9 @@ class Run:
 
     def _flush(self) -> None:
         if self._block is None:
+            return
+        if self._ticked is not None:
+            self._flush_compiled(self._ticked)
             return
         k0, t_blk, R, V = self._block
         qs, cmds = self._qs, self._cmds
