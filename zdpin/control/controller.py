@@ -362,7 +362,7 @@ class Controller:
             reanchor_limit=float(s.reanchor_limit),
         )
         self._tick = tick = CompiledTick(self.robot, self.solver, tick_settings, block=block)
-        self._rows = tuple(tick.rows_of(name) for name in ("qdot", "f", "J", "X", "eps"))
+        self._rows: tuple[list[Array], ...] | None = None
         self._S = tick.S
         self._tick_step = tick.step
 
@@ -483,6 +483,8 @@ class Controller:
         before = S[L.DAMPING] != 0.0
         events = self.advance_compiled(q, r_d, rdot_d, t)
         i = int(S[L.ROW]) - 1
+        if self._rows is None:  # views of every buffer row, made once
+            self._rows = tuple(tick.rows_of(name) for name in ("qdot", "f", "J", "X", "eps"))
         qd, f, J, X, eps = self._rows
         sig = float(S[L.SIG]) if before or S[L.XX] > S[L.SCREEN] else math.nan
         damped = before or S[L.DAMPING] != 0.0
@@ -503,11 +505,25 @@ class Controller:
         S = self._S
         before = S[_DAMPING]
         code = self._tick_step(q, r_d, rdot_d, self.nullspace, t)
+        if code or S[_DAMPING] != before or S[_REANCHORED]:  # the common tick: nothing happened
+            return self.follow_compiled(code, before, q, r_d, rdot_d, t, self._k)
+        return ()
+
+    def follow_compiled(
+        self, code: int, before: float, q: Array, r_d: Array, rdot_d: Array, t: float, k: int
+    ) -> tuple[Event, ...]:
+        """The error or the events of compiled tick k (its code; ``before``: the damping flag before it).
+
+        For a loop that calls :attr:`compiled_tick` itself, only when the code is not OK, the
+        damping flag changed or the tick re-anchored.
+
+        Raises:
+            As :meth:`step`.
+        """
+        self._k = k
+        S = self._S
         if code:  # not OK: an error
             self._raise_compiled(code, q, r_d, rdot_d, t)
-        if S[_DAMPING] == before and not S[_REANCHORED]:  # the common tick: nothing happened
-            return ()
-        k = self._k
         events: tuple[Event, ...] = ()
         if S[_DAMPING] != before:
             sig = float(S[L.SIG])

@@ -288,7 +288,8 @@ class Run:
         ctrl, N = self.controller, self.options.steps
         tick = ctrl.compiled_tick
         assert tick is not None
-        advance, next_q = ctrl.advance_compiled, tick.next_q
+        step, follow, next_q, S, z = tick.step, ctrl.follow_compiled, tick.next_q, tick.S, ctrl.nullspace
+        damping, reanchored = tick.layout_index("DAMPING"), tick.layout_index("REANCHORED")
         q = self.q0
         for k0, t_blk, R, V, F in self._blocks():
             tick.new_block()
@@ -296,9 +297,10 @@ class Run:
             self._start_events = ()
             self._ticked, self._block = ticked, (k0, t_blk, R, V)
             for i in range(len(t_blk)):
-                events = advance(q, R[i], F[i], t_blk[i])
-                if events:
-                    ticked.extend((i, e) for e in events)
+                before = S[damping]
+                code = step(q, R[i], F[i], z, t_blk[i])
+                if code or S[damping] != before or S[reanchored]:  # rare: an error or an event
+                    ticked.extend((i, e) for e in follow(code, before, q, R[i], F[i], t_blk[i], k0 + i))
                 if k0 + i == N:
                     break
                 q = next_q(q)

@@ -1,7 +1,9 @@
-"""Item 13: the compiled kernel's whole step vs Pinocchio's floor and vs the numpy engine."""
+"""Item 13: both engines (``RunOptions(engine="numpy"|"numba")``) vs the floor, Pink, pinv; the recorder's cost."""
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,7 +14,10 @@ from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread
 from zdpin_bench.table import Row
 
 NUMBER = 13
-TITLE = "Compiled kernel (zdpin.kernels.run_compiled) vs the floor and the numpy engine, planar5 S1 and Panda circle."
+TITLE = (
+    "The two engines of zdpin.run (numpy, numba) vs the floor, Pink and pinv; the compiled prototype "
+    "run_compiled; a recorded numba run vs an unrecorded one."
+)
 
 
 def available() -> str | None:
@@ -25,7 +30,7 @@ def available() -> str | None:
 
 
 def kernel_run(bench: Bench, robot: Any, path: Any, q0: np.ndarray | None, duration: float, kappa: float) -> Loop:
-    """A whole run on the kernels (tdtzd-u, h = 0.3): time per step [s]; compiled before the first timing."""
+    """The prototype loop ``run_compiled`` (tdtzd-u, h = 0.3): time per step [s]; compiled before the first timing."""
     from zdpin.kernels import run_compiled
 
     opts = cases.options(duration, kappa)
@@ -43,8 +48,33 @@ def kernel_run(bench: Bench, robot: Any, path: Any, q0: np.ndarray | None, durat
     return go
 
 
-def run(bench: Bench, quick: bool) -> list[Row]:
-    """Floor, numpy engine and kernel, interleaved, on both cases."""
+def numba_run(bench: Bench, robot: Any, path: Any, q0: np.ndarray | None, duration: float, kappa: float) -> Loop:
+    """``zdpin.run`` with engine="numba" (compiled or loaded before the first timing)."""
+    from zdpin.control import run
+
+    run(robot, path, "tdtzd-u", q0=q0, options=cases.options(0.01, kappa, engine="numba"), h=0.3)
+    return cases.zdpin_run(bench, robot, path, q0, duration, kappa, engine="numba")
+
+
+def _ratio_row(
+    item: str, case: str, a: list[float], b: list[float], target: str = "—", limit: float | None = None
+) -> Row:
+    ratio = median_ratio(a, b)
+    return Row(
+        item,
+        case,
+        1e6 * median(a),
+        1e6 * median(b),
+        "µs",
+        ratio,
+        target,
+        None if limit is None else ratio <= limit,
+        ratio_spread(a, b),
+    )
+
+
+def per_step(bench: Bench, quick: bool) -> list[Row]:
+    """Whole default steps of both engines (and the prototype) vs the floor, planar5 S1 and Panda circle."""
     duration, repeats = (2.0, 3) if quick else (10.0, 9)
     steps = round(duration / cases.TAU)
     robot5, path5, q05 = cases.s1()
@@ -54,37 +84,244 @@ def run(bench: Bench, quick: bool) -> list[Row]:
         ("planar5 S1 square", robot5, path5, q05, 0.0),
         ("Panda circle κ=10", pr, pp, pr.q_reference, 10.0),
     ):
-        times = bench.interleaved(
+        t = bench.interleaved(
             {
-                "kernel": kernel_run(bench, robot, path, q0, duration, kappa),
+                "numba": numba_run(bench, robot, path, q0, duration, kappa),
                 "numpy": cases.zdpin_run(bench, robot, path, q0, duration, kappa),
+                "prototype": kernel_run(bench, robot, path, q0, duration, kappa),
                 "floor": cases.floor(bench, robot, q0, steps),
             },
             repeats,
         )
-        ratio = median_ratio(times["kernel"], times["floor"])
-        rows.append(
-            Row(
-                "13 kernel",
-                f"{label}: compiled step (tdtzd-u) vs FK + J + integrate",
-                1e6 * median(times["kernel"]),
-                1e6 * median(times["floor"]),
-                "µs",
-                ratio,
+        rows += [
+            _ratio_row(
+                "13 engines",
+                f"{label}: run engine=numba vs FK + J + integrate",
+                t["numba"],
+                t["floor"],
                 "≤ 4× floor",
-                ratio <= 4.0,
-                ratio_spread(times["kernel"], times["floor"]),
-            )
-        )
-        rows.append(
-            Row(
-                "13 kernel",
-                f"{label}: compiled step vs the numpy engine's step",
-                1e6 * median(times["kernel"]),
-                1e6 * median(times["numpy"]),
-                "µs",
-                median_ratio(times["kernel"], times["numpy"]),
-                spread=ratio_spread(times["kernel"], times["numpy"]),
-            )
-        )
+                4.0,
+            ),
+            _ratio_row(
+                "13 engines",
+                f"{label}: run engine=numpy vs FK + J + integrate",
+                t["numpy"],
+                t["floor"],
+                "≤ 4× floor",
+                4.0,
+            ),
+            _ratio_row("13 engines", f"{label}: run engine=numba vs engine=numpy", t["numba"], t["numpy"]),
+            _ratio_row(
+                "13 engines",
+                f"{label}: run_compiled (prototype loop) vs the floor",
+                t["prototype"],
+                t["floor"],
+                "≤ 4× floor",
+                4.0,
+            ),
+        ]
     return rows
+
+
+def versus_pink(bench: Bench, quick: bool) -> list[Row]:
+    """Both engines vs Pink (daqp) on the Panda circle (target r_d(t_k)), time and max error."""
+    no_pink = cases.have_pink()
+    if no_pink is not None:
+        return [Row("13 engines", "Pink", f"{no_pink} (pip install zdpin[bench])", None, "")]
+    duration, repeats = (2.0, 3) if quick else (10.0, 5)
+    steps = round(duration / cases.TAU)
+    robot, path = cases.panda_circle()
+    q0 = robot.q_reference
+    fns: dict[str, Loop] = {
+        "numba": numba_run(bench, robot, path, q0, duration, 10.0),
+        "numpy": cases.zdpin_run(bench, robot, path, q0, duration, 10.0),
+        "pink": cases.pink_loop(bench, robot, path, steps, lookahead=False),
+    }
+    t = bench.interleaved(fns, repeats)
+    pink_err = fns["pink"].max_error  # type: ignore[attr-defined]
+    rows = []
+    for engine in ("numba", "numpy"):
+        err = fns[engine].last.max_error  # type: ignore[attr-defined]
+        rows += [
+            _ratio_row(
+                "13 engines",
+                f"Panda circle {steps} steps: engine={engine} vs Pink (daqp)",
+                t[engine],
+                t["pink"],
+                "≤ 0.06× Pink",
+                0.06,
+            ),
+            Row(
+                "13 engines",
+                f"Panda circle: max error engine={engine} vs Pink",
+                err,
+                pink_err,
+                "m",
+                err / pink_err,
+                "≤ Pink's",
+                err <= pink_err,
+            ),
+        ]
+    return rows
+
+
+def update_alone(bench: Bench, quick: bool) -> list[Row]:
+    """The ZD update (tdtzd-u) alone on a 3×7 J: the kernel (one Python call), the numpy solver, numpy's pinv."""
+    from zdpin.kernels import layout as L  # noqa: N812
+    from zdpin.kernels.models import model_for
+    from zdpin.kernels.tick import TickSettings, allocate, start, view
+    from zdpin.kernels.update import update
+    from zdpin.solvers import make_solver
+
+    rng = np.random.default_rng(7)
+    m, n = 3, 7
+    J = rng.normal(size=(m, n)) + 2 * np.eye(m, n)
+    J6 = np.zeros((6, n))
+    J6[:m] = J
+    solver = make_solver("tdtzd-u", tau=cases.TAU, h=0.3)
+    solver.reset(J)
+    S = allocate(model_for(solver), L.BufferLayout(n, n, m), TickSettings(tau=cases.TAU, steps=10**9))
+    start(S, np.linalg.pinv(J), J)
+    view(S, L.O_JK, m * n)[:] = J.ravel()
+    update(S, J6)  # compile or load
+    N = 4000 if quick else 20000
+    now = bench.now
+
+    def timed(fn: Any, *args: Any) -> Loop:
+        def go() -> float:
+            with no_gc():
+                t0 = now()
+                for _ in range(N):
+                    fn(*args)
+                return (now() - t0) / N
+
+        return go
+
+    t = bench.interleaved(
+        {
+            "pinv": timed(np.linalg.pinv, J),
+            "solver": timed(solver.step, J, None),
+            "kernel": timed(update, S, J6),
+        },
+        5 if quick else 11,
+    )
+    return [
+        _ratio_row(
+            "13 engines",
+            "ZD update alone 3×7 (tdtzd-u): kernel call vs numpy SVD pinv",
+            t["kernel"],
+            t["pinv"],
+            "≤ 0.05× pinv",
+            0.05,
+        ),
+        _ratio_row(
+            "13 engines",
+            "ZD update alone 3×7 (tdtzd-u): numpy solver .step vs numpy SVD pinv",
+            t["solver"],
+            t["pinv"],
+            "≤ 0.05× pinv",
+            0.05,
+        ),
+    ]
+
+
+def recording(bench: Bench, quick: bool) -> list[Row]:
+    """A recorded numba run vs the same run unrecorded (CPU); the recorder's fixed cost; bytes per step."""
+    from zdpin.control import run
+    from zdpin.recording import Recorder, close_recording, open_recording
+
+    tmp = Path(tempfile.mkdtemp(prefix="zdpin-bench-"))
+    robot, path = cases.panda_circle()
+    q0 = robot.q_reference
+    duration, repeats = (2.0, 3) if quick else (10.0, 5)
+    steps = round(duration / cases.TAU)
+    now = bench.now
+    sizes: list[int] = []
+
+    def recorded_run(duration: float, engine: str = "numba", robot: Any = robot, path: Any = path,
+                     q0: Any = q0, kappa: float = 10.0) -> Loop:  # fmt: skip
+        opts = cases.options(duration, kappa, engine=engine)
+
+        def go() -> float:
+            file = tmp / f"r{len(sizes)}.rrd"
+            with no_gc():
+                t0 = now()
+                rec = open_recording(recording_name="bench", save=str(file))
+                try:
+                    res = run(robot, path, "tdtzd-u", q0=q0, options=opts, sinks=[Recorder(rec, prefix="run")], h=0.3)
+                finally:
+                    close_recording(rec)
+                elapsed = now() - t0
+            sizes.append(file.stat().st_size)
+            go.bytes_per_step = file.stat().st_size / res.steps_done  # type: ignore[attr-defined]
+            file.unlink()
+            return elapsed
+
+        return go
+
+    def plain_run(duration: float) -> Loop:
+        opts = cases.options(duration, 10.0, engine="numba")
+
+        def go() -> float:
+            with no_gc():
+                t0 = now()
+                run(robot, path, "tdtzd-u", q0=q0, options=opts, h=0.3)
+                return now() - t0
+
+        return go
+
+    numba_run(bench, robot, path, q0, 0.01, 10.0)  # compile or load
+    t = bench.interleaved(
+        {
+            "recorded": recorded_run(duration),
+            "plain": plain_run(duration),
+            "recorded short": recorded_run(0.002),
+            "plain short": plain_run(0.002),
+        },
+        repeats,
+    )
+    fixed = [a - b for a, b in zip(t["recorded short"], t["plain short"], strict=True)]
+    r5, p5, q05 = cases.s1()
+    s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
+    s1()
+    bps = s1.bytes_per_step  # type: ignore[attr-defined]
+    tmp.rmdir()
+    ratio = median_ratio(t["recorded"], t["plain"])
+    return [
+        Row(
+            "13 recording",
+            f"Panda circle {steps} steps, engine=numba: recorded vs unrecorded (CPU)",
+            median(t["recorded"]),
+            median(t["plain"]),
+            "s",
+            ratio,
+            "≤ 2×",
+            ratio <= 2.0,
+            ratio_spread(t["recorded"], t["plain"]),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the recorder's fixed cost per run (2-step run recorded − unrecorded)",
+            1e3 * median(fixed),
+            None,
+            "ms",
+            None,
+            "≤ 50 ms",
+            median(fixed) <= 0.05,
+        ),
+        Row(
+            "13 recording",
+            "planar5 S1 tdtzd-u 20 s at 1 ms: bytes per step of the .rrd",
+            bps,
+            690.0,
+            "B",
+            bps / 690.0,
+            "≤ 345 B (half of 690)",
+            bps <= 345.0,
+        ),
+    ]
+
+
+def run(bench: Bench, quick: bool) -> list[Row]:
+    """Every row of item 13."""
+    return per_step(bench, quick) + versus_pink(bench, quick) + update_alone(bench, quick) + recording(bench, quick)
