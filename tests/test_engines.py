@@ -37,8 +37,13 @@ def _events(result: RunResult) -> list[tuple[int, str]]:
 
 
 def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
-    for name in ("q", "qdot", "f", "eps", "error_norm", "scale", "nullspace_norm", "sigma_min", "manipulability"):
+    for name in ("q", "qdot", "f", "eps", "error_norm", "scale", "nullspace_norm"):
         np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=tol, atol=tol, err_msg=name)
+    # σ: the numpy engine takes it from the Gram matrix J Jᵀ (diagnostics.gram_conditioning, its stated
+    # accuracy 1e-8 relative), the numba engine by a Jacobi SVD of J (tests/test_kernels.py checks it
+    # against numpy's SVD to 1e-12 σ_max)
+    for name in ("sigma_min", "manipulability"):
+        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=1e-8, atol=1e-12, err_msg=name)
     np.testing.assert_array_equal(a.damped[rows], b.damped[rows])
     for name in a.residuals:
         np.testing.assert_allclose(b.residuals[name][rows], a.residuals[name][rows], rtol=tol, atol=tol, err_msg=name)

@@ -81,32 +81,44 @@ class BlockDiagnostics:
         self,
         result: RunResult,
         cols: dict[str, Array],
-        J: Array,
-        X: Array,
+        J: Array | None,
+        X: Array | None,
         ticked: list[tuple[int, Event]],
         k0: int,
         t: Array,
         R: Array,
         V: Array,
         sinks: Sequence[Sink],
+        computed: dict[str, Array] | None = None,
     ) -> None:
         """:meth:`flush` from the block's columns (the series with a source, J, X) and the ticks' events.
 
         ``ticked`` pairs each controller event with the index of the tick in the block that made it.
+        ``computed``: the residuals, ``sigma_min`` and ``manipulability`` already computed (by the
+        compiled engine's block diagnostics; J and X are then not read).
         """
-        res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
-        residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
+        if computed is None:
+            assert J is not None and X is not None
+            res = diagnostics.residuals(J, X, pinv_error=self.opts.pinv_error)
+            residuals = {name: np.asarray(getattr(res, name)) for name in self.names}
+        else:
+            residuals = {name: computed[name] for name in self.names}
         failure = self._lost(k0, t, residuals["right_inverse"], cols["damped"])
-        count = len(J)
+        count = len(cols["q"])
         n = count if failure is None else failure.step - k0
         if n < count:  # keep only the steps before the estimate was lost
-            J, ticked = J[:n], [(i, e) for i, e in ticked if i < n]
+            J, ticked = None if J is None else J[:n], [(i, e) for i, e in ticked if i < n]
             residuals = {name: v[:n] for name, v in residuals.items()}
             cols = {name: v[:n] for name, v in cols.items()}
-        cond = diagnostics.gram_conditioning(J)
+        if computed is None:
+            assert J is not None
+            cond = diagnostics.gram_conditioning(J)
+            sigma_min, manipulability = cond.sigma_min, cond.manipulability
+        else:
+            sigma_min, manipulability = computed["sigma_min"][:n], computed["manipulability"][:n]
         err = np.linalg.norm(cols["eps"], axis=1)
         cols.update(t=t[:n], r_d=R[:n], rdot_d=V[:n], error_norm=err)
-        cols.update(sigma_min=cond.sigma_min, manipulability=cond.manipulability)
+        cols.update(sigma_min=sigma_min, manipulability=manipulability)
         block = make_block(k0, residuals, self._block_events(k0, cols, [e for _, e in ticked]), cols)
         if self.opts.keep_arrays:
             sl = slice(k0, k0 + n)

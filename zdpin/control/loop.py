@@ -324,8 +324,9 @@ class Run:
         for i, e in ticked:  # the tick that leaves the damped fallback made its command damped
             if e.kind == "damped-stop":
                 cols["damped"][i] = True
-        J, X = np.array(view(buf, "J", n)), np.array(view(buf, "X", n))
-        self._diag.flush_columns(self.result, cols, J, X, ticked, k0, t_blk, R, V, self._started)
+        computed = tick.diagnostics(self.options.pinv_error)  # residuals and σ by the block kernel
+        computed["penrose2"] = computed["zd"]  # ‖X J X − X‖ under both names, as diagnostics.residuals
+        self._diag.flush_columns(self.result, cols, None, None, ticked, k0, t_blk, R, V, self._started, computed)
 
     def _displacement(self, R: Array) -> Array:
         """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row: the path's own difference (rotations by log3)."""
