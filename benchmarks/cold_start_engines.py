@@ -5,7 +5,8 @@
 Each measurement runs ``zdpin paper`` (the chapter's scenarios, outputs to a temporary folder) in a
 new Python process with ``NUMBA_CACHE_DIR`` set to a new empty directory (a fresh install's first
 run), with the scenarios' ``RunOptions`` given the engine (``zdpin paper`` itself uses the default
-engine). ``--warm`` also runs each engine a second time on the now-filled cache.
+engine). ``--warm`` also runs each engine a second time on the now-filled cache; ``--filled``
+runs ``auto`` once more after ``python -m zdpin.kernels`` filled an empty cache.
 """
 
 from __future__ import annotations
@@ -45,7 +46,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--engines", default="default,auto,numba")
     p.add_argument("--warm", action="store_true")
+    p.add_argument("--filled", action="store_true")
     args = p.parse_args()
+    if args.filled:
+        with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+            subprocess.run([sys.executable, "-m", "zdpin.kernels"], env=env, check=True, capture_output=True)
+            print(f"auto     after python -m zdpin.kernels:    {once('auto', cache):6.2f} s", flush=True)
     for engine in args.engines.split(","):
         with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
             first = once(engine, cache)

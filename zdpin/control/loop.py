@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from zdpin.control import records
 from zdpin.control.blocks import BlockDiagnostics, finish
@@ -288,7 +289,8 @@ class Run:
         ctrl, N = self.controller, self.options.steps
         tick = ctrl.compiled_tick
         assert tick is not None
-        step, follow, next_q, S, z = tick.step, ctrl.follow_compiled, tick.next_q, tick.S, ctrl.nullspace
+        step, follow, S = tick.stepper(ctrl.nullspace), ctrl.follow_compiled, tick.S
+        integrate, model, dq = pin.integrate, self.robot.model, tick.dq  # q ⊕ τθ̇_k
         damping, reanchored = tick.layout_index("DAMPING"), tick.layout_index("REANCHORED")
         q = self.q0
         for k0, t_blk, R, V, F in self._blocks():
@@ -298,12 +300,12 @@ class Run:
             self._ticked, self._block = ticked, (k0, t_blk, R, V)
             for i in range(len(t_blk)):
                 before = S[damping]
-                code = step(q, R[i], F[i], z, t_blk[i])
+                code = step(q, R[i], F[i], t_blk[i])
                 if code or S[damping] != before or S[reanchored]:  # rare: an error or an event
                     ticked.extend((i, e) for e in follow(code, before, q, R[i], F[i], t_blk[i], k0 + i))
                 if k0 + i == N:
                     break
-                q = next_q(q)
+                q = integrate(model, q, dq)
             self._flush()
             pending.check()
 

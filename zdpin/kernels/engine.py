@@ -51,6 +51,7 @@ class CompiledTick:
         nv = robot.nv
         self.qdot = view(self.S, L.O_V, nv)  #: θ̇_k after :meth:`step` (a view into the state)
         self._dq = view(self.S, L.O_DQ, nv)
+        self.dq = self._dq  #: τθ̇_k after :meth:`step` (a view: q ⊕ dq is the next configuration)
         self._z = view(self.S, L.O_Z, nv)
         self._r0 = self.layout.columns["r_d"][0]
         self._v0 = self.layout.columns["rdot_d"][0]
@@ -131,6 +132,39 @@ class CompiledTick:
             if code == L.NEED_JDOT:
                 advance(S, self._jdot(q), q)
                 code = L.OK
+        return int(code)
+
+    def stepper(
+        self, z: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None
+    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray, float], int]:
+        """:meth:`step` as a function ``(q, r_d, rdot_d, t) -> code`` with its lookups bound (for a loop).
+
+        Args:
+            z: The null-space objective z(q, t, J) (when the settings say ``nullspace``).
+        """
+        S, block, m, row = self.S, self.block, self.robot.m, L.ROW
+        jac, model, data, fid, lwa = pin.computeFrameJacobian, self._model, self._data, self._fid, _LWA
+        position, rotation, pose, log3, concat = self._position, self._rotation, self._pose, pin.log3, np.concatenate
+        tick, finish, zview = tick_at, self._finish, self._z
+
+        def step(q: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray, t: float) -> int:
+            if S[row] >= block:
+                raise ConfigError(f"the block buffer is full ({block} rows): call diagnostics() or new_block()")
+            J6 = jac(model, data, q, fid, lwa)
+            if z is not None:
+                zview[:] = z(q, t, J6[:m])
+            code = tick(S, J6, concat((position, log3(rotation))) if pose else position, q, r_d, rdot_d)
+            return finish(code, q) if code else 0
+
+        return step
+
+    def _finish(self, code: int, q: np.ndarray) -> int:
+        """The J̇ hand-offs after a tick's code (second-order correction, J̇-known update)."""
+        while code == L.NEED_CORRECTION:
+            code = correct(self.S, self._jdot(q), q)
+        if code == L.NEED_JDOT:
+            advance(self.S, self._jdot(q), q)
+            code = L.OK
         return int(code)
 
     def next_q(self, q: np.ndarray) -> np.ndarray:
