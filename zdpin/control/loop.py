@@ -289,23 +289,26 @@ class Run:
         ctrl, N = self.controller, self.options.steps
         tick = ctrl.compiled_tick
         assert tick is not None
-        step, follow, S = tick.stepper(ctrl.nullspace), ctrl.follow_compiled, tick.S
+        follow, z, final_block = ctrl.follow_compiled, ctrl.nullspace, N - N % self.options.block
         integrate, model, dq = pin.integrate, self.robot.model, tick.dq  # q ⊕ τθ̇_k
-        damping, reanchored = tick.layout_index("DAMPING"), tick.layout_index("REANCHORED")
         q = self.q0
         for k0, t_blk, R, V, F in self._blocks():
-            tick.new_block()
+            count = len(t_blk)
+            tick.fill_block(R, F[:count])
             ticked: list[tuple[int, Event]] = [(0, e) for e in self._start_events]
             self._start_events = ()
             self._ticked, self._block = ticked, (k0, t_blk, R, V)
-            for i in range(len(t_blk)):
-                before = S[damping]
-                code = step(q, R[i], F[i], t_blk[i])
-                if code or S[damping] != before or S[reanchored]:  # rare: an error or an event
-                    ticked.extend((i, e) for e in follow(code, before, q, R[i], F[i], t_blk[i], k0 + i))
-                if k0 + i == N:
+            more = k0 != final_block  # integrate past the block's last tick (not past sample N)
+            i = 0
+            while i < count:
+                q, i, code, before = tick.run_ticks(q, i, count, t_blk, more, z)
+                if i == count:
                     break
-                q = integrate(model, q, dq)
+                # rare: an error or an event at tick i
+                ticked.extend((i, e) for e in follow(code, before, q, R[i], F[i], t_blk[i], k0 + i))
+                if i < count - 1 or more:
+                    q = integrate(model, q, dq)
+                i += 1
             self._flush()
             pending.check()
 

@@ -18,7 +18,7 @@ from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import model_for
-from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick_at, view
+from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick, tick_at, view
 from zdpin.robot import Robot
 from zdpin.solvers import Solver
 
@@ -134,29 +134,56 @@ class CompiledTick:
                 code = L.OK
         return int(code)
 
-    def stepper(
-        self, z: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None
-    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray, float], int]:
-        """:meth:`step` as a function ``(q, r_d, rdot_d, t) -> code`` with its lookups bound (for a loop).
+    def fill_block(self, r_d: np.ndarray, rdot_d: np.ndarray) -> None:
+        """Start a new block with the rows' r_d and feed-forward written in (for :meth:`run_ticks`)."""
+        n = len(r_d)
+        if n > self.block:
+            raise ConfigError(f"{n} ticks do not fit the block buffer ({self.block} rows)")
+        self.S[L.ROW] = 0.0
+        (r0, m), (v0, _) = self.layout.columns["r_d"], self.layout.columns["rdot_d"]
+        self.buf[:n, r0 : r0 + m] = r_d
+        self.buf[:n, v0 : v0 + m] = rdot_d
 
-        Args:
-            z: The null-space objective z(q, t, J) (when the settings say ``nullspace``).
+    def run_ticks(
+        self,
+        q: np.ndarray,
+        i: int,
+        count: int,
+        t: np.ndarray,
+        integrate_last: bool,
+        z: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, int, int, float]:
+        """Ticks i … count − 1 of a block filled by :meth:`fill_block`, q ⊕ τθ̇ by Pinocchio between them.
+
+        Stops after the first tick whose code is not OK, that changed the damping flag or that
+        re-anchored, and returns (its q, its index, its code, the damping flag before it); q is not
+        yet integrated past it. Otherwise returns (the next q, count, 0, 0.0); q is integrated past
+        the block's last tick only with ``integrate_last``.
         """
-        S, block, m, row = self.S, self.block, self.robot.m, L.ROW
-        jac, model, data, fid, lwa = pin.computeFrameJacobian, self._model, self._data, self._fid, _LWA
-        position, rotation, pose, log3, concat = self._position, self._rotation, self._pose, pin.log3, np.concatenate
-        tick, finish, zview = tick_at, self._finish, self._z
-
-        def step(q: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray, t: float) -> int:
-            if S[row] >= block:
-                raise ConfigError(f"the block buffer is full ({block} rows): call diagnostics() or new_block()")
+        S, m, dmp, rea = self.S, self.robot.m, L.DAMPING, L.REANCHORED
+        jac, integ, model, data, fid, lwa = (
+            pin.computeFrameJacobian,
+            pin.integrate,
+            self._model,
+            self._data,
+            self._fid,
+            _LWA,
+        )
+        position, rotation, pose, dq, zview = self._position, self._rotation, self._pose, self._dq, self._z
+        tick_, finish, last = tick, self._finish, count - 1
+        for k in range(i, count):
+            before = S[dmp]
             J6 = jac(model, data, q, fid, lwa)
             if z is not None:
-                zview[:] = z(q, t, J6[:m])
-            code = tick(S, J6, concat((position, log3(rotation))) if pose else position, q, r_d, rdot_d)
-            return finish(code, q) if code else 0
-
-        return step
+                zview[:] = z(q, float(t[k]), J6[:m])
+            code = tick_(S, J6, np.concatenate((position, pin.log3(rotation))) if pose else position, q)
+            if code:
+                code = finish(code, q)
+            if code or S[dmp] != before or S[rea]:
+                return q, k, int(code), float(before)
+            if k < last or integrate_last:
+                q = integ(model, q, dq)
+        return q, count, 0, 0.0
 
     def _finish(self, code: int, q: np.ndarray) -> int:
         """The J̇ hand-offs after a tick's code (second-order correction, J̇-known update)."""
