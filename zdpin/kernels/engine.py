@@ -171,16 +171,20 @@ class CompiledTick:
         )
         position, rotation, pose, dq, zview = self._position, self._rotation, self._pose, self._dq, self._z
         tick_, finish, last = tick, self._finish, count - 1
+        plain = z is None and not pose
+        damping = S[dmp]
         for k in range(i, count):
-            before = S[dmp]
             J6 = jac(model, data, q, fid, lwa)
-            if z is not None:
-                zview[:] = z(q, float(t[k]), J6[:m])
-            code = tick_(S, J6, np.concatenate((position, pin.log3(rotation))) if pose else position, q)
+            if plain:  # position task, no null space: the common case
+                code = tick_(S, J6, position, q)
+            else:
+                if z is not None:
+                    zview[:] = z(q, float(t[k]), J6[:m])
+                code = tick_(S, J6, np.concatenate((position, pin.log3(rotation))) if pose else position, q)
             if code:
                 code = finish(code, q)
-            if code or S[dmp] != before or S[rea]:
-                return q, k, int(code), float(before)
+            if code or S[dmp] != damping or S[rea]:
+                return q, k, int(code), float(damping)
             if k < last or integrate_last:
                 q = integ(model, q, dq)
         return q, count, 0, 0.0
