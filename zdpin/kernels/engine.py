@@ -61,11 +61,6 @@ class CompiledTick:
         self._position = self._data.oMf[self._fid].translation  # live views, refreshed by every Jacobian
         self._rotation = self._data.oMf[self._fid].rotation
 
-    @staticmethod
-    def layout_index(name: str) -> int:
-        """The index in :attr:`S` of a header entry of :mod:`zdpin.kernels.layout` (e.g. ``DAMPING``)."""
-        return int(getattr(L, name))
-
     @property
     def rows(self) -> int:
         """Steps written in the current block."""
