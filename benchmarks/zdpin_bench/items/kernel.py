@@ -123,6 +123,48 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
     return rows
 
 
+def controller_loop(bench: Bench, robot: Any, path: Any, steps: int, engine: str) -> Loop:
+    """A user loop over ``Controller.step`` (tdtzd-u, κ = 10) and ``robot.integrate``: time per tick [s]."""
+    from zdpin.control import Controller
+
+    R, V = path.evaluate(cases.TAU * np.arange(steps))
+    now = bench.now
+
+    def go() -> float:
+        ctrl = Controller(robot, "tdtzd-u", tau=cases.TAU, kappa=10.0, h=0.3, engine=engine)
+        q = robot.q_reference.copy()
+        ctrl.reset(q)
+        step, integrate = ctrl.step, robot.integrate
+        with no_gc():
+            t0 = now()
+            for k in range(steps):
+                q = integrate(q, step(q, R[k], V[k], k * cases.TAU).qdot, cases.TAU)
+            return (now() - t0) / steps
+
+    return go
+
+
+def controller(bench: Bench, quick: bool) -> list[Row]:
+    """The controller in a user loop, both engines, vs the floor (Panda circle)."""
+    steps, repeats = (2000, 3) if quick else (10000, 7)
+    robot, path = cases.panda_circle()
+    controller_loop(bench, robot, path, 10, "numba")()  # compile or load
+    t = bench.interleaved(
+        {
+            "numba": controller_loop(bench, robot, path, steps, "numba"),
+            "numpy": controller_loop(bench, robot, path, steps, "numpy"),
+            "floor": cases.floor(bench, robot, robot.q_reference, steps),
+        },
+        repeats,
+    )
+    return [
+        _ratio_row(
+            "13 engines", "Panda: Controller.step + integrate, engine=numba vs the floor", t["numba"], t["floor"]
+        ),
+        _ratio_row("13 engines", "Panda: Controller.step + integrate, engine=numba vs numpy", t["numba"], t["numpy"]),
+    ]
+
+
 def versus_pink(bench: Bench, quick: bool) -> list[Row]:
     """Both engines vs Pink (daqp) on the Panda circle (target r_d(t_k)), time and max error."""
     no_pink = cases.have_pink()
@@ -324,4 +366,10 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
 def run(bench: Bench, quick: bool) -> list[Row]:
     """Every row of item 13."""
-    return per_step(bench, quick) + versus_pink(bench, quick) + update_alone(bench, quick) + recording(bench, quick)
+    return (
+        per_step(bench, quick)
+        + controller(bench, quick)
+        + versus_pink(bench, quick)
+        + update_alone(bench, quick)
+        + recording(bench, quick)
+    )
