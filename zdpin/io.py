@@ -249,6 +249,10 @@ def timeseries(result: RunResult) -> dict[str, np.ndarray]:
         "velocity_scale": result.scale,
         "damped": result.damped.astype(float),
     }
+    from zdpin.control import SERIES
+
+    # the noise series of the noises the run applied (optional series of records.SERIES)
+    cols.update({s.name: getattr(result, s.name) for s in SERIES if s.optional and result.settings.get(s.name)})
     cols.update({f"residual_{k}": v for k, v in result.residuals.items()})
     return cols
 

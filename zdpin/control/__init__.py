@@ -29,7 +29,7 @@ from zdpin.control import records
 from zdpin.control.controller import Command, Controller, ControlSettings, NullspaceFunction, SafetyPolicy, mvn_step
 from zdpin.control.interrupts import Interrupted, deferred_signals
 from zdpin.control.loop import Run, run
-from zdpin.control.options import RunOptions, SingularPolicy
+from zdpin.control.options import MeasurementNoise, RunOptions, SingularPolicy
 from zdpin.control.records import (
     RESIDUAL_NAMES,
     SERIES,
@@ -56,6 +56,7 @@ __all__ = [
     "Controller",
     "Event",
     "Interrupted",
+    "MeasurementNoise",
     "NullspaceFunction",
     "Run",
     "RunInfo",

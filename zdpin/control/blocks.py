@@ -31,6 +31,7 @@ class BlockDiagnostics:
         self.solver = solver
         self.lower, self.upper = robot.lower, robot.upper
         self.coord_names = _coordinate_names(robot)
+        self.shapes = records.series_shapes(robot.nq, robot.nv, robot.m)
         self.outside = np.zeros(robot.nq, dtype=bool)
         self.worst = np.zeros(robot.nq)
         self.count = np.zeros(robot.nq, dtype=int)
@@ -72,7 +73,8 @@ class BlockDiagnostics:
         cols: dict[str, Array] = {"q": np.array(qs[: len(cmds)])}
         for series in records.SERIES:
             if series.source and series.source != "q":
-                cols[series.name] = np.array([getattr(c, series.source) for c in cmds], dtype=series.dtype)
+                values = [getattr(c, series.source) for c in cmds]
+                cols[series.name] = records.series_column(series, values, self.shapes[series.width])
         J = np.array([c.J for c in cmds])
         res = diagnostics.residuals(J, np.array([c.X for c in cmds]), pinv_error=self.opts.pinv_error)
         residuals = {name: np.asarray(getattr(res, name)) for name in self.names}

@@ -25,6 +25,7 @@ import numpy as np
 from zdpin.control.options import SingularPolicy, check_choice, check_nonneg, check_positive
 from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
+from zdpin.noise import Noise, parse_noise
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
 
@@ -53,6 +54,9 @@ class Command(NamedTuple):
     damped: bool = False  #: the damped fallback made this command
     sigma_min: float = math.nan  #: σ_min(J_k) when the guard computed it this tick (else NaN)
     events: tuple[Event, ...] = ()  #: what happened at this tick (damped start/stop, re-anchor)
+    noise: Array | None = None  #: diagonal of the N_k the solver's dynamics took (None: no noise)
+    q_noise: Array | None = None  #: δ_k of the joint reading q ⊕ δ_k (set by the loop that measures)
+    J_noise: Array | None = None  #: diagonal of the ΔJ_k the solver saw (None: exact J)
 
 
 @dataclass(frozen=True)
@@ -191,6 +195,9 @@ class Controller:
             ``kappa=10, on_singular="stop"``.
         nullspace: Optional secondary objective z(q, t, J), projected by (I − XJ).
         tau: Sampling period τ [s] when ``solver`` is a name (default 1 ms; a solver object brings its own).
+        jacobian_noise: Measurement noise ΔJ_k on the Jacobian the solver sees (its estimate and its
+            advance take J_k + ΔJ_k; the kinematics and the task error stay exact): a spec such as
+            ``"uniform:1e-3,2"`` or a :class:`~zdpin.noise.Noise`, restarted at every :meth:`reset`.
         **options: Fields of :class:`ControlSettings` and :class:`SafetyPolicy`, then solver options
             (e.g. ``h=0.3``).
 
@@ -212,6 +219,7 @@ class Controller:
         *,
         nullspace: NullspaceFunction | None = None,
         tau: float | None = None,
+        jacobian_noise: Noise | str | None = None,
         **options: Any,
     ) -> None:
         loop = {k: options.pop(k) for k in list(options) if k in ControlSettings.__dataclass_fields__}
@@ -252,6 +260,10 @@ class Controller:
         self._k = -1
         self._damping = False
         self._estimate: Callable[[Array], Array] = solver.estimate
+        self._J_noise = parse_noise(jacobian_noise)
+        self._dJ: Array | None = None  # this tick's ΔJ_k
+        # the solver's own dynamics noise, read after each advance
+        self._solver_noise = getattr(getattr(solver, "options", None), "noise", None) is not None
 
     # -- state -----------------------------------------------------------------------------------
 
@@ -288,6 +300,8 @@ class Controller:
         self._damping = False
         self._estimate = self.solver.estimate
         self._damped_solver.reset(J)
+        if self._J_noise is not None:
+            self._J_noise.reset()
         s = self.safety
         sig = float(np.linalg.svd(J, compute_uv=False)[-1])
         self._reanchor_xx = s.reanchor_limit**2 * J.shape[0] / sig**2 if sig > 0 else math.inf
@@ -323,6 +337,9 @@ class Controller:
         self._k += 1
         if self._check_q and not math.isfinite(q.dot(q)):  # a measurement may be NaN (0.3 µs)
             self._check_inputs(q, r_d, rdot_d)
+        dJ = None
+        if self._J_noise is not None:  # measurement noise on J: the solver sees J_k + ΔJ_k
+            self._dJ = dJ = self._J_noise.sample(t, (self.robot.m, self.robot.nv))
         cmd = self._command(q, r_d, rdot_d, t, self._estimate)
         X, qdot = cmd.X, cmd.qdot
         xx = float(np.vdot(X, X))
@@ -334,16 +351,29 @@ class Controller:
         elif self._check_residual and self._k % RESIDUAL_EVERY == 0:
             self._check_right_inverse(cmd)
         if not self._damping:
-            self.solver.step(cmd.J, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
+            J_seen = cmd.J if dJ is None else cmd.J + dJ
+            self.solver.step(J_seen, self.robot.jacobian_dot(q, cmd.qdot) if self.solver.needs_jdot else None)
+            if self._solver_noise:
+                noise = self.solver.last_noise
+                if noise is not None:
+                    cmd = cmd._replace(noise=np.diagonal(noise).copy())
             every = self.safety.reanchor_every
             # ‖X‖_F² against the σ_min(J)² of the last check: one comparison per tick
             if every and (xx > self._reanchor_xx or self._k % every == every - 1):
                 event = self._reanchor_if_drifted(cmd.J, t)
                 if event is not None:
                     cmd = cmd._replace(events=(*cmd.events, event))
+        if dJ is not None:
+            cmd = cmd._replace(J_noise=np.diagonal(dJ).copy())
         return cmd
 
     def _command(self, q: Array, r_d: Array, rdot_d: Array, t: float, estimate: Callable[[Array], Array]) -> Command:
+        if self._J_noise is not None and self._dJ is not None:
+            dJ, seen = self._dJ, estimate
+
+            def estimate(J: Array) -> Array:
+                return seen(J + dJ)
+
         st = mvn_step(
             self.robot,
             estimate,

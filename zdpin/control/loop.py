@@ -15,7 +15,7 @@ from zdpin.control import records
 from zdpin.control.blocks import BlockDiagnostics, finish
 from zdpin.control.controller import Command, Controller, NullspaceFunction
 from zdpin.control.interrupts import Interrupted, deferred_signals
-from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions
+from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions, noise_spec
 from zdpin.control.records import (
     Array,
     Event,
@@ -68,6 +68,21 @@ def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions,
         "singular_threshold": opts.singular_threshold,
         "joint_update": opts.joint_update,
         "feedforward": opts.feedforward,
+        **_noise_settings(solver, opts),
+    }
+
+
+def _noise_settings(solver: Solver, opts: RunOptions) -> dict[str, Any]:
+    """The ZD options and the noises of a run (a noise's key names the series that records it)."""
+    zd = getattr(solver, "options", None)
+    activation = getattr(zd, "activation", getattr(solver, "activation", None))
+    measured = opts.measurement_noise
+    return {
+        "activation": None if activation is None else str(activation),
+        "integral": getattr(zd, "integral", None),
+        "noise": noise_spec(getattr(zd, "noise", None)),
+        "q_noise": noise_spec(measured.q) if measured else None,
+        "J_noise": noise_spec(measured.J) if measured else None,
     }
 
 
@@ -167,7 +182,15 @@ class Run:
             raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
         q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
         _warn_settings(robot, path, solver, opts, q)
-        self.controller = Controller(robot, solver, opts.control(check_residual=False), nullspace=nullspace)
+        measured = opts.measurement_noise
+        self.controller = Controller(
+            robot,
+            solver,
+            opts.control(check_residual=False),
+            nullspace=nullspace,
+            jacobian_noise=measured.J if measured else None,
+        )
+        self._q_noise = measured.q if measured else None
         names = residual_names(opts.pinv_error)
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
         self.robot, self.path, self.solver, self.options, self.q0 = robot, path, solver, opts, q
@@ -244,6 +267,9 @@ class Run:
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
         step, integrate = ctrl.step, robot.integrate
+        q_noise = self._q_noise
+        if q_noise is not None:
+            q_noise.reset()
         displacement = opts.feedforward == "displacement"
         q = self.q0
         for k0 in range(0, n_total, B):
@@ -258,7 +284,10 @@ class Run:
             qs, cmds = self._qs, self._cmds = [], []
             self._block = (k0, t_blk, R, V)
             for i in range(count):
-                cmd = step(q, R[i], F[i], t_blk[i])
+                if q_noise is None:
+                    cmd = step(q, R[i], F[i], t_blk[i])
+                else:  # the controller is given a noisy reading; the arm moves from its true q
+                    cmd = self._measured_step(q, R[i], F[i], t_blk[i])
                 qs.append(q)
                 cmds.append(cmd)
                 if k0 + i == N:
@@ -266,6 +295,15 @@ class Run:
                 q = integrate(q, cmd.qdot, tau)
             self._flush()
             pending.check()
+
+    def _measured_step(self, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
+        """A tick at the reading q ⊕ δ_k; the command keeps the true f and ε (of the arm's q)."""
+        robot = self.robot
+        assert self._q_noise is not None
+        delta = self._q_noise.sample(t, (robot.nv,))
+        cmd = self.controller.step(robot.integrate(q, delta, 1.0), r_d, rdot_d, t)
+        f = robot.fk(q)
+        return cmd._replace(f=f, eps=robot.task_error(r_d, f), q_noise=delta)
 
     def _displacement(self, R: Array) -> Array:
         """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row: the path's own difference (rotations by log3)."""

@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from zdpin.errors import ConfigError
+from zdpin.noise import Noise, parse_noise
 
 if TYPE_CHECKING:
     from zdpin.control.controller import ControlSettings
@@ -54,6 +55,38 @@ def check_choice(name: str, value: object, choices: Sequence[str]) -> None:
     """ConfigError unless ``value`` is one of ``choices``."""
     if value not in choices:
         raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+
+
+def noise_spec(noise: Noise | None) -> str | None:
+    """A noise as its spec string (``"uniform:0.5,1"``), for settings and records; None stays None."""
+    if noise is None:
+        return None
+    if not is_dataclass(noise):
+        return repr(noise)
+    return f"{noise.kind}:" + ",".join(f"{getattr(noise, f.name):g}" for f in fields(noise) if f.init)
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Noise on what the controller measures (see ``docs/theory.md#noise-and-activations``).
+
+    Each is a noise spec of :func:`zdpin.noise.parse_noise` (``"uniform:1e-4,1"``: uniform in
+    ±1e-4, seed 1; ``"constant:C"``, ``"linear:A,B"``, ``"harmonic:AMP,OMEGA[,PHASE]"``) or a
+    :class:`~zdpin.noise.Noise`; every entry gets its own draw. Seeded noise restarts at every run.
+
+    Attributes:
+        q: On the joint readings: the controller is given q ⊕ δ_k (δ_k of nv entries [rad or m]);
+            the arm moves from its true q, and the run's f, ε and ‖ε‖ are the true ones.
+        J: On the Jacobian the solver sees: J_k + ΔJ_k (m × nv) in its estimate and its advance;
+            the kinematics, the task error and the residuals use the exact J_k.
+    """
+
+    q: Noise | str | None = None
+    J: Noise | str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q", parse_noise(self.q))
+        object.__setattr__(self, "J", parse_noise(self.J))
 
 
 @dataclass(frozen=True)
@@ -100,6 +133,8 @@ class RunOptions:
         pinv_error: Also compute ‖X − J⁺‖ per step (an SVD per step).
         progress: Show a progress bar when the run takes longer than a second (``None``: only when
             the output is a terminal — tqdm's default).
+        measurement_noise: Noise on the joint readings and on the Jacobian the solver sees
+            (:class:`MeasurementNoise`; ``None``: exact measurements).
     """
 
     tau: float = 1e-3
@@ -119,10 +154,16 @@ class RunOptions:
     keep_arrays: bool = True
     pinv_error: bool = False
     progress: bool | None = True
+    measurement_noise: MeasurementNoise | None = None
 
     def __post_init__(self) -> None:
         def store(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
+
+        if self.measurement_noise is not None and not isinstance(self.measurement_noise, MeasurementNoise):
+            raise ConfigError(
+                f"measurement_noise must be a MeasurementNoise(q=..., J=...), got {self.measurement_noise!r}"
+            )
 
         for name in ("tau", "duration", "damping", "divergence_limit", "residual_limit"):
             store(name, check_positive(name, getattr(self, name)))

@@ -31,6 +31,8 @@ class Series(NamedTuple):
     fill: float | bool = math.nan  #: value of rows not (yet) filled
     dtype: type = float
     export: str = ""  #: column name in exports (default: ``name``)
+    #: Recorded only in runs whose ``settings[name]`` is set (e.g. a noise the run applies).
+    optional: bool = False
 
 
 #: THE declaration of the per-step series (besides the residuals): blocks, results, buffers, the
@@ -50,15 +52,38 @@ SERIES: tuple[Series, ...] = (
     Series("scale", "", "scale", 1.0, export="velocity_scale"),
     Series("damped", "", "damped", False, bool),
     Series("nullspace_norm", "", "null_norm", 0.0),
+    # the noise a run applied (see docs/theory.md#noise-and-activations); NaN where none was
+    Series("noise", "m", "noise", optional=True),  # diagonal of the solver's N_k (its last_noise)
+    Series("q_noise", "nv", "q_noise", optional=True),  # δ of the joint readings q_measured = q ⊕ δ
+    Series("J_noise", "m", "J_noise", optional=True),  # diagonal of ΔJ_k, the solver sees J_k + ΔJ_k
 )
 SERIES_NAMES = tuple(s.name for s in SERIES)
 _SERIES = SERIES_NAMES  # the name this list had before
 
 
+def series_shapes(nq: int, nv: int, m: int) -> dict[str, tuple[int, ...]]:
+    """The shape of one row of each :attr:`Series.width`."""
+    return {"": (), "nq": (nq,), "nv": (nv,), "m": (m,)}
+
+
 def empty_series(n: int, nq: int, nv: int, m: int) -> dict[str, Array]:
     """Arrays of n rows for every series, filled with each one's empty value."""
-    widths = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,)}
+    widths = series_shapes(nq, nv, m)
     return {s.name: np.full((n, *widths[s.width]), s.fill, dtype=s.dtype) for s in SERIES}
+
+
+def series_column(series: Series, values: list[Any], shape: tuple[int, ...]) -> Array:
+    """The rows of one series from the ticks' values; a tick's ``None`` (not computed) is the fill."""
+    if values and values[0] is not None and values[-1] is not None:
+        try:  # the usual case: every tick computed it (one conversion)
+            return np.array(values, dtype=series.dtype)
+        except (TypeError, ValueError):  # rows of different shapes: some ticks gave None
+            pass
+    out = np.full((len(values), *shape), series.fill, dtype=series.dtype)
+    for i, v in enumerate(values):
+        if v is not None:
+            out[i] = v
+    return out
 
 
 def residual_names(pinv_error: bool = False) -> tuple[str, ...]:

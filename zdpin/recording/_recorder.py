@@ -185,7 +185,11 @@ class Recorder(Sink):
         self._coords = task_positions(info.robot, info.q0)
         self._limited = limited_joints(info.robot)
         self._margins = getattr(info.robot, "limit_margins", None) or (lambda Q: limit_margins(info.robot, Q))
-        self._other_series = [s.name for s in records.SERIES if s.name not in _DRAWN]
+        self._other_series = [
+            s.name
+            for s in records.SERIES
+            if s.name not in _DRAWN and (not s.optional or info.settings.get(s.name) is not None)
+        ]
         self._signal_entities = tuple(f"signals/{name}" for name in self._other_series)
         self._label = run_label(self._P)
         # pinv_error is only computed on request (an SVD per step)
