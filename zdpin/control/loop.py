@@ -267,9 +267,10 @@ class Run:
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
         step, integrate = ctrl.step, robot.integrate
-        q_noise = self._q_noise
-        if q_noise is not None:
-            q_noise.reset()
+        tick = step
+        if self._q_noise is not None:  # the controller is given a noisy reading; the arm moves from its true q
+            self._q_noise.reset()
+            tick = self._measured_step
         displacement = opts.feedforward == "displacement"
         q = self.q0
         for k0 in range(0, n_total, B):
@@ -284,10 +285,7 @@ class Run:
             qs, cmds = self._qs, self._cmds = [], []
             self._block = (k0, t_blk, R, V)
             for i in range(count):
-                if q_noise is None:
-                    cmd = step(q, R[i], F[i], t_blk[i])
-                else:  # the controller is given a noisy reading; the arm moves from its true q
-                    cmd = self._measured_step(q, R[i], F[i], t_blk[i])
+                cmd = tick(q, R[i], F[i], t_blk[i])
                 qs.append(q)
                 cmds.append(cmd)
                 if k0 + i == N:
