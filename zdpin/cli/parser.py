@@ -309,7 +309,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 # -- options that do not apply -------------------------------------------------------------------------
 
-
 def takes_gain(name: str) -> bool:
     """Whether ``zdpin run``/``compare`` give solver ``name`` the --h or --gamma of the command line.
 
@@ -332,8 +331,6 @@ def gainless_solvers() -> list[str]:
     from zdpin.solvers import solver_names
 
     return [n for n in solver_names() if not takes_gain(n)]
-
-
 #: The size option of each path and what it is; --size is the generic one.
 _SIZE_OPTION = {"square": ("side", "the square's side"), "circle": ("radius", "the circle's radius")}
 
