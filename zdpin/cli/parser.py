@@ -211,6 +211,7 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         default="off",
         help="scale commands to the URDF joint velocity limits (default %(default)s)",
     )
+    _add_zd_option_args(p)
     g = p.add_argument_group("outputs")
     g.add_argument("--json", metavar="FILE", type=_file, help="write the run record as JSON")
     g.add_argument(
@@ -221,6 +222,78 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_viewer_args(p)
+
+
+# -- noise branch: the ZD options and the measurement noise -------------------------------------------
+
+#: The ZD options of ``run``/``compare``: option dest → the solver's keyword.
+ZD_OPTIONS = {"activation": "activation", "integral": "integral", "noise": "noise"}
+
+
+def _add_zd_option_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("ZD options and noise (see docs/theory.md#noise-and-activations)")
+    g.add_argument(
+        "--activation",
+        metavar="NAME[:P1[,P2]]",
+        help="activation function of the ZD model: linear, power:p, sigmoid:xi, power-sigmoid:p,xi, sinh:xi, "
+        "sign-bi-power:r",
+    )
+    g.add_argument(
+        "--integral",
+        type=_nonneg_float,
+        metavar="H2",
+        help="integration-enhanced (noise-tolerant) ZD: gain h2 = lambda tau^2 of the running-sum term",
+    )
+    g.add_argument(
+        "--noise",
+        metavar="KIND:P1[,P2...]",
+        help="additive noise in the model's dynamics: constant:C, linear:A,B, uniform:BOUND[,SEED], "
+        "harmonic:AMP,OMEGA[,PHASE]",
+    )
+    g.add_argument("--q-noise", metavar="KIND:P1[,P2...]", help="measurement noise on the joint readings [rad]")
+    g.add_argument(
+        "--jacobian-noise", metavar="KIND:P1[,P2...]", help="measurement noise on the Jacobian the solver sees"
+    )
+
+
+def takes_option(name: str, option: str) -> bool:
+    """Whether solver ``name`` takes the ZD option ``option`` (``activation``, ``integral``, ``noise``).
+
+    Its ``zd_options`` trait, else whether its constructor has the keyword (``ctzd``: activation only).
+    """
+    import inspect
+
+    from zdpin.solvers import solver_class
+
+    cls = solver_class(name)
+    if getattr(getattr(cls, "traits", None), "zd_options", False):
+        return True
+    return option in inspect.signature(cls.__init__).parameters
+
+
+def _check_zd_options(args: argparse.Namespace, names: list[str]) -> None:
+    """--activation/--integral/--noise: an error when no solver takes one, a warning when some do not."""
+    for dest in ZD_OPTIONS:
+        if getattr(args, dest, None) is None:
+            continue
+        flag = f"--{dest}"
+        without = [n for n in names if not takes_option(n, dest)]
+        if len(without) == len(names):
+            raise _UsageError(
+                f"{flag} does not apply to solver {', '.join(names)}: "
+                f"{'it takes' if len(names) == 1 else 'they take'} no {dest} (see `zdpin solvers`: the ZD models "
+                "edtzd, tdtzd, zead, zd-mp take it)"
+            )
+        if without:
+            warnings.warn(
+                f"{flag} applies to {', '.join(n for n in names if n not in without)} only: "
+                f"{', '.join(without)} run without it",
+                ZdpinWarning,
+                stacklevel=2,
+            )
+
+
+# --
 
 
 class _Parser(argparse.ArgumentParser):
@@ -376,6 +449,7 @@ def _check_task_args(args: argparse.Namespace) -> None:
     if args.spawn and args.connect is not None:
         raise _UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
+    _check_zd_options(args, names)  # noise branch
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
     without = [n for n in names if not takes_gain(n)] if gain else []
     if gain and without and len(without) < len(names):

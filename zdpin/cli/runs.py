@@ -67,6 +67,7 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         tolerance=getattr(args, "tolerance", None),
         keep_arrays=bool(getattr(args, "export", None)) and args.command == "run",
         progress=not args.no_progress,
+        measurement_noise=_measurement_noise(args),
     )
 
 
@@ -74,6 +75,27 @@ def _solver_kw(args: argparse.Namespace) -> dict[str, float]:
     if args.gamma is not None:
         return {"gamma": args.gamma}
     return {} if args.h is None else {"h": args.h}
+
+
+def _zd_kw(args: argparse.Namespace, name: str) -> dict[str, Any]:
+    """--activation, --integral, --noise for solver ``name``: those it takes (the parser checked the rest)."""
+    from zdpin.cli.parser import ZD_OPTIONS, takes_option
+
+    return {
+        kw: getattr(args, dest)
+        for dest, kw in ZD_OPTIONS.items()
+        if getattr(args, dest, None) is not None and takes_option(name, dest)
+    }
+
+
+def _measurement_noise(args: argparse.Namespace) -> Any:
+    """--q-noise and --jacobian-noise as a MeasurementNoise (None without either)."""
+    q, J = getattr(args, "q_noise", None), getattr(args, "jacobian_noise", None)
+    if q is None and J is None:
+        return None
+    from zdpin.control import MeasurementNoise
+
+    return MeasurementNoise(q=q, J=J)
 
 
 def _nullspace(args: argparse.Namespace, robot: Any) -> Any:
@@ -185,7 +207,10 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     check_task(robot, path, opts.tau, opts.duration, q)
     # --
     kw = _solver_kw(args)
-    made = [make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {})) for name in solvers]
+    made = [
+        make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {}), **_zd_kw(args, name))
+        for name in solvers
+    ]
     nullspace = _nullspace(args, robot)
     rec = _open_viewer(args, f"{args.command} {robot.name}")
     results: list[tuple[str, Any]] = []
