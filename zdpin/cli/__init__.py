@@ -1,4 +1,4 @@
-"""The ``zdpin`` command line: run, compare, paper, inspect, robots, solvers, sweep.
+"""The ``zdpin`` command line: run, compare, paper, noise, inspect, robots, solvers, sweep.
 
 Heavy modules (Pinocchio, Rerun, matplotlib) are imported inside the commands, so
 ``zdpin --help`` starts fast. Every error the library reports becomes one line on stderr and a
@@ -9,6 +9,7 @@ The package, one module per part:
 - :mod:`~zdpin.cli.parser`: :func:`build_parser`, the argparse types and the exit codes;
 - :mod:`~zdpin.cli.runs`: ``zdpin run`` and ``zdpin compare``;
 - :mod:`~zdpin.cli.paper`: ``zdpin paper``;
+- :mod:`~zdpin.cli.noise`: ``zdpin noise``;
 - this module: :func:`main`, the dispatch and the small commands (``robots``, ``solvers``, ``sweep``).
 """
 
@@ -145,6 +146,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             from zdpin.cli.inspect import cmd_inspect
 
             return cmd_inspect(args)
+        if args.command == "noise":
+            from zdpin.cli.noise import cmd_noise
+
+            return cmd_noise(args)
         if args.command == "robots":
             return _cmd_robots()
         if args.command == "solvers":

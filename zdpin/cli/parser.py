@@ -347,6 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
     from zdpin.cli.inspect import add_inspect_parser
 
     add_inspect_parser(sub)
+    from zdpin.cli.noise import add_noise_parser  # noise branch
+
+    add_noise_parser(sub)
     sub.add_parser("robots", help="the named arms")
     sub.add_parser("solvers", help="the pseudoinverse models")
 
