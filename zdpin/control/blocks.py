@@ -73,8 +73,8 @@ class BlockDiagnostics:
         cols: dict[str, Array] = {"q": np.array(qs[: len(cmds)])}
         for series in records.SERIES:
             if series.source and series.source != "q":
-                values = [getattr(c, series.source) for c in cmds]
-                cols[series.name] = records.series_column(series, values, self.shapes[series.width])
+                rows = [getattr(c, series.source) for c in cmds]
+                cols[series.name] = records.series_column(series, rows, self.shapes[series.width])
         J = np.array([c.J for c in cmds])
         res = diagnostics.residuals(J, np.array([c.X for c in cmds]), pinv_error=self.opts.pinv_error)
         residuals = {name: np.asarray(getattr(res, name)) for name in self.names}

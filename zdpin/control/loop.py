@@ -6,7 +6,7 @@ import math
 import os
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,6 +28,7 @@ from zdpin.control.records import (
     residual_names,
 )
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
+from zdpin.noise import parse_noise
 from zdpin.paths import DesiredPath
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
@@ -190,7 +191,7 @@ class Run:
             nullspace=nullspace,
             jacobian_noise=measured.J if measured else None,
         )
-        self._q_noise = measured.q if measured else None
+        self._q_noise = parse_noise(measured.q) if measured else None  # a Noise: MeasurementNoise parsed it
         names = residual_names(opts.pinv_error)
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
         self.robot, self.path, self.solver, self.options, self.q0 = robot, path, solver, opts, q
@@ -267,7 +268,7 @@ class Run:
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
         step, integrate = ctrl.step, robot.integrate
-        tick = step
+        tick: Callable[[Array, Array, Array, float], Command] = step
         if self._q_noise is not None:  # the controller is given a noisy reading; the arm moves from its true q
             self._q_noise.reset()
             tick = self._measured_step

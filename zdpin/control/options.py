@@ -57,10 +57,10 @@ def check_choice(name: str, value: object, choices: Sequence[str]) -> None:
         raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
 
 
-def noise_spec(noise: Noise | None) -> str | None:
+def noise_spec(noise: Noise | str | None) -> str | None:
     """A noise as its spec string (``"uniform:0.5,1"``), for settings and records; None stays None."""
-    if noise is None:
-        return None
+    if noise is None or isinstance(noise, str):
+        return noise
     if not is_dataclass(noise):
         return repr(noise)
     return f"{noise.kind}:" + ",".join(f"{getattr(noise, f.name):g}" for f in fields(noise) if f.init)

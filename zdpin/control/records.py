@@ -79,7 +79,7 @@ def series_column(series: Series, values: list[Any], shape: tuple[int, ...]) -> 
             return np.array(values, dtype=series.dtype)
         except (TypeError, ValueError):  # rows of different shapes: some ticks gave None
             pass
-    out = np.full((len(values), *shape), series.fill, dtype=series.dtype)
+    out: Array = np.full((len(values), *shape), series.fill, dtype=series.dtype)
     for i, v in enumerate(values):
         if v is not None:
             out[i] = v
@@ -211,6 +211,9 @@ class RunResult:
     max_error_t: float = math.nan  #: t [s] of the largest ‖ε‖
     tolerance: float = math.nan  #: the tracking tolerance the run was held to
     nullspace_norm: Array = field(default_factory=lambda: np.zeros(0))  #: ‖(I − XJ) z‖ per step
+    noise: Array = field(default_factory=lambda: np.zeros(0))  #: diagonal of the dynamics noise N_k (NaN: none)
+    q_noise: Array = field(default_factory=lambda: np.zeros(0))  #: joint-reading noise δ_k (NaN: none)
+    J_noise: Array = field(default_factory=lambda: np.zeros(0))  #: diagonal of the Jacobian noise ΔJ_k (NaN: none)
 
     @property
     def steps(self) -> int:
