@@ -32,6 +32,7 @@ class BlockDiagnostics:
         self.lower, self.upper = robot.lower, robot.upper
         self.coord_names = _coordinate_names(robot)
         self.shapes = records.series_shapes(robot.nq, robot.nv, robot.m)
+        self.unused: set[str] = set()  #: optional series the run does not produce (rows are their fill)
         self.outside = np.zeros(robot.nq, dtype=bool)
         self.worst = np.zeros(robot.nq)
         self.count = np.zeros(robot.nq, dtype=int)
@@ -72,7 +73,9 @@ class BlockDiagnostics:
             return
         cols: dict[str, Array] = {"q": np.array(qs[: len(cmds)])}
         for series in records.SERIES:
-            if series.source and series.source != "q":
+            if series.name in self.unused:  # e.g. a noise this run does not apply
+                cols[series.name] = np.full((len(cmds), *self.shapes[series.width]), series.fill, dtype=series.dtype)
+            elif series.source and series.source != "q":
                 rows = [getattr(c, series.source) for c in cmds]
                 cols[series.name] = records.series_column(series, rows, self.shapes[series.width])
         J = np.array([c.J for c in cmds])

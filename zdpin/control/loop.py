@@ -205,6 +205,7 @@ class Run:
         self.result.tolerance = self.tolerance
         self._diag = BlockDiagnostics(robot, opts, solver.name)
         self._diag.damped_solver = getattr(solver, "damping", None) is not None  # e.g. dls
+        self._diag.unused = {s.name for s in records.SERIES if s.optional and settings.get(s.name) is None}
         self._started: list[Sink] = []
         self._qs: list[Array] = []
         self._cmds: list[Command] = []

@@ -142,22 +142,23 @@ def _converge(
     model: Any, J: np.ndarray, act: str, e0: float, steps: int, every: int, tau: float, tol: float, caught: Any
 ) -> Convergence:
     eye = np.eye(J.shape[0])
+    jdot = np.zeros_like(J) if model.needs_jdot else None
     ts, rs = [], []
     hit, status = math.nan, "not reached"
-    jdot = np.zeros_like(J) if model.needs_jdot else None
     r = float(np.max(np.abs(J @ model.X - eye)))
-    for k in range(steps + 1):
-        if k % every == 0 or r < tol:
-            ts.append(k * tau)
-            rs.append(r)
-        if r < tol:
-            hit, status = k * tau, "converged"
-            break
-        if not (r < DIVERGED):
-            status = "diverged"
-            break
-        model.step(J, jdot)
-        r = float(np.max(np.abs(J @ model.X - eye)))
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is caught below, not warned about
+        for k in range(steps + 1):
+            if k % every == 0 or r < tol:
+                ts.append(k * tau)
+                rs.append(r)
+            if r < tol:
+                hit, status = k * tau, "converged"
+                break
+            if not (r < DIVERGED):
+                status = "diverged"
+                break
+            model.step(J, jdot)
+            r = float(np.max(np.abs(J @ model.X - eye)))
     message = "; ".join(str(w.message) for w in caught if issubclass(w.category, ZdpinWarning))
     return Convergence(act, e0, np.array(ts), np.array(rs), tol, hit, status, message)
 

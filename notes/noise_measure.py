@@ -1,0 +1,59 @@
+"""The figures of notes/noise.md: `PYTHONPATH=$PWD python notes/noise_measure.py [SECTION ...]`.
+
+Sections: activations, sbp, measurement. The loop table comes from `zdpin noise --out noise-out`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from zdpin.experiments import activations as act
+
+
+def activations() -> None:
+    for solver in ("edtzd-u", "zd-mp-u"):
+        print(f"### {solver}: time [s] to max|JX - I| < 1e-6 from R0 = e0 P, gamma = 10/s, tau = 1e-4 s (h = 1e-3)\n")
+        runs = act.activation_convergence(act.ACTIVATIONS, [1.0, 10.0, 100.0], solver=solver, duration=4.0)
+        print(act.convergence_table(runs) + "\n")
+
+
+def sbp() -> None:
+    e0s = [1.0, 10.0, 100.0, 300.0, 1e3, 3e3, 1e4]
+    for tau in (1e-4, 1e-5):
+        print(f"### sign-bi-power:0.5, zd-mp-u, gamma = 10/s, tau = {tau:g} s (h = {10 * tau:g}): settling to 1e-6 [s]\n")
+        print(act.convergence_table(act.settling_times(e0s, tau=tau, duration=0.7)) + "\n")
+
+
+def measurement() -> None:
+    from zdpin.control import MeasurementNoise, RunOptions, run
+    from zdpin.experiments.noise import CASES
+
+    case = CASES["panda"]
+    robot, path, q0 = case.load()
+    print("### Panda circle under measurement noise: max ||e|| [m] (tdtzd-u h = 0.3, kappa = 10, 10 s)\n")
+    print("| q noise | J noise | plain | integral h2 = 0.05 |")
+    print("|---|---|---|---|")
+    for q, J in [(None, None), ("uniform:1e-4,1", None), (None, "uniform:1e-2,2"), ("constant:1e-4", None),
+                 (None, "constant:1e-2"), ("uniform:1e-4,1", "uniform:1e-2,2")]:  # fmt: skip
+        noise = MeasurementNoise(q=q, J=J) if q or J else None
+        opts = RunOptions(tau=case.tau, duration=case.period, kappa=case.kappa, progress=False, measurement_noise=noise)
+        cells = []
+        for integral in (None, case.integral):
+            kw = {"integral": integral} if integral else {}
+            res = run(robot, path, case.solver, q0=q0, options=opts, h=case.h, **kw)
+            cells.append(f"{res.max_error:.3e}" + ("" if res.status == "ok" else f" ({res.status})"))
+        print(f"| {q or '–'} | {J or '–'} | {cells[0]} | {cells[1]} |")
+    print()
+
+
+SECTIONS = {"activations": activations, "sbp": sbp, "measurement": measurement}
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=4)
+    for key in sys.argv[1:] or list(SECTIONS):
+        t0 = time.perf_counter()
+        SECTIONS[key]()
+        print(f"<!-- {key}: {time.perf_counter() - t0:.1f} s -->\n")
