@@ -23,12 +23,14 @@ def activations() -> None:
 def sbp() -> None:
     e0s = [1.0, 10.0, 100.0, 300.0, 1e3, 3e3, 1e4]
     for tau in (1e-4, 1e-5):
-        print(f"### sign-bi-power:0.5, zd-mp-u, gamma = 10/s, tau = {tau:g} s (h = {10 * tau:g}): settling to 1e-6 [s]\n")
+        head = f"### sign-bi-power:0.5, zd-mp-u, gamma = 10/s, tau = {tau:g} s (h = {10 * tau:g})"
+        print(head + ": settling to 1e-6 [s]\n")
         print(act.convergence_table(act.settling_times(e0s, tau=tau, duration=0.7)) + "\n")
 
 
 def measurement() -> None:
     from zdpin.control import MeasurementNoise, RunOptions, run
+    from zdpin.errors import DivergenceError
     from zdpin.experiments.noise import CASES
 
     case = CASES["panda"]
@@ -36,15 +38,19 @@ def measurement() -> None:
     print("### Panda circle under measurement noise: max ||e|| [m] (tdtzd-u h = 0.3, kappa = 10, 10 s)\n")
     print("| q noise | J noise | plain | integral h2 = 0.05 |")
     print("|---|---|---|---|")
-    for q, J in [(None, None), ("uniform:1e-4,1", None), (None, "uniform:1e-2,2"), ("constant:1e-4", None),
-                 (None, "constant:1e-2"), ("uniform:1e-4,1", "uniform:1e-2,2")]:  # fmt: skip
+    for q, J in [(None, None), ("uniform:1e-4,1", None), ("constant:1e-4", None), (None, "uniform:1e-3,2"),
+                 (None, "uniform:1e-2,2"), (None, "constant:1e-2"), ("uniform:1e-4,1", "uniform:1e-3,2")]:  # fmt: skip
         noise = MeasurementNoise(q=q, J=J) if q or J else None
         opts = RunOptions(tau=case.tau, duration=case.period, kappa=case.kappa, progress=False, measurement_noise=noise)
         cells = []
         for integral in (None, case.integral):
             kw = {"integral": integral} if integral else {}
-            res = run(robot, path, case.solver, q0=q0, options=opts, h=case.h, **kw)
-            cells.append(f"{res.max_error:.3e}" + ("" if res.status == "ok" else f" ({res.status})"))
+            try:
+                res = run(robot, path, case.solver, q0=q0, options=opts, h=case.h, **kw)
+            except DivergenceError as exc:
+                res = exc.result  # type: ignore[attr-defined]
+            note = "" if res.status == "ok" else f" ({res.status} at t = {res.t[res.steps_done - 1]:.2f} s)"
+            cells.append(f"{res.max_error:.3e}" + note)
         print(f"| {q or '–'} | {J or '–'} | {cells[0]} | {cells[1]} |")
     print()
 

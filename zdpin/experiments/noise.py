@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from zdpin.control import RunOptions, RunResult, Sink, run
-from zdpin.errors import UnknownNameError
+from zdpin.errors import DivergenceError, SingularityError, UnknownNameError
 from zdpin.paths import Circle, DesiredPath, Square
 from zdpin.robot import Robot, load_robot
 from zdpin.scenarios import SCENARIOS
@@ -252,9 +252,12 @@ def run_noise_experiment(
                     kw: dict[str, Any] = {"h": case.h, "noise": job.spec}
                     if enhanced:
                         kw["integral"] = case.integral
-                    job.result = run(
-                        robot, path, case.solver, q0=q0, options=opts, sinks=sinks(job) if sinks else (), **kw
-                    )
+                    try:
+                        job.result = run(
+                            robot, path, case.solver, q0=q0, options=opts, sinks=sinks(job) if sinks else (), **kw
+                        )
+                    except (DivergenceError, SingularityError) as exc:  # its status says so; the others go on
+                        job.result = exc.result  # type: ignore[attr-defined]
                     out.append(job)
                     bar.update()
     finally:
@@ -277,7 +280,7 @@ def _fmt(x: float | None) -> str:
 def noise_table(runs: Sequence[NoiseRun]) -> str:
     """A Markdown table: per arm and noise, plain and enhanced residuals (measured and predicted), errors."""
     head = (
-        "| arm | noise | model | status | steady max ‖JX−I‖_F | final ‖JX−I‖_F | predicted final | "
+        "| arm | noise | model | status | steady max ‖JX−I‖_F | final ‖JX−I‖_F | predicted (final; harmonic: amplitude) | "
         "max ‖ε‖ [m] | final ‖ε‖ [m] |"
     )
     lines = [head, "|" + "---|" * 9]
