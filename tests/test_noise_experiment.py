@@ -116,11 +116,13 @@ def test_noise_series_reach_the_recording_and_the_export(planar3: Robot, tmp_pat
 def test_cli_zd_options_reach_the_solver(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.json"
     argv = ["run", "--robot", "planar3", "--solver", "tdtzd-u", "--h", "0.1", "--duration", "0.3", "--no-progress"]
-    flags = ["--activation", "sigmoid:2", "--integral", "0.2", "--noise", "constant:0.5", "--q-noise", "uniform:1e-5,2"]
+    flags = ["--activation", "sigmoid:2", "--integral", "0.2", "--noise", "constant:0.5", "--q-noise", "uniform:1e-5,2",
+             "--jacobian-noise", "harmonic:1e-3,2"]  # fmt: skip
     assert main([*argv, *flags, "--json", str(out)]) == 0
     settings = json.loads(out.read_text())["settings"]
     assert settings["noise"] == "constant:0.5" and settings["integral"] == 0.2
     assert settings["activation"].startswith("sigmoid") and settings["q_noise"] == "uniform:1e-05,2"
+    assert settings["J_noise"] == "harmonic:0.001,2,0"
 
 
 def test_cli_zd_option_on_a_solver_without_it(capsys: pytest.CaptureFixture[str]) -> None:
@@ -128,6 +130,8 @@ def test_cli_zd_option_on_a_solver_without_it(capsys: pytest.CaptureFixture[str]
     assert "--noise does not apply to solver pinv" in capsys.readouterr().err
     assert main(["run", "--solver", "ctzd", "--integral", "0.1", "--duration", "0.1"]) == 2
     assert "--integral does not apply to solver ctzd" in capsys.readouterr().err
+    ctzd = ["run", "--robot", "planar3", "--solver", "ctzd", "--activation", "sigmoid:2", "--duration", "0.1"]
+    assert main([*ctzd, "--no-progress"]) == 0  # ctzd takes an activation (its constructor's keyword)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         code = main(["compare", "--robot", "planar3", "--solvers", "edtzd-u,pinv", "--noise", "constant:0.5",

@@ -280,8 +280,8 @@ def _fmt(x: float | None) -> str:
 def noise_table(runs: Sequence[NoiseRun]) -> str:
     """A Markdown table: per arm and noise, plain and enhanced residuals (measured and predicted), errors."""
     head = (
-        "| arm | noise | model | status | steady max ‖JX−I‖_F | final ‖JX−I‖_F | predicted (final; harmonic: amplitude) | "
-        "max ‖ε‖ [m] | final ‖ε‖ [m] |"
+        "| arm | noise | model | status | steady max ‖JX−I‖_F | final ‖JX−I‖_F | "
+        "predicted (final; harmonic: amplitude) | max ‖ε‖ [m] | final ‖ε‖ [m] |"
     )
     lines = [head, "|" + "---|" * 9]
     for r in runs:
