@@ -257,7 +257,7 @@ def run_noise_experiment(
                             robot, path, case.solver, q0=q0, options=opts, sinks=sinks(job) if sinks else (), **kw
                         )
                     except (DivergenceError, SingularityError) as exc:  # its status says so; the others go on
-                        job.result = exc.result  # type: ignore[attr-defined]
+                        job.result = exc.result  # type: ignore[union-attr]
                     out.append(job)
                     bar.update()
     finally:
