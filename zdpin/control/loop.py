@@ -13,7 +13,7 @@ import numpy as np
 
 from zdpin.control import records
 from zdpin.control.blocks import BlockDiagnostics, finish
-from zdpin.control.controller import Command, Controller, NullspaceFunction
+from zdpin.control.controller import Command, Controller, NullspaceFunction, solver_fixed_point
 from zdpin.control.interrupts import Interrupted, deferred_signals
 from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions, noise_spec
 from zdpin.control.records import (
@@ -204,7 +204,7 @@ class Run:
         self.result: RunResult = empty_result(settings, 0, robot.nq, robot.nv, robot.m, names)
         self.result.tolerance = self.tolerance
         self._diag = BlockDiagnostics(robot, opts, solver.name)
-        self._diag.damped_solver = getattr(solver, "damping", None) is not None  # e.g. dls
+        self._diag.damped_solver = solver_fixed_point(solver) == "damped"  # e.g. dls
         self._diag.unused = {s.name for s in records.SERIES if s.optional and settings.get(s.name) is None}
         self._started: list[Sink] = []
         self._qs: list[Array] = []
@@ -216,8 +216,8 @@ class Run:
         """Run it to the end and return :attr:`result`.
 
         Raises:
-            DivergenceError, SingularityError, KeyboardInterrupt, Interrupted, or a sink's exception,
-            each with ``exc.result`` (the partial result, also :attr:`result`).
+            Exception: DivergenceError, SingularityError, KeyboardInterrupt, Interrupted, or a sink's
+                exception, each with ``exc.result`` (the partial result, also :attr:`result`).
         """
         if self.result.status != "running" or self._started:
             raise ConfigError("a Run executes once; make a new Run (or call run()) for the next one")
@@ -383,6 +383,6 @@ def run(
     Raises:
         DivergenceError: the estimate or the command blew up; ``exc.result`` holds the steps before.
         SingularityError: with ``on_singular="stop"`` (also at a singular start); ``exc.result`` likewise.
-        Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
+        Exception: Any exception a sink raises, or KeyboardInterrupt, with ``exc.result`` attached.
     """
     return Run(robot, path, solver, q0, options, sinks, nullspace, **solver_options).execute()

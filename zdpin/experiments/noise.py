@@ -153,7 +153,7 @@ class NoiseRun:
         return np.asarray(self.result.residuals["right_inverse"])
 
     def steady_residual(self) -> float:
-        """max ‖J X − I‖_F over the second half of the run."""
+        """The largest ‖J X − I‖_F over the second half of the run."""
         r = self.residual()
         return float(np.max(r[r.size // 2 :])) if r.size else math.nan
 

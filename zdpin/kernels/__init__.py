@@ -1,0 +1,69 @@
+"""Compiled kernels (numba) for everything in the MVN tick that is not Pinocchio.
+
+Pinocchio computes f, J, J̇ and ``integrate``; one compiled call per step does the rest: the
+estimate of every model (``docs/theory.md#models``), the command θ̇ = X(ṙ_d + κε) + (I − XJ)z,
+velocity scaling, the divergence and singularity screens, the damped fallback, the buffer row
+and the model's update; one call per block computes the diagnostics.
+
+- :func:`run_compiled`: :func:`zdpin.control.run` on the kernels (same arguments, same result).
+- :class:`CompiledTick`: the tick and its state for a controller (``reset(q)``, ``step(q, r_d, ṙ_d)``).
+- :func:`model_for`, :class:`KernelModel`: a solver as coefficient tables for the kernels.
+- :mod:`zdpin.kernels.tick`: the state vector (:func:`~zdpin.kernels.tick.allocate`,
+  :func:`~zdpin.kernels.tick.start`) and the per-step calls (``tick``, ``advance``).
+- :func:`available`: whether numba is installed; :func:`ready`: whether the kernels are compiled
+  in numba's on-disk cache (so a first run costs no compilation; ``python -m zdpin.kernels`` fills it).
+
+Nothing here imports numba until a kernel is used: ``import zdpin`` and ``zdpin --help`` never do.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from zdpin.kernels._jit import available
+
+_EXPORTS = {
+    "CompiledTick": "zdpin.kernels.engine",
+    "run_compiled": "zdpin.kernels.loop",
+    "model_for": "zdpin.kernels.models",
+    "KernelModel": "zdpin.kernels.models",
+    "Row": "zdpin.kernels.models",
+    "TickSettings": "zdpin.kernels.tick",
+}
+
+__all__ = ["CompiledTick", "KernelModel", "Row", "TickSettings", "available", "model_for", "ready", "run_compiled"]
+
+if TYPE_CHECKING:
+    from zdpin.kernels.engine import CompiledTick
+    from zdpin.kernels.loop import run_compiled
+    from zdpin.kernels.models import KernelModel, Row, model_for
+    from zdpin.kernels.tick import TickSettings
+
+
+def ready() -> bool:
+    """Whether every kernel entry point has machine code in numba's cache for this source.
+
+    Imports numba (~0.3 s) but compiles nothing. A caller can use the numpy engine while this is
+    False (the first compilation takes 10-15 s) and fill the cache with ``python -m zdpin.kernels``.
+    It reads numba's cache index through private attributes: any surprise there gives False.
+    """
+    if not available():
+        return False
+    try:
+        from zdpin.kernels.diagnostics import block_diagnostics
+        from zdpin.kernels.tick import advance, correct, tick, tick_at
+
+        entries: tuple[Any, ...] = (tick, tick_at, correct, advance, block_diagnostics)
+        return all(len(fn._cache._cache_file._load_index()) > 0 for fn in entries)
+    except Exception:
+        return False
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'zdpin.kernels' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
