@@ -90,6 +90,8 @@ def run_compiled(
         DivergenceError, SingularityError: As :func:`zdpin.control.run`, with ``exc.result``.
     """
     opts = options or RunOptions()
+    if opts.measurement_noise is not None:  # noise branch: not dropped in silence
+        raise ConfigError("measurement_noise: the kernels measure q and J exactly; use zdpin.control.run")
     if isinstance(solver, str):
         solver = make_solver(solver, tau=opts.tau, **solver_options)
     elif solver_options:
