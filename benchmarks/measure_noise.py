@@ -1,6 +1,8 @@
-"""The figures of notes/noise.md: `PYTHONPATH=$PWD python notes/noise_measure.py [SECTION ...]`.
+"""Measurements behind the README's noise and activation tables (notes/noise.md).
 
-Sections: activations, sbp, measurement. The loop table comes from `zdpin noise --out noise-out`.
+Run from the tree root:  python benchmarks/measure_noise.py [SECTION ...], sections activations, sbp,
+measurement (no argument: everything, about half a minute on two cores). Prints Markdown tables. The
+noise experiment's table comes from ``zdpin noise --out noise-out``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from zdpin.experiments import activations as act
 
 
 def activations() -> None:
+    """Time to a residual of 1e-6 from a large initial error, per activation (edtzd-u, zd-mp-u)."""
     for solver in ("edtzd-u", "zd-mp-u"):
         print(f"### {solver}: time [s] to max|JX - I| < 1e-6 from R0 = e0 P, gamma = 10/s, tau = 1e-4 s (h = 1e-3)\n")
         runs = act.activation_convergence(act.ACTIVATIONS, [1.0, 10.0, 100.0], solver=solver, duration=4.0)
@@ -21,6 +24,7 @@ def activations() -> None:
 
 
 def sbp() -> None:
+    """The sign-bi-power's settling time as the initial error grows, at two step sizes."""
     e0s = [1.0, 10.0, 100.0, 300.0, 1e3, 3e3, 1e4]
     for tau in (1e-4, 1e-5):
         head = f"### sign-bi-power:0.5, zd-mp-u, gamma = 10/s, tau = {tau:g} s (h = {10 * tau:g})"
@@ -29,6 +33,7 @@ def sbp() -> None:
 
 
 def measurement() -> None:
+    """Tracking on the Panda circle under measurement noise on q and on J."""
     from zdpin.control import MeasurementNoise, RunOptions, run
     from zdpin.errors import DivergenceError
     from zdpin.experiments.noise import CASES
