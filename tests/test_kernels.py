@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -690,9 +691,17 @@ def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) 
     ct.reset(planar3.q_reference)
     ct.step(planar3.q_reference, planar3.fk(planar3.q_reference), np.zeros(2))
     code = "import zdpin.kernels as k; print(k.ready())"
+    # the child must import the zdpin this process imported (an installed copy, or the source tree)
+    here = str(Path(diagnostics.__file__).resolve().parents[1])
+    path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
     for env, expected in (({}, "True"), ({"NUMBA_CACHE_DIR": str(tmp_path)}, "False")):
         proc = subprocess.run(
-            [sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True, timeout=120
+            [sys.executable, "-c", code],
+            env={**os.environ, "PYTHONPATH": path, **env},
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
         )
         assert proc.stdout.strip() == expected, proc.stderr
 
