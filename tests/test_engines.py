@@ -321,3 +321,21 @@ def test_auto_uses_numpy_until_the_cache_is_filled(planar5: Robot, monkeypatch: 
     monkeypatch.setattr(controller_module, "_kernels_ready", lambda: True)
     result = run(planar5, path, "tdtzd-u", options=opts)
     assert result.settings["engine"] == "numba" and "engine_fallback" not in result.settings
+
+
+def test_measurement_noise_is_numpy_only(planar5: Robot) -> None:
+    from zdpin.control import MeasurementNoise
+
+    path = Circle(planar5.fk(planar5.q_reference), 0.05, 2.0)
+    for noise, what in (
+        (MeasurementNoise(q="uniform:1e-4,2"), "on q"),
+        (MeasurementNoise(J="uniform:1e-4,2"), "jacobian"),
+    ):
+        with pytest.raises(ConfigError, match=f"engine 'numba' cannot run .*{what}"):
+            run(planar5, path, "tdtzd-u", options=RunOptions(duration=0.01, progress=False, engine="numba",
+                                                             measurement_noise=noise))  # fmt: skip
+        result = run(planar5, path, "tdtzd-u", options=RunOptions(duration=0.01, progress=False, engine="auto",
+                                                                  measurement_noise=noise))  # fmt: skip
+        assert result.settings["engine"] == "numpy" and "noise" in result.settings["engine_fallback"]
+    with pytest.raises(ConfigError, match="jacobian_noise"):
+        Controller(planar5, "pinv", jacobian_noise="uniform:1e-4,2", engine="numba")

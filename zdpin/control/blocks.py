@@ -31,6 +31,8 @@ class BlockDiagnostics:
         self.solver = solver
         self.lower, self.upper = robot.lower, robot.upper
         self.coord_names = _coordinate_names(robot)
+        self.shapes = records.series_shapes(robot.nq, robot.nv, robot.m)
+        self.unused: set[str] = set()  #: optional series the run does not produce (rows are their fill)
         self.outside = np.zeros(robot.nq, dtype=bool)
         self.worst = np.zeros(robot.nq)
         self.count = np.zeros(robot.nq, dtype=int)
@@ -71,8 +73,11 @@ class BlockDiagnostics:
             return
         cols: dict[str, Array] = {"q": np.array(qs[: len(cmds)])}
         for series in records.SERIES:
-            if series.source and series.source != "q":
-                cols[series.name] = np.array([getattr(c, series.source) for c in cmds], dtype=series.dtype)
+            if series.name in self.unused:  # e.g. a noise this run does not apply
+                cols[series.name] = np.full((len(cmds), *self.shapes[series.width]), series.fill, dtype=series.dtype)
+            elif series.source and series.source != "q":
+                rows = [getattr(c, series.source) for c in cmds]
+                cols[series.name] = records.series_column(series, rows, self.shapes[series.width])
         ticked = [(i, e) for i, c in enumerate(cmds) if c.events for e in c.events]
         J, X = np.array([c.J for c in cmds]), np.array([c.X for c in cmds])
         self.flush_columns(result, cols, J, X, ticked, k0, t, R, V, sinks)

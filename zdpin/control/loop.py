@@ -6,7 +6,7 @@ import math
 import os
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,7 +16,7 @@ from zdpin.control import records
 from zdpin.control.blocks import BlockDiagnostics, finish
 from zdpin.control.controller import Command, Controller, NullspaceFunction, solver_fixed_point
 from zdpin.control.interrupts import Interrupted, deferred_signals
-from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions
+from zdpin.control.options import MEMORY_SHARE, TOLERANCE_SHARE, RunOptions, noise_spec
 from zdpin.control.records import (
     Array,
     Event,
@@ -29,6 +29,7 @@ from zdpin.control.records import (
     residual_names,
 )
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
+from zdpin.noise import parse_noise
 from zdpin.paths import DesiredPath
 from zdpin.robot import Robot
 from zdpin.solvers import Solver, make_solver
@@ -69,6 +70,21 @@ def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions,
         "singular_threshold": opts.singular_threshold,
         "joint_update": opts.joint_update,
         "feedforward": opts.feedforward,
+        **_noise_settings(solver, opts),
+    }
+
+
+def _noise_settings(solver: Solver, opts: RunOptions) -> dict[str, Any]:
+    """The ZD options and the noises of a run (a noise's key names the series that records it)."""
+    zd = getattr(solver, "options", None)
+    activation = getattr(zd, "activation", getattr(solver, "activation", None))
+    measured = opts.measurement_noise
+    return {
+        "activation": None if activation is None else str(activation),
+        "integral": getattr(zd, "integral", None),
+        "noise": noise_spec(getattr(zd, "noise", None)),
+        "q_noise": noise_spec(measured.q) if measured else None,
+        "J_noise": noise_spec(measured.J) if measured else None,
     }
 
 
@@ -168,9 +184,24 @@ class Run:
             raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
         q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
         _warn_settings(robot, path, solver, opts, q)
+        measured = opts.measurement_noise
+        if measured is not None and measured.q is not None and opts.engine == "numba":
+            raise ConfigError(
+                "engine 'numba' cannot run measurement noise on q (the kernels have exact readings only); "
+                "use engine 'numpy' or 'auto'"
+            )
         self.controller = Controller(
-            robot, solver, opts.control(check_residual=False), nullspace=nullspace, engine=opts.engine, block=opts.block
+            robot,
+            solver,
+            opts.control(check_residual=False),
+            nullspace=nullspace,
+            jacobian_noise=measured.J if measured else None,
+            engine="numpy"
+            if measured is not None and measured.q is not None and opts.engine == "auto"
+            else opts.engine,
+            block=opts.block,
         )
+        self._q_noise = parse_noise(measured.q) if measured else None  # a Noise: MeasurementNoise parsed it
         names = residual_names(opts.pinv_error)
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
         self.robot, self.path, self.solver, self.options, self.q0 = robot, path, solver, opts, q
@@ -181,12 +212,15 @@ class Run:
         settings["engine"] = self.controller.engine
         if self.controller.engine_reason is not None:  # auto chose numpy
             settings["engine_fallback"] = self.controller.engine_reason
+        elif opts.engine == "auto" and self.controller.engine == "numpy":
+            settings["engine_fallback"] = "measurement noise on q is not in the kernels"
         self.info = RunInfo(robot, path, solver, opts, q.copy(), opts.steps, settings)
         #: The run's result: status ``running`` until it ends; arrays (when kept) allocated on start.
         self.result: RunResult = empty_result(settings, 0, robot.nq, robot.nv, robot.m, names)
         self.result.tolerance = self.tolerance
         self._diag = BlockDiagnostics(robot, opts, solver.name)
         self._diag.damped_solver = solver_fixed_point(solver) == "damped"  # e.g. dls
+        self._diag.unused = {s.name for s in records.SERIES if s.optional and settings.get(s.name) is None}
         self._started: list[Sink] = []
         self._qs: list[Array] = []
         self._cmds: list[Command] = []
@@ -250,17 +284,21 @@ class Run:
         pending.check()
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
-        if ctrl.compiled_tick is not None:
+        if ctrl.compiled_tick is not None:  # (no measurement noise: refused above)
             self._steps_compiled(pending)
             return
         step, integrate = ctrl.step, robot.integrate
+        tick: Callable[[Array, Array, Array, float], Command] = step
+        if self._q_noise is not None:  # the controller is given a noisy reading; the arm moves from its true q
+            self._q_noise.reset()
+            tick = self._measured_step
         q = self.q0
         for k0, t_blk, R, V, F in self._blocks():
             count = len(t_blk)
             qs, cmds = self._qs, self._cmds = [], []
             self._block = (k0, t_blk, R, V)
             for i in range(count):
-                cmd = step(q, R[i], F[i], t_blk[i])
+                cmd = tick(q, R[i], F[i], t_blk[i])
                 qs.append(q)
                 cmds.append(cmd)
                 if k0 + i == N:
@@ -323,15 +361,27 @@ class Run:
             return
         view, buf = tick.layout.view, tick.buf
         cols: dict[str, Array] = {}
+        shapes, in_buffer = self._diag.shapes, tick.layout.columns
         for series in records.SERIES:
-            if series.source:
+            if series.source and series.name in in_buffer:
                 cols[series.name] = np.array(view(buf, series.name, n), dtype=series.dtype)
+            elif series.source:  # an optional series the kernels never produce (noise): its fill
+                cols[series.name] = np.full((n, *shapes[series.width]), series.fill, dtype=series.dtype)
         for i, e in ticked:  # the tick that leaves the damped fallback made its command damped
             if e.kind == "damped-stop":
                 cols["damped"][i] = True
         computed = tick.diagnostics(self.options.pinv_error)  # residuals and σ by the block kernel
         computed["penrose2"] = computed["zd"]  # ‖X J X − X‖ under both names, as diagnostics.residuals
         self._diag.flush_columns(self.result, cols, None, None, ticked, k0, t_blk, R, V, self._started, computed)
+
+    def _measured_step(self, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
+        """A tick at the reading q ⊕ δ_k; the command keeps the true f and ε (of the arm's q)."""
+        robot = self.robot
+        assert self._q_noise is not None
+        delta = self._q_noise.sample(t, (robot.nv,))
+        cmd = self.controller.step(robot.integrate(q, delta, 1.0), r_d, rdot_d, t)
+        f = robot.fk(q)
+        return cmd._replace(f=f, eps=robot.task_error(r_d, f), q_noise=delta)
 
     def _displacement(self, R: Array) -> Array:
         """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row: the path's own difference (rotations by log3)."""
