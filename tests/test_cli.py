@@ -185,7 +185,8 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
         "chapter_max_error",
         "wall_time_s",
     }
-    assert all(keys <= set(r) for r in records) and len(records) == 8
+    assert all(keys <= set(r) for r in records) and len(records) == 16
+    assert [r["joint_update"] for r in records] == ["euler"] * 8 + ["second-order"] * 8  # then beyond the chapter
     assert len(runs_in(tmp_path / "S1.rrd")) == 4 and len(runs_in(tmp_path / "S2.rrd")) == 4
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
     assert pngs == [

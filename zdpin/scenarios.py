@@ -5,6 +5,11 @@ S1: five-link arm, square of side 2.4 m in T = 20 s, τ = 1 ms, h = 0.3, κ = 0;
 S2: three-link arm, square of side 0.5 m in T = 40 s, κ = 0; ``edtzd-k`` and ``edtzd-u`` with h = 1
 at τ = 10 ms and 1 ms.
 
+The chapter integrates the joints by forward Euler, θ_{k+1} = θ_k ⊕ τθ̇_k (``joint_update="euler"``,
+the default). Beyond the chapter, the same runs go with the second-order joint update
+(``joint_update="second-order"``, docs/theory.md#second-order-update): same τ, h and κ, so the models'
+own differences show instead of the update's O(τ) error.
+
 The settings are the chapter's; nothing here is tuned to make a figure match.
 """
 
@@ -13,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -22,6 +27,10 @@ from zdpin.errors import UnknownNameError
 from zdpin.paths import Square
 from zdpin.robot import Robot, load_robot
 from zdpin.solvers import solver_class
+
+JointUpdate = Literal["euler", "second-order"]
+#: The joint updates a scenario runs under: the chapter's, then the one beyond it.
+JOINT_UPDATES: tuple[JointUpdate, ...] = ("euler", "second-order")
 
 
 @dataclass(frozen=True)
@@ -119,9 +128,14 @@ class ScenarioResult:
     spec: ScenarioRun
     result: RunResult
     robot: Robot
+    joint_update: JointUpdate = "euler"
 
     def record(self) -> dict[str, Any]:
-        """The JSON record: scenario, solver, τ, h, κ, duration, steps, errors, the chapter's figure."""
+        """The JSON record: scenario, solver, τ, h, κ, joint update, duration, steps, errors, the chapter's figure.
+
+        ``joint_update`` is ``euler`` (the chapter's) or ``second-order`` (beyond the chapter; the
+        chapter's figure is kept for comparison).
+        """
         r = self.result
         return {
             "scenario": self.scenario.name,
@@ -129,6 +143,7 @@ class ScenarioResult:
             "tau": self.spec.tau,
             "h": self.spec.h,
             "kappa": self.scenario.kappa,
+            "joint_update": self.joint_update,
             "duration": self.scenario.duration,
             "steps": r.steps,
             "max_error": r.max_error,
@@ -150,6 +165,7 @@ def run_scenario(
     taus: Sequence[float] | None = None,
     sinks: Callable[[ScenarioRun], Sequence[Sink]] | None = None,
     progress: bool | None = False,
+    joint_update: JointUpdate = "euler",
     **overrides: Any,
 ) -> list[ScenarioResult]:
     """Run every model of a scenario as the chapter sets it.
@@ -160,6 +176,8 @@ def run_scenario(
         taus: Run only the runs at these sampling periods (as the chapter sets them).
         sinks: Gives the sinks of each model run (e.g. a recorder with one entity prefix per model).
         progress: Progress bar per run.
+        joint_update: ``euler`` (the chapter's) or ``second-order`` (beyond the chapter: every other
+            setting as the chapter's; the chapter's figure stays in the records for comparison).
         **overrides: Change a setting of every run (``tau``, ``kappa``, ``h``) — for the studies that
             explain a difference (docs/theory.md#s1), never to make a figure match.
 
@@ -182,22 +200,26 @@ def run_scenario(
                 f"{k} = {v:g}" for k, v in {**overrides, "kappa": kappa}.items() if k != "kappa" or kappa != sc.kappa
             )
             spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note=f"study: {changed}")
-        opts = RunOptions(tau=spec_run.tau, duration=sc.duration, kappa=kappa, progress=progress)
+        opts = RunOptions(
+            tau=spec_run.tau, duration=sc.duration, kappa=kappa, joint_update=joint_update, progress=progress
+        )
         kw: dict[str, Any] = {"h": spec_run.h} if solver_class(spec_run.solver).traits.has_gain else {}
         res = run(robot, path, spec_run.solver, q0=sc.q0, options=opts, sinks=sinks(spec_run) if sinks else (), **kw)
         scen = replace(sc, kappa=kappa) if kappa != sc.kappa else sc
-        out.append(ScenarioResult(scen, spec_run, res, robot))
+        out.append(ScenarioResult(scen, spec_run, res, robot, joint_update))
     return out
 
 
 def paper(
-    sinks: Callable[[Scenario, ScenarioRun], Sequence[Sink]] | None = None, progress: bool | None = False
+    sinks: Callable[[Scenario, ScenarioRun], Sequence[Sink]] | None = None,
+    progress: bool | None = False,
+    joint_update: JointUpdate = "euler",
 ) -> list[ScenarioResult]:
-    """Run S1 and S2 with every model, as the chapter sets them."""
+    """Run S1 and S2 with every model, as the chapter sets them (or under the second-order joint update)."""
     results: list[ScenarioResult] = []
     for name, sc in SCENARIOS.items():
         per_run = (lambda spec, sc=sc: sinks(sc, spec)) if sinks else None
-        results.extend(run_scenario(name, sinks=per_run, progress=progress))
+        results.extend(run_scenario(name, sinks=per_run, progress=progress, joint_update=joint_update))
     return results
 
 
@@ -205,9 +227,30 @@ def _fmt(x: float | None) -> str:
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
 
 
-def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> str:
-    """The measured-vs-chapter table of scenario records."""
+def _key(r: dict[str, Any]) -> tuple[str, str, float]:
+    return (r["scenario"], r["solver"], round(r["tau"], 12))
+
+
+def results_table(
+    records: Sequence[dict[str, Any]], markdown: bool = False, compare: Sequence[dict[str, Any]] = ()
+) -> str:
+    """The measured-vs-chapter table of scenario records.
+
+    Args:
+        records: Scenario records (:meth:`ScenarioResult.record`).
+        markdown: A Markdown table instead of aligned text.
+        compare: Records of the same runs under another joint update: their max ‖ε‖ goes in a column
+            beside (matched by scenario, model and τ). Records not under the chapter's joint update
+            get a ``joint update`` column.
+    """
     head = ["scenario", "model", "tau [s]", "h", "kappa", "max ||e|| [m]", "chapter", "final ||e|| [m]", "wall [s]"]
+    updates = any(r.get("joint_update", "euler") != "euler" for r in records)
+    if updates:
+        head.insert(5, "joint update")
+    other = {_key(r): r for r in compare}
+    if other:
+        label = next(iter(other.values())).get("joint_update", "euler")
+        head.insert(head.index("chapter") + 1, f"max ||e|| {label} [m]")
     studies = any(r.get("chapter_max_error") is None and r.get("chapter_note") for r in records)
     if studies:
         head.append("note")
@@ -215,6 +258,7 @@ def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> 
     for r in records:
         rel = {"<": "< ", "~": "≈ ", "order": "~ "}.get(r.get("chapter_relation", ""), "")
         chapter = "—" if r.get("chapter_max_error") is None else rel + _fmt(r["chapter_max_error"])
+        beside = other.get(_key(r))
         rows.append(
             [
                 r["scenario"],
@@ -222,8 +266,10 @@ def results_table(records: Sequence[dict[str, Any]], markdown: bool = False) -> 
                 f"{r['tau']:g}",
                 _fmt(r["h"]) if r["h"] is None or math.isnan(r["h"]) else f"{r['h']:g}",
                 f"{r['kappa']:g}",
+                *([r.get("joint_update", "euler")] if updates else []),
                 _fmt(r["max_error"]),
                 chapter,
+                *([_fmt(beside["max_error"]) if beside else "—"] if other else []),
                 _fmt(r["final_error"]),
                 f"{r['wall_time_s']:.2f}",
                 *([r.get("chapter_note", "") if r.get("chapter_max_error") is None else ""] if studies else []),

@@ -1,11 +1,26 @@
-"""``zdpin paper``: the chapter's scenarios S1 and S2, their table, recordings and figures."""
+"""``zdpin paper``: the chapter's scenarios S1 and S2, their table, recordings and figures.
+
+After the chapter's table comes a second one, labelled as beyond the chapter: the same runs (same τ,
+h, κ = 0, every model) under the second-order joint update, with the chapter's figure and the Euler
+update's max ‖ε‖ beside for comparison. Recordings and figures are of the chapter's runs only.
+"""
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
+
+SECOND_ORDER: Final = "second-order"
+#: The heading of the second table.
+BEYOND_TITLE = (
+    "beyond the chapter: the same runs under the second-order joint update "
+    "(theta-dot = X(r-dot_d + kappa e - tau/2 J-dot theta-dot0); same tau, h, kappa = 0; "
+    "the chapter's figure and the Euler update's max ||e|| for comparison):"
+)
 
 #: The figures ``paper --plots DIR`` writes, by scenario.
 PLOTS = {
@@ -15,8 +30,8 @@ PLOTS = {
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from zdpin.io import OutputAttempts, check_writable, check_writable_dir, output_target, write_json
-    from zdpin.scenarios import SCENARIOS, results_table, run_scenario
+    from zdpin.io import check_writable, check_writable_dir, output_target
+    from zdpin.scenarios import SCENARIOS
 
     save_dir = check_writable_dir(args.save, "--save folder") if args.save else None
     plot_dir = check_writable_dir(args.plots, "--plots folder") if args.plots else None
@@ -27,6 +42,48 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         if folder is not None:
             for file in names:
                 output_target(folder / file, option, notice=True)
+    with _beside(second_order_records) as beyond_records:
+        return _paper_tables(args, save_dir, plot_dir, beyond_records)
+
+
+def second_order_records() -> list[dict[str, Any]]:
+    """The records of S1 and S2 under the second-order joint update (every model, the chapter's settings)."""
+    from zdpin.scenarios import SCENARIOS, run_scenario
+
+    return [r.record() for name in SCENARIOS for r in run_scenario(name, joint_update=SECOND_ORDER)]
+
+
+@contextmanager
+def _beside(work: Callable[[], list[dict[str, Any]]]) -> Iterator[Callable[[], list[dict[str, Any]]]]:
+    """Runs ``work`` in a second process while the chapter's runs go on (one process on one core).
+
+    Yields the function that returns ``work``'s result (waiting for it). The second table's runs
+    have no sinks and no progress bar, so only their records cross the process boundary.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if cores < 2:
+        yield work
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        future = pool.submit(work)
+        try:
+            yield future.result
+        finally:
+            future.cancel()
+
+
+def _paper_tables(
+    args: argparse.Namespace,
+    save_dir: Path | None,
+    plot_dir: Path | None,
+    beyond_records: Callable[[], list[dict[str, Any]]],
+) -> int:
+    from zdpin.io import OutputAttempts, write_json
+    from zdpin.scenarios import SCENARIOS, results_table, run_scenario
+
     all_results = []
     outputs = OutputAttempts()  # a recording that fails (disk full) does not stop the others or the JSON
     for name in SCENARIOS:
@@ -54,6 +111,10 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             _paper_plots(name, results, plot_dir)
     records = [r.record() for r in all_results]
     print(results_table(records, markdown=args.markdown))
+    beyond = beyond_records()
+    print(f"\n{BEYOND_TITLE}")
+    print(results_table(beyond, markdown=args.markdown, compare=records))
+    records = records + beyond
     if args.explain:
         from zdpin.scenarios import explain
 

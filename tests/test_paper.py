@@ -1,0 +1,70 @@
+"""``zdpin paper`` beyond the chapter: S1 and S2 under the second-order joint update."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from zdpin.cli import main
+from zdpin.scenarios import SCENARIOS, results_table, run_scenario
+
+
+def _max_errors(joint_update: str, solvers: list[str] | None = None) -> dict[str, float]:
+    return {r.spec.solver: r.result.max_error for r in run_scenario("S1", solvers, joint_update=joint_update)}
+
+
+def test_second_order_update_shows_the_chapters_ordering_in_s1() -> None:
+    """S1 at the chapter's settings (τ = 1 ms, h = 0.3, Newton h = 1, κ = 0), the joint update the only change."""
+    stated = {r.solver: r.chapter_max_error for r in SCENARIOS["S1"].runs}
+    second = _max_errors("second-order")
+    assert set(second) == set(stated)
+    assert second["tdtzd-u"] < stated["tdtzd-u"]  # the chapter's bound for its main model (2e-5 m)
+    assert second["edtzd-u"] > second["tdtzd-u"]  # the Euler-type model above the Taylor-type one
+    assert second["newton"] > 10 * max(second["tdtzd-u"], second["edtzd-u"])  # Newton well above both
+    euler = _max_errors("euler", ["tdtzd-u"])
+    assert euler["tdtzd-u"] > stated["tdtzd-u"]  # under the chapter's Euler update the bound is not met
+
+
+def test_a_joint_update_column_only_beyond_the_chapter() -> None:
+    chapter = {
+        "scenario": "S1",
+        "solver": "tdtzd-u",
+        "tau": 1e-3,
+        "h": 0.3,
+        "kappa": 0.0,
+        "joint_update": "euler",
+        "max_error": 7.4e-4,
+        "final_error": 7.4e-4,
+        "chapter_max_error": 2e-5,
+        "chapter_relation": "<",
+        "chapter_note": "",
+        "wall_time_s": 0.25,
+    }
+    beyond = {**chapter, "joint_update": "second-order", "max_error": 8.8e-7}
+    plain = results_table([chapter])
+    assert "joint update" not in plain and "euler" not in plain
+    table = results_table([beyond], markdown=True, compare=[chapter])
+    head, _, row = table.splitlines()
+    assert "| joint update |" in head and "max ||e|| euler [m]" in head
+    assert "| second-order | 8.8e-07 | < 2e-05 | 0.00074 |" in row
+
+
+def test_paper_adds_the_second_order_rows_after_the_chapters_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_json = tmp_path / "paper.json"
+    assert main(["paper", "--markdown", "--json", str(out_json), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    records = json.loads(out_json.read_text())
+    chapter = [r for r in records if r["joint_update"] == "euler"]
+    beyond = [r for r in records if r["joint_update"] == "second-order"]
+    assert len(chapter) == len(beyond) == sum(len(sc.runs) for sc in SCENARIOS.values())
+    assert records == chapter + beyond  # the chapter's rows first, in the chapter's order
+    same = ("scenario", "solver", "tau", "h", "kappa", "duration", "steps", "chapter_max_error", "chapter_relation")
+    assert [[r[k] for k in same] for r in beyond] == [[r[k] for k in same] for r in chapter]
+    assert all(b["max_error"] < c["max_error"] for b, c in zip(beyond, chapter, strict=True) if b["solver"] != "newton")
+    first, second = out.split("beyond the chapter")
+    assert first.strip() == results_table(chapter, markdown=True)  # the chapter's table, as it was
+    assert "| joint update |" not in first and second.count("| second-order |") == len(beyond)
