@@ -30,6 +30,7 @@ MODULES = (
     "zead",
     "pink_lookahead",
     "kernel",
+    "panda_models",
 )
 
 
