@@ -18,8 +18,8 @@ SECOND_ORDER: Final = "second-order"
 #: The heading of the second table.
 BEYOND_TITLE = (
     "beyond the chapter: the same runs under the second-order joint update "
-    "(theta-dot = X(r-dot_d + kappa e - tau/2 J-dot theta-dot0); same tau, h, kappa = 0; "
-    "the chapter's figure and the Euler update's max ||e|| for comparison):"
+    "θ̇ = X(ṙ_d + κε − ½τJ̇θ̇⁰), same τ, h and κ = 0 as the chapter's; "
+    "the chapter's figure and the Euler update's max ||e|| beside, for comparison:"
 )
 
 #: The figures ``paper --plots DIR`` writes, by scenario.
@@ -112,7 +112,7 @@ def _paper_tables(
     records = [r.record() for r in all_results]
     print(results_table(records, markdown=args.markdown))
     beyond = beyond_records()
-    print(f"\n{BEYOND_TITLE}")
+    print(f"\n{BEYOND_TITLE}" + ("\n" if args.markdown else ""))  # Markdown: the table is its own block
     print(results_table(beyond, markdown=args.markdown, compare=records))
     records = records + beyond
     if args.explain:
