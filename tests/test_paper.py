@@ -18,13 +18,15 @@ def _max_errors(joint_update: str, solvers: list[str] | None = None) -> dict[str
 def test_second_order_update_shows_the_chapters_ordering_in_s1() -> None:
     """S1 at the chapter's settings (τ = 1 ms, h = 0.3, Newton h = 1, κ = 0), the joint update the only change."""
     stated = {r.solver: r.chapter_max_error for r in SCENARIOS["S1"].runs}
+    bound = stated["tdtzd-u"]  # the chapter's bound for its main model (2e-5 m)
+    assert bound is not None
     second = _max_errors("second-order")
     assert set(second) == set(stated)
-    assert second["tdtzd-u"] < stated["tdtzd-u"]  # the chapter's bound for its main model (2e-5 m)
+    assert second["tdtzd-u"] < bound
     assert second["edtzd-u"] > second["tdtzd-u"]  # the Euler-type model above the Taylor-type one
     assert second["newton"] > 10 * max(second["tdtzd-u"], second["edtzd-u"])  # Newton well above both
     euler = _max_errors("euler", ["tdtzd-u"])
-    assert euler["tdtzd-u"] > stated["tdtzd-u"]  # under the chapter's Euler update the bound is not met
+    assert euler["tdtzd-u"] > bound  # under the chapter's Euler update the bound is not met
 
 
 def test_a_joint_update_column_only_beyond_the_chapter() -> None:
@@ -68,3 +70,18 @@ def test_paper_adds_the_second_order_rows_after_the_chapters_table(
     first, second = out.split("beyond the chapter")
     assert first.strip() == results_table(chapter, markdown=True)  # the chapter's table, as it was
     assert "| joint update |" not in first and second.count("| second-order |") == len(beyond)
+
+
+def test_on_one_core_the_second_table_runs_in_this_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    from zdpin.cli import paper
+
+    monkeypatch.setattr(paper.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    calls: list[int] = []
+
+    def work() -> list[dict[str, object]]:
+        calls.append(1)
+        return [{"pid": paper.os.getpid()}]
+
+    with paper._beside(work) as result:
+        assert result is work and not calls  # nothing started before it is asked for
+        assert result() == [{"pid": paper.os.getpid()}]
