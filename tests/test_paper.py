@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from zdpin.cli import main
-from zdpin.scenarios import SCENARIOS, results_table, run_scenario
+from zdpin.scenarios import SCENARIOS, JointUpdate, results_table, run_scenario
 
 
-def _max_errors(joint_update: str, solvers: list[str] | None = None) -> dict[str, float]:
+def _max_errors(joint_update: JointUpdate, solvers: list[str] | None = None) -> dict[str, float]:
     return {r.spec.solver: r.result.max_error for r in run_scenario("S1", solvers, joint_update=joint_update)}
 
 
