@@ -76,6 +76,28 @@ def _taylor(jdot: str, start: str) -> Any:
     return ZeaDUnknown(tau=cases.TAU, h=0.3, coefficients=TAYLOR, start=start, difference_order=3)
 
 
+def _centred_jdot_errors(path: Any, duration: float) -> tuple[float, float, float]:
+    """The Taylor formula, J̇ known, Euler start, given J̇ at the mean of this tick's and the last tick's command.
+
+    A study, on its own robot: the model's J̇ (the second ``jacobian_dot`` call of a tick; the first
+    is the second-order correction's, left as it is) is taken along ½(θ̇_k + θ̇_{k−1}), close to the
+    derivative of the sampled J_k, instead of along θ̇_k, the one-sided derivative of the step.
+    """
+    robot, _ = cases.panda_circle()
+    along = robot.jacobian_dot
+    calls = {"n": 0, "last": None}
+
+    def jacobian_dot(q: Any, v: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] % 2:
+            return along(q, v)
+        last, calls["last"] = calls["last"], v.copy()
+        return along(q, v if last is None else 0.5 * (v + last))
+
+    robot.jacobian_dot = jacobian_dot
+    return _errors(robot, path, _taylor("known", "euler"), duration)
+
+
 def _errors(robot: Any, path: Any, solver: Any, duration: float, kappa: float = KAPPA) -> tuple[float, float, float]:
     """Max ‖ε‖ [m], its time [s] and the max ‖ε‖ after t = 1 s [m] of one run."""
     from zdpin.control import run
@@ -163,12 +185,14 @@ def run(bench: Bench, quick: bool) -> list[Row]:
     def study(what: str, a: float, b: float) -> Row:
         return Row("14 why Taylor lags", f"{case}: {what}", a, b, "m", a / b)
 
-    newton_k, euler_k = (_errors(robot, path, _taylor("known", s), duration)[0] for s in ("newton", "euler"))
+    newton_k, euler_k = (_errors(robot, path, _taylor("known", s), duration) for s in ("newton", "euler"))
     euler_u = _errors(robot, path, _taylor("difference", "euler"), duration)[0]
     tdtzd = found["tdtzd-u h=0.3"]
     k100 = _errors(robot, path, _solver("tdtzd-u", 0.3), duration, kappa=100.0)
+    centred = _centred_jdot_errors(path, duration)[2]
     rows += [
-        study("Taylor J̇ known h=0.3, Euler start vs the chapter's Newton start (max error)", euler_k, newton_k),
+        study("Taylor J̇ known h=0.3, Euler start vs the chapter's Newton start (max error)", euler_k[0], newton_k[0]),
+        study("Taylor J̇ known h=0.3 Euler start, J̇ along ½(θ̇_k+θ̇_k−1) vs along θ̇_k (after 1 s)", centred, euler_k[2]),
         study("Taylor J̇ by difference h=0.3, Euler start vs Newton start (max error)", euler_u, tdtzd[0]),
         study("tdtzd-u h=0.3, max after 1 s vs max of the run (the start transient)", tdtzd[2], tdtzd[0]),
         study("tdtzd-u, h=0.9 vs h=0.3 (max error)", found["tdtzd-u h=0.9"][0], tdtzd[0]),
