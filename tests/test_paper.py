@@ -49,7 +49,7 @@ def test_a_joint_update_column_only_beyond_the_chapter() -> None:
     assert "joint update" not in plain and "euler" not in plain
     table = results_table([beyond], markdown=True, compare=[chapter])
     head, _, row = table.splitlines()
-    assert "| joint update |" in head and "max ||e|| euler [m]" in head
+    assert "| joint update |" in head and r"max \|\|e\|\| euler [m]" in head
     assert "| second-order | 8.8e-07 | < 2e-05 | 0.00074 |" in row
 
 
@@ -70,6 +70,9 @@ def test_paper_adds_the_second_order_rows_after_the_chapters_table(
     first, second = out.split("beyond the chapter")
     assert first.strip() == results_table(chapter, markdown=True)  # the chapter's table, as it was
     assert "| joint update |" not in first and second.count("| second-order |") == len(beyond)
+    for table in (first, second):  # every row has as many cells as the head (a "|" in a cell is escaped)
+        rows = [line for line in table.splitlines() if line.startswith("|")]
+        assert len({line.replace("\\|", "").count("|") for line in rows}) == 1 and len(rows) == len(chapter) + 2
 
 
 def test_on_one_core_the_second_table_runs_in_this_process(monkeypatch: pytest.MonkeyPatch) -> None:
