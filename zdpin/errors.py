@@ -59,3 +59,9 @@ class ZdpinWarning(UserWarning):
 
 class StateError(ZdpinError, RuntimeError):
     """An object used out of order, e.g. a solver stepped before its ``reset``."""
+
+
+#: The errors that mean bad input — an option, a file, a robot model (bad URDF, unknown frame, kinematic
+#: loop, ...), a name, a path: the command line exits with code 2 on every one of them (1 is kept for
+#: runs that failed). Subclasses count too (e.g. ``AmbiguousFrameError``, ``TaskError``).
+INPUT_ERRORS: tuple[type[ZdpinError], ...] = (ConfigError, UnknownNameError, RobotFileError, RobotModelError)

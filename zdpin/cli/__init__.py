@@ -2,7 +2,9 @@
 
 Heavy modules (Pinocchio, Rerun, matplotlib) are imported inside the commands, so
 ``zdpin --help`` starts fast. Every error the library reports becomes one line on stderr and a
-non-zero exit code (2 for bad usage), never a traceback.
+non-zero exit code, never a traceback: 2 for bad input of any kind (an option, a file, a robot
+model, a path: :data:`zdpin.errors.INPUT_ERRORS`), 1 for a run that failed, 3 for tracking lost,
+128 + signal when interrupted (the table: :data:`zdpin.cli.parser.EXIT_CODES`, in ``--help``).
 
 The package, one module per part:
 
@@ -131,7 +133,7 @@ def _resolve_outputs(args: argparse.Namespace) -> None:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
-    from zdpin.errors import ConfigError, UnknownNameError, ZdpinError
+    from zdpin.errors import INPUT_ERRORS, ZdpinError
 
     try:
         check_args(args)
@@ -153,7 +155,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     except _UsageError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (ConfigError, UnknownNameError) as exc:
+    except INPUT_ERRORS as exc:  # bad input of any kind, robot models included: exit 2
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except ZdpinError as exc:

@@ -235,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="zdpin",
         description="Redundancy resolution of robot arms with zeroing-dynamics pseudoinverse solvers.",
+        epilog=EXIT_CODES,  # one table of exit codes, here and in run/compare --help
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version="zdpin 0.1.0")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
