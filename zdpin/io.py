@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import stat
 import sys
 import tempfile
@@ -24,6 +25,7 @@ import numpy as np
 
 from zdpin.control import RunResult
 from zdpin.errors import ConfigError, ZdpinError, ZdpinWarning
+from zdpin.robot import Robot
 
 EXPORT_FORMATS = (".npz", ".csv", ".mat")
 
@@ -249,31 +251,97 @@ def write_json(path: str | os.PathLike[str], data: Any) -> Path:
     return Path(path)
 
 
-def timeseries(result: RunResult) -> dict[str, np.ndarray]:
-    """Every per-step array of a run as flat columns: name → (N + 1,) or (N + 1, k)."""
-    cols: dict[str, np.ndarray] = {
-        "t": result.t,
-        "q": result.q,
-        "qdot": result.qdot,
-        "f": result.f,
-        "r_d": result.r_d,
-        "rdot_d": result.rdot_d,
-        "eps": result.eps,
-        "error_norm": result.error_norm,
-        "sigma_min": result.sigma_min,
-        "manipulability": result.manipulability,
-        "velocity_scale": result.scale,
-        "damped": result.damped.astype(float),
-    }
-    cols.update({f"residual_{k}": v for k, v in result.residuals.items()})
-    return cols
+def joint_column_names(names: Sequence[str]) -> list[str]:
+    """Column-safe forms of joint names: every character outside ``[A-Za-z0-9_]`` becomes ``_``.
+
+    The same names in every format (a ``.mat`` variable must be an identifier); a name that would
+    repeat an earlier one gets the joint's index appended (``joint_1`` and ``joint-1``: ``joint_1``,
+    ``joint_1_2``).
+    """
+    out: list[str] = []
+    for i, name in enumerate(names):
+        safe = re.sub(r"[^A-Za-z0-9_]", "_", str(name)) or f"joint{i}"
+        out.append(safe if safe not in out else f"{safe}_{i}")
+    return out
 
 
-def export_timeseries(result: RunResult, path: str | os.PathLike[str]) -> Path:
+def _rows(values: np.ndarray) -> np.ndarray:
+    """``values`` as a 2-D float array of one row per sample (also for 0 samples)."""
+    v = np.asarray(values, dtype=float)
+    return v.reshape(v.shape[0], int(np.prod(v.shape[1:], dtype=int)))
+
+
+def _angles_from_coordinates(q: np.ndarray, coordinates: Sequence[str]) -> np.ndarray:
+    """One value per joint from Pinocchio's q, given its coordinate names (``NAME:cos``, ``NAME:sin``)."""
+    cols, i = [], 0
+    while i < len(coordinates):
+        if coordinates[i].endswith(":cos"):
+            cols.append(np.arctan2(q[:, i + 1], q[:, i]))
+            i += 2
+        else:
+            cols.append(q[:, i])
+            i += 1
+    return np.column_stack(cols) if cols else np.empty((q.shape[0], 0))
+
+
+def _joint_terms(result: RunResult, robot: Robot | None) -> tuple[list[str], np.ndarray] | None:
+    """The joint names and the angles (N + 1, nv) of a run, or None when the run does not say them.
+
+    From ``robot`` when given, else from the run's settings (``joint_names`` and ``coordinate_names``).
+    """
+    q = _rows(result.q)
+    if robot is not None:
+        if q.shape[1] != robot.nq:
+            raise ConfigError(f"the run has q of width {q.shape[1]} but robot {robot.name!r} has nq = {robot.nq}")
+        angles = robot.angles(q) if q.shape[0] else np.empty((0, robot.nv))
+        return list(robot.joint_names), angles
+    names, coords = result.settings.get("joint_names"), result.settings.get("coordinate_names")
+    if not names or not coords or len(coords) != q.shape[1]:
+        return None
+    angles = _angles_from_coordinates(q, list(coords))
+    return (list(names), angles) if angles.shape[1] == len(names) else None
+
+
+def timeseries(result: RunResult, robot: Robot | None = None) -> dict[str, np.ndarray]:
+    """Every per-step series of a run as flat columns: name → (N + 1,) or (N + 1, k).
+
+    The columns are :meth:`RunResult.columns` (so a series declared in
+    :data:`zdpin.control.records.SERIES` is exported without an edit here), with the joint values in
+    joint terms: ``q`` and ``qdot`` become one column per joint of ``robot.joint_names``,
+    ``q_<joint>`` [rad or m] (a continuous joint as one angle, never Pinocchio's (cos, sin)) and
+    ``qdot_<joint>`` [rad/s or m/s], names made column-safe by :func:`joint_column_names`.
+
+    Args:
+        result: The run (its arrays kept).
+        robot: The robot it ran on; without it, the joint names come from the run's settings
+            (``joint_names``, ``coordinate_names``) when they hold them, else ``q`` and ``qdot``
+            stay as they are (exported as ``q_0``, ``q_1``, ...).
+    """
+    cols = result.columns()
+    terms = _joint_terms(result, robot)
+    if terms is None:
+        return cols
+    names, angles = terms
+    safe = joint_column_names(names)
+    qdot = _rows(result.qdot)
+    out: dict[str, np.ndarray] = {}
+    for key, value in cols.items():
+        if key == "q":
+            out.update({f"q_{n}": angles[:, i] for i, n in enumerate(safe)})
+        elif key == "qdot" and qdot.shape[1] == len(safe):
+            out.update({f"qdot_{n}": qdot[:, i] for i, n in enumerate(safe)})
+        else:
+            out[key] = value
+    return out
+
+
+def export_timeseries(result: RunResult, path: str | os.PathLike[str], robot: Robot | None = None) -> Path:
     """Write the run's per-step time series as ``.npz``, ``.csv`` or ``.mat`` (by the suffix).
 
-    Every format holds every column also for a run of 0 or 1 samples (a run that failed at its
-    first step): the CSV then has its header and no row or one.
+    The columns are :func:`timeseries` (joint values in joint terms, named after the joints, when
+    ``robot`` is given or the run's settings name the joints). Every format holds every column also
+    for a run of 0 or 1 samples (a run that failed at its first step): the CSV then has its header
+    and no row or one.
     """
     p = Path(path)
     suffix = p.suffix.lower()
@@ -281,7 +349,7 @@ def export_timeseries(result: RunResult, path: str | os.PathLike[str]) -> Path:
         raise ConfigError(f"unknown export format {p.suffix!r} for {p}; use one of: {', '.join(EXPORT_FORMATS)}")
     if result.t.size == 0 and result.steps_done:
         raise ConfigError("this run was streamed (keep_arrays=False): there are no per-step arrays to export")
-    cols = timeseries(result)
+    cols = timeseries(result, robot)
     if suffix == ".npz":
         with atomic_open(p, "wb") as fh:
             np.savez_compressed(fh, **cols)  # type: ignore[arg-type]
@@ -310,11 +378,17 @@ def export_path(path: str | os.PathLike[str], solver: str) -> Path:
 
 
 def export_runs(
-    results: Sequence[tuple[str, RunResult]], path: str | os.PathLike[str], per_solver: bool = False
+    results: Sequence[tuple[str, RunResult]],
+    path: str | os.PathLike[str],
+    per_solver: bool = False,
+    robot: Robot | None = None,
 ) -> list[Path]:
-    """Export one run to ``path``, or (``per_solver``, ``compare``) one file per solver (:func:`export_path`)."""
+    """Export one run to ``path``, or (``per_solver``, ``compare``) one file per solver (:func:`export_path`).
+
+    ``robot``: the robot the runs ran on, for columns in joint terms (:func:`timeseries`).
+    """
     if not per_solver:
         if len(results) != 1:
             raise ConfigError(f"one export file {path} for {len(results)} runs: export them per solver")
-        return [export_timeseries(results[0][1], path)]
-    return [export_timeseries(result, export_path(path, name)) for name, result in results]
+        return [export_timeseries(results[0][1], path, robot)]
+    return [export_timeseries(result, export_path(path, name), robot) for name, result in results]

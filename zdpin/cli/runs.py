@@ -128,6 +128,18 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     )
 
 
+def _choice_lines(robot: Any, q0: Any) -> list[str]:
+    """What the run starts from and why: the tool frame, the reference configuration, q0 in joint terms."""
+    from zdpin.control.records import joint_record
+
+    rec = joint_record(robot, q0)
+    start = ", ".join(f"{n} = {v:.4g}" for n, v in rec["q0"].items())
+    lines = [f"  tool frame {robot.frame!r}: {robot.frame_reason or 'given'}"]
+    lines.append(f"  reference configuration: {rec['reference']['source'] or 'the robot default'}")
+    lines.append(f"  q0 ({rec['q0_source']}): {start}")
+    return lines
+
+
 def _summary_lines(result: Any) -> list[str]:
     s = result.summary()
     if not result.steps_done:
@@ -229,6 +241,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     if stopped is not None:
         status = _report_stop(stopped, results[-1][0] if results else "set-up")
     print(robot.describe())
+    print("\n".join(_choice_lines(robot, q)))  # jointterms: the frame and the start, and why
     if args.command == "run":
         for name, res in results:
             print(f"{name}:")
@@ -272,13 +285,13 @@ def _write_outputs(
             close_recording(rec)
             if args.save:
                 os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link
-    records = [r.to_record(robot=robot.describe(), path=path.describe()) for _, r in results]
+    records = [r.to_record(joints=robot, robot=robot.describe(), path=path.describe()) for _, r in results]
     if args.json and records:
         with outputs.attempt("--json", args.json):
             write_json(args.json, records[0] if args.command == "run" else records)
     if args.export and results:
         with outputs.attempt("--export", args.export):
-            export_runs(results, args.export, per_solver=args.command == "compare")
+            export_runs(results, args.export, per_solver=args.command == "compare", robot=robot)
     return outputs.report(status, EXIT_FAILED)
 
 

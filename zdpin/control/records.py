@@ -230,9 +230,19 @@ class RunResult:
             "events": [asdict(e) for e in self.events],
         }
 
-    def to_record(self, **extra: Any) -> dict[str, Any]:
-        """The run's record: settings and summary, plus ``extra`` keys (JSON-ready)."""
+    def to_record(self, joints: Robot | None = None, **extra: Any) -> dict[str, Any]:
+        """The run's record: settings and summary, plus ``extra`` keys (JSON-ready).
+
+        Args:
+            joints: The robot the run ran on. Given, the record is in joint terms
+                (:func:`joint_record`): ``joint_names``, ``q0`` as name → value (a continuous joint
+                as one angle) also in ``settings``, the reference configuration and why it was
+                chosen, the tool frame and why. Without it, ``settings["q0"]`` is Pinocchio's q.
+            **extra: More keys (e.g. ``robot``, ``path``).
+        """
         s = self.settings
+        terms = joint_record(joints, s.get("q0")) if joints is not None else {}
+        settings = {**s, **{k: terms[k] for k in ("joint_names", "q0") if k in terms}} if terms else s
         return {
             "solver": s["solver"],
             "tau": s["tau"],
@@ -240,9 +250,42 @@ class RunResult:
             "kappa": s["kappa"],
             "duration": s["duration"],
             **extra,
+            **terms,
             **self.summary(),
-            "settings": s,
+            "settings": settings,
         }
+
+
+# -- jointterms branch: the run's record in joint terms -------------------------------------------------
+
+
+def _by_joint(robot: Robot, q: Any) -> dict[str, float]:
+    """Name → value of each joint of ``robot.joint_names`` at Pinocchio's ``q`` (continuous: one angle)."""
+    values = np.asarray(robot.angles(np.asarray(q, dtype=float)), dtype=float).reshape(-1)
+    return {name: float(v) for name, v in zip(robot.joint_names, values, strict=True)}
+
+
+def joint_record(robot: Robot, q0: Any = None) -> dict[str, Any]:
+    """The joint-terms part of a run's record: joints, q0, reference configuration and tool frame.
+
+    Returns:
+        ``joint_names``; ``q0`` (name → value, when ``q0`` is given) and ``q0_source`` (the reference
+        configuration, or given); ``reference`` (``q``: name → value, ``source``: how it was chosen,
+        :attr:`Robot.reference_source`); ``tool_frame`` (``name``, ``reason``: :attr:`Robot.frame_reason`).
+    """
+    out: dict[str, Any] = {"joint_names": list(robot.joint_names)}
+    ref = robot.q_reference
+    if q0 is not None:
+        q = np.asarray(q0, dtype=float)
+        out["q0"] = _by_joint(robot, q)
+        same = ref is not None and q.shape == np.shape(ref) and bool(np.allclose(q, ref, rtol=0.0, atol=1e-12))
+        out["q0_source"] = "the reference configuration" if same else "given"
+    out["reference"] = {
+        "q": None if ref is None else _by_joint(robot, ref),
+        "source": robot.reference_source or None,
+    }
+    out["tool_frame"] = {"name": robot.frame, "reason": robot.frame_reason or None}
+    return out
 
 
 def empty_result(settings: dict[str, Any], n: int, nq: int, nv: int, m: int, names: tuple[str, ...]) -> RunResult:
