@@ -58,7 +58,7 @@ def test_run_writes_json_rrd_and_exports(tmp_path: Path, capsys: pytest.CaptureF
     assert "max ||e||" in out
     assert runs_in(rrd) == ["run"]
     data = np.load(tmp_path / "r.npz")
-    assert data["q"].shape == (501, 5) and data["error_norm"][-1] == pytest.approx(rec["final_error"])
+    assert data["q_joint1"].shape == (501,) and data["error_norm"][-1] == pytest.approx(rec["final_error"])
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".mat"])
@@ -67,14 +67,14 @@ def test_exports(tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]
     assert _run(["run", "--robot", "planar3", "--export", str(out), *SHORT], capsys)[0] == 0
     if suffix == ".csv":
         header = out.read_text().splitlines()[0].split(",")
-        assert header[:2] == ["t", "q_0"] and "error_norm" in header
+        assert header[:2] == ["t", "q_joint1"] and "error_norm" in header
         table = np.loadtxt(out, delimiter=",", skiprows=1)
         assert table.shape[0] == 501
     else:
         from scipy.io import loadmat
 
         m = loadmat(out)
-        assert m["q"].shape == (501, 3) and m["t"].shape == (501, 1)
+        assert m["q_joint3"].shape == (501, 1) and m["t"].shape == (501, 1)
 
 
 def test_run_on_an_example_robot_data_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -349,7 +349,7 @@ def test_cli_export_of_a_run_that_failed_early(tmp_path: Path, capsys: pytest.Ca
     assert code == 1
     lines = out.read_text().splitlines()
     record = json.loads(Path(str(out) + ".json").read_text())
-    assert record["status"] == "diverged" and lines[0].startswith("t,q_0")
+    assert record["status"] == "diverged" and lines[0].startswith("t,q_joint1,")
     assert len(lines) - 1 == record["steps"] + 1
 
 

@@ -29,13 +29,30 @@ def _plt() -> Any:
     return plt
 
 
-def joint_figure(result: RunResult, title: str = "") -> Figure:
-    """Joint angles θ(t) and joint velocities θ̇(t) (chapter Fig. 1.3)."""
+def joint_figure(result: RunResult, title: str = "", robot: Robot | None = None) -> Figure:
+    """Joint angles θ(t) and joint velocities θ̇(t) (chapter Fig. 1.3), one curve per joint.
+
+    In joint terms: a continuous joint is drawn as one angle, never as Pinocchio's (cos, sin). With
+    ``robot`` (or a run whose settings name its joints) the curves are labelled with the joint names;
+    otherwise θ1, θ2, … as in the chapter.
+    """
+    from zdpin.io import timeseries
+
     plt = _plt()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    for j in range(result.qdot.shape[1]):
-        ax1.plot(result.t, result.q[:, j], label=f"θ{j + 1}")
-        ax2.plot(result.t, result.qdot[:, j], label=f"θ̇{j + 1}")
+    cols = timeseries(result, robot)
+    names = robot.joint_names if robot is not None else result.settings.get("joint_names")
+    if names and f"q_{_safe(names)[0]}" in cols:
+        safe = _safe(names)
+        angles = np.column_stack([cols[f"q_{n}"] for n in safe])
+        speeds = np.column_stack([cols[f"qdot_{n}"] for n in safe])
+        labels = [(str(n), str(n)) for n in names]
+    else:  # q and θ̇ as the run holds them (an arm without continuous joints: the same values)
+        angles, speeds = result.q, result.qdot
+        labels = [(f"θ{j + 1}", f"θ̇{j + 1}") for j in range(result.qdot.shape[1])]
+    for j, (angle_label, speed_label) in enumerate(labels):
+        ax1.plot(result.t, angles[:, j], label=angle_label)
+        ax2.plot(result.t, speeds[:, j], label=speed_label)
     ax1.set(xlabel="t [s]", ylabel="joint angle [rad]", title="joint angles")
     ax2.set(xlabel="t [s]", ylabel="joint velocity [rad/s]", title="joint velocities")
     for ax in (ax1, ax2):
@@ -44,6 +61,12 @@ def joint_figure(result: RunResult, title: str = "") -> Figure:
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _safe(names: Sequence[str]) -> list[str]:
+    from zdpin.io import joint_column_names
+
+    return joint_column_names(names)
 
 
 def _chain_points(robot: Robot, q: np.ndarray) -> np.ndarray:

@@ -241,8 +241,8 @@ class RunResult:
             **extra: More keys (e.g. ``robot``, ``path``).
         """
         s = self.settings
-        terms = joint_record(joints, s.get("q0")) if joints is not None else {}
-        settings = {**s, **{k: terms[k] for k in ("joint_names", "q0") if k in terms}} if terms else s
+        terms: dict[str, Any] = joint_record(joints, s.get("q0")) if joints is not None else {}
+        settings = {**s, **{k: terms[k] for k in ("joint_names", "q0") if k in terms}}
         return {
             "solver": s["solver"],
             "tau": s["tau"],
