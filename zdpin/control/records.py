@@ -242,7 +242,8 @@ class RunResult:
         """
         s = self.settings
         terms: dict[str, Any] = joint_record(joints, s.get("q0")) if joints is not None else {}
-        settings = {**s, **{k: terms[k] for k in ("joint_names", "q0") if k in terms}}
+        settings: dict[str, Any] = dict(s)
+        settings.update((k, terms[k]) for k in ("joint_names", "q0") if k in terms)
         return {
             "solver": s["solver"],
             "tau": s["tau"],
