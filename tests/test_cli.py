@@ -218,7 +218,7 @@ def test_robots_and_solvers(capsys: pytest.CaptureFixture[str]) -> None:
         (["run", "--kappa", "-1"], 2, "argument --kappa: must be a finite number >= 0"),
         (["run", "--export", "x.xlsx"], 2, "unknown format"),
         (["run", "--json", "/nonexistent/dir/r.json"], 2, "does not exist"),
-        (["run", "--urdf", "/nonexistent.urdf"], 1, "URDF file not found"),
+        (["run", "--urdf", "/nonexistent.urdf"], 2, "URDF file not found"),  # bad input: exit 2
         (
             ["run", "--solver", "edtzd-u", "--h", "2.5", "--path", "circle", "--radius", "0.2", "--duration", "2"],
             1,
