@@ -292,3 +292,36 @@ def test_cli_singular_q0_is_reported_at_q0(capsys: pytest.CaptureFixture[str]) -
     code = main(["run", "--robot", "planar5", "--q0", "0,0,0,0,0", "--on-singular", "stop", *SHORT])
     err = capsys.readouterr().err
     assert code == 1 and "singular" in err and "sigma_min(J) = 0" in err, err
+
+
+def test_mimic_and_locked_joints_are_left_out_of_the_columns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Gen3 + Robotiq 2F-85: the gripper's mimic followers get no column; a locked joint neither."""
+    urdf = URDF / "kinova_gen3_robotiq_2f85.urdf"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        robot = load_robot(urdf)
+    assert robot.nv == 8 and len(robot.joint_names) == 8
+    out, js = tmp_path / "m.csv", tmp_path / "m.json"
+    code = main(["run", "--urdf", str(urdf), "--lock", "joint_7=0.5", *SHORT, "--export", str(out), "--json", str(js)])
+    capsys.readouterr()
+    assert code == 0
+    header = out.read_text().splitlines()[0].split(",")
+    expected = [n for n in robot.joint_names if n != "joint_7"]
+    assert [h for h in header if h.startswith("q_")] == [f"q_{n}" for n in expected]
+    rec = json.loads(js.read_text())
+    assert rec["joint_names"] == expected and rec["settings"]["locked"] == {"joint_7": 0.5}
+
+
+def test_inspect_of_a_bad_robot_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    urdf = tmp_path / "loop.urdf"
+    urdf.write_text(_LOOP)
+    code = main(["inspect", "--urdf", str(urdf)])
+    err = capsys.readouterr().err
+    assert code == 2 and "kinematic loop" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_record_without_the_robot_is_unchanged(gen3_run: RunResult) -> None:
+    rec = gen3_run.to_record(robot="gen3")
+    assert "joint_names" not in rec and len(rec["settings"]["q0"]) == 11 and rec["robot"] == "gen3"
