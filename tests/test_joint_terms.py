@@ -117,15 +117,13 @@ def test_io_takes_its_columns_from_the_run(gen3: Robot, gen3_run: RunResult) -> 
 
 
 def test_joint_names_from_the_settings_without_a_robot(gen3: Robot, gen3_run: RunResult) -> None:
-    """A run whose settings name its joints exports in joint terms without the robot; else q stays."""
-    plain = timeseries(gen3_run)
-    assert "q" in plain and plain["q"].shape[1] == 11
-    named = dataclasses.replace(
-        gen3_run,
-        settings={**gen3_run.settings, "joint_names": gen3.joint_names, "coordinate_names": gen3.coordinate_names},
-    )
-    ts = timeseries(named)
+    """A run names its joints in its settings, so it exports in joint terms without the robot; else q stays."""
+    assert gen3_run.settings["joint_names"] == list(gen3.joint_names)
+    ts = timeseries(gen3_run)
     np.testing.assert_allclose(np.column_stack([ts[f"q_{n}"] for n in gen3.joint_names]), gen3.angles(gen3_run.q))
+    settings = {k: v for k, v in gen3_run.settings.items() if k not in ("joint_names", "coordinate_names")}
+    plain = timeseries(dataclasses.replace(gen3_run, settings=settings))
+    assert "q" in plain and plain["q"].shape[1] == 11
 
 
 def test_column_names_are_safe_and_distinct() -> None:

@@ -64,6 +64,8 @@ def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions,
         "duration": opts.steps * opts.tau,
         "steps": opts.steps,
         "q0": q0.tolist(),
+        "joint_names": list(robot.joint_names),  # so an export names its columns after the joints
+        "coordinate_names": list(robot.coordinate_names),
         "path": path.describe(),
         "on_singular": opts.on_singular,
         "singular_threshold": opts.singular_threshold,
