@@ -58,7 +58,7 @@ def test_run_writes_json_rrd_and_exports(tmp_path: Path, capsys: pytest.CaptureF
     assert "max ||e||" in out
     assert runs_in(rrd) == ["run"]
     data = np.load(tmp_path / "r.npz")
-    assert data["q"].shape == (501, 5) and data["error_norm"][-1] == pytest.approx(rec["final_error"])
+    assert data["q_joint1"].shape == (501,) and data["error_norm"][-1] == pytest.approx(rec["final_error"])
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".mat"])
@@ -67,14 +67,14 @@ def test_exports(tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]
     assert _run(["run", "--robot", "planar3", "--export", str(out), *SHORT], capsys)[0] == 0
     if suffix == ".csv":
         header = out.read_text().splitlines()[0].split(",")
-        assert header[:2] == ["t", "q_0"] and "error_norm" in header
+        assert header[:2] == ["t", "q_joint1"] and "error_norm" in header
         table = np.loadtxt(out, delimiter=",", skiprows=1)
         assert table.shape[0] == 501
     else:
         from scipy.io import loadmat
 
         m = loadmat(out)
-        assert m["q"].shape == (501, 3) and m["t"].shape == (501, 1)
+        assert m["q_joint3"].shape == (501, 1) and m["t"].shape == (501, 1)
 
 
 def test_run_on_an_example_robot_data_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -185,7 +185,8 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
         "chapter_max_error",
         "wall_time_s",
     }
-    assert all(keys <= set(r) for r in records) and len(records) == 8
+    assert all(keys <= set(r) for r in records) and len(records) == 16
+    assert [r["joint_update"] for r in records] == ["euler"] * 8 + ["second-order"] * 8  # then beyond the chapter
     assert len(runs_in(tmp_path / "S1.rrd")) == 4 and len(runs_in(tmp_path / "S2.rrd")) == 4
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
     assert pngs == [
@@ -218,7 +219,7 @@ def test_robots_and_solvers(capsys: pytest.CaptureFixture[str]) -> None:
         (["run", "--kappa", "-1"], 2, "argument --kappa: must be a finite number >= 0"),
         (["run", "--export", "x.xlsx"], 2, "unknown format"),
         (["run", "--json", "/nonexistent/dir/r.json"], 2, "does not exist"),
-        (["run", "--urdf", "/nonexistent.urdf"], 1, "URDF file not found"),
+        (["run", "--urdf", "/nonexistent.urdf"], 2, "URDF file not found"),  # bad input: exit 2
         (
             ["run", "--solver", "edtzd-u", "--h", "2.5", "--path", "circle", "--radius", "0.2", "--duration", "2"],
             1,
