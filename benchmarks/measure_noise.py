@@ -1,4 +1,4 @@
-"""Measurements behind the README's noise and activation tables (notes/noise.md).
+"""Measurements behind the README's noise and activation tables.
 
 Run from the tree root:  python benchmarks/measure_noise.py [SECTION ...], sections activations, sbp,
 measurement (no argument: everything, about half a minute on two cores). Prints Markdown tables. The
