@@ -265,8 +265,10 @@ def test_cli_full_disk_reports_each_output_and_writes_the_others(tmp_path: Path)
 
     argv = [sys.executable, "-m", "zdpin", "run", "--duration", "1", "--no-progress"]
     argv += ["--json", str(js), "--save", str(rrd), "--export", str(csv)]
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, preexec_fn=small_files)
+    env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, preexec_fn=small_files, env=env)
     ours = [ln for ln in proc.stderr.splitlines() if ln.startswith("zdpin:")]
+    assert not any("re_log_encoding" in ln or "re_sdk" in ln for ln in proc.stderr.splitlines()), proc.stderr
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert any(str(rrd) in ln for ln in ours) and any(str(csv) in ln for ln in ours), ours

@@ -29,6 +29,12 @@ recording in Jupyter, offline.
 
 from __future__ import annotations
 
+import os
+
+# zdpin reports a recording that cannot be written itself, in one line naming the file; Rerun's own
+# log lines about the same failure (its file sink and stream flush) are off unless RUST_LOG is set.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
+
 from zdpin.recording._common import APPLICATION_ID, STEP, TIME, View, run_label
 from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
 from zdpin.recording._recorder import Recorder
