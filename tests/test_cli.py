@@ -151,13 +151,14 @@ def test_compare_on_an_example_robot_data_arm(tmp_path: Path, capsys: pytest.Cap
 
 
 def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out_dir = tmp_path / "out"  # as in the Quickstart: the JSON goes into the --save folder, which is new
     code, out, err = _run(
         [
             "paper",
             "--json",
-            str(tmp_path / "p.json"),
+            str(out_dir / "p.json"),
             "--save",
-            str(tmp_path),
+            str(out_dir),
             "--plots",
             str(tmp_path / "fig"),
             "--no-progress",
@@ -165,7 +166,7 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
         capsys,
     )
     assert code == 0, err
-    records = json.loads((tmp_path / "p.json").read_text())
+    records = json.loads((out_dir / "p.json").read_text())
     assert [(r["scenario"], r["solver"]) for r in records][:4] == [
         ("S1", "tdtzd-u"),
         ("S1", "edtzd-u"),
@@ -187,7 +188,7 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
     }
     assert all(keys <= set(r) for r in records) and len(records) == 16
     assert [r["joint_update"] for r in records] == ["euler"] * 8 + ["second-order"] * 8  # then beyond the chapter
-    assert len(runs_in(tmp_path / "S1.rrd")) == 4 and len(runs_in(tmp_path / "S2.rrd")) == 4
+    assert len(runs_in(out_dir / "S1.rrd")) == 4 and len(runs_in(out_dir / "S2.rrd")) == 4
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
     assert pngs == [
         "S1_fig1.3_joints.png",

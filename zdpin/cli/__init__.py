@@ -138,6 +138,12 @@ def _dispatch(args: argparse.Namespace) -> int:
 
     try:
         check_args(args)
+        if args.command == "paper":  # its folders first: the Quickstart puts --json inside --save's folder
+            from zdpin.io import check_writable_dir
+
+            for option in ("save", "plots"):
+                if getattr(args, option, None):
+                    check_writable_dir(getattr(args, option), f"--{option} folder")
         _resolve_outputs(args)
         if args.command in ("run", "compare"):
             solvers = [args.solver] if args.command == "run" else solver_list(args.solvers)
