@@ -50,7 +50,8 @@ class _Progress(Sink):
         self.bar.close()
 
 
-def _settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions, q0: Array) -> dict[str, Any]:
+def run_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions, q0: Array) -> dict[str, Any]:
+    """The settings record of a run (its JSON ``settings``), for every engine."""
     return {
         "robot": robot.name,
         "urdf": str(robot.urdf_path),
@@ -208,7 +209,7 @@ class Run:
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
         self.robot, self.path, self.solver, self.options, self.q0 = robot, path, solver, opts, q
         self.sinks = [*sinks] + ([_Progress()] if opts.progress is not False else [])
-        settings = _settings(robot, path, solver, opts, q)
+        settings = run_settings(robot, path, solver, opts, q)
         self.tolerance = _tolerance(path, opts)
         settings["tolerance"] = self.tolerance
         settings["engine"] = self.controller.engine

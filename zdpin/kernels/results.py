@@ -105,26 +105,10 @@ def coordinate_names(robot: Robot) -> list[str]:
 
 
 def settings_of(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions, q0: np.ndarray) -> dict[str, Any]:
-    """The run's settings record (as :func:`zdpin.control.run` writes it, plus ``engine``)."""
-    return {
-        "robot": robot.name,
-        "urdf": str(robot.urdf_path),
-        "frame": robot.frame,
-        "task": robot.task,
-        "locked": dict(robot.locked),
-        "solver": solver.name,
-        "tau": opts.tau,
-        "h": getattr(solver, "h", None),
-        "gamma": getattr(solver, "gamma", None),
-        "kappa": opts.kappa,
-        "duration": opts.steps * opts.tau,
-        "steps": opts.steps,
-        "q0": q0.tolist(),
-        "path": path.describe(),
-        "on_singular": opts.on_singular,
-        "singular_threshold": opts.singular_threshold,
-        "engine": "numba",
-    }
+    """The run's settings record: :func:`zdpin.control.loop.run_settings`, plus ``engine``."""
+    from zdpin.control.loop import run_settings
+
+    return {**run_settings(robot, path, solver, opts, q0), "engine": "numba"}
 
 
 def empty_result(settings: dict[str, Any], n: int, robot: Robot, names: tuple[str, ...]) -> RunResult:
