@@ -10,8 +10,9 @@ It prints, with the CPU model from /proc/cpuinfo:
 1. Per-step CPU time of a whole run on planar5 (S1: tdtzd-u, h = 0.3, κ = 0) and on the Panda
    circle (r = 0.1 m, 10 s period, τ = 1 ms, κ = 10, tdtzd-u): the floor (Pinocchio's
    ``computeFrameJacobian`` + ``integrate`` and nothing else), ``zdpin.run`` (numpy engine) and
-   ``run_compiled`` (kernel; Pinocchio's integrate or the kernel's; the second-order joint update,
-   which adds one J̇ evaluation by Pinocchio per step). Repeats are interleaved
+   ``zdpin.run`` with ``RunOptions(engine="numba")`` (the kernels; q + τθ̇ in the tick on revolute and
+   prismatic chains), also with the second-order joint update, which adds one J̇ evaluation by
+   Pinocchio per step. Repeats are interleaved
    (floor, numpy, kernel, ... in turn); medians with min–max, ratios taken per repeat.
 2. The ZD update alone on a 3×7 J: numpy's SVD ``pinv``, the numpy solver's ``step``, the
    kernel's update called from Python and inside a compiled loop.
@@ -23,6 +24,7 @@ It prints, with the CPU model from /proc/cpuinfo:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import os
 import platform
@@ -107,17 +109,18 @@ def floor(robot: Any, q0: np.ndarray, steps: int) -> float:
     return (CLOCK() - t0) / steps
 
 
-def engine_run(fn: Callable[..., Any], robot: Any, path: Any, q0: np.ndarray, opts: Any, **kw: Any) -> float:
-    """CPU time per step of one whole tdtzd-u run by ``fn`` (``zdpin.run`` or ``run_compiled``)."""
+def engine_run(robot: Any, path: Any, q0: np.ndarray, opts: Any, **kw: Any) -> float:
+    """CPU time per step of one whole tdtzd-u run by ``zdpin.run`` (``kw``: RunOptions fields to change)."""
+    from zdpin.control import run
+
     t0 = CLOCK()
-    res = fn(robot, path, "tdtzd-u", q0=q0, options=opts, h=0.3, **kw)
+    res = run(robot, path, "tdtzd-u", q0=q0, options=dataclasses.replace(opts, **kw), h=0.3)
     return (CLOCK() - t0) / res.steps_done
 
 
 def per_step(repeats: int, duration: float) -> list[str]:
     """Table 1: per-step cost of each engine against the floor, interleaved repeats."""
-    from zdpin.control import RunOptions, run
-    from zdpin.kernels import run_compiled
+    from zdpin.control import RunOptions
 
     lines = [
         "",
@@ -130,13 +133,10 @@ def per_step(repeats: int, duration: float) -> list[str]:
         steps = opts.steps + 1
         rows: dict[str, Callable[[], float]] = {
             "floor: computeFrameJacobian+integrate": lambda r=robot, q=q0, s=steps: floor(r, q, s),
-            "numpy engine (zdpin.run)": lambda r=robot, p=path, q=q0, o=opts: engine_run(run, r, p, q, o),
-            "kernel, pin.integrate": lambda r=robot, p=path, q=q0, o=opts: engine_run(run_compiled, r, p, q, o),
-            "kernel, integrate in kernel": lambda r=robot, p=path, q=q0, o=opts: engine_run(
-                run_compiled, r, p, q, o, integrate="kernel"
-            ),
-            "kernel, second-order joint update": lambda r=robot, p=path, q=q0, o=opts: engine_run(
-                run_compiled, r, p, q, o, joint_update="second-order"
+            "numpy engine": lambda r=robot, p=path, q=q0, o=opts: engine_run(r, p, q, o),
+            "numba engine": lambda r=robot, p=path, q=q0, o=opts: engine_run(r, p, q, o, engine="numba"),
+            "numba engine, second-order joint update": lambda r=robot, p=path, q=q0, o=opts: engine_run(
+                r, p, q, o, engine="numba", joint_update="second-order"
             ),
         }
         for fn in rows.values():  # warm-up: compilation / cache load, first-touch allocations
@@ -254,18 +254,14 @@ from zdpin.control import RunOptions, run
 from zdpin.robot import load_robot
 from zdpin.scenarios import SCENARIOS
 engine = {engine!r}
-if engine == "kernel":
-    from zdpin.kernels import run_compiled as go
-else:
-    go = run
 def workload():
     out = []
     for sc in SCENARIOS.values():
         robot = load_robot(sc.robot)
         path = sc.path(robot)
         for spec in sc.runs:
-            opts = RunOptions(tau=spec.tau, duration=sc.duration, kappa=sc.kappa, progress=False)
-            res = go(robot, path, spec.solver, q0=np.array(sc.q0), options=opts, h=spec.h)
+            opts = RunOptions(tau=spec.tau, duration=sc.duration, kappa=sc.kappa, progress=False, engine=engine)
+            res = run(robot, path, spec.solver, q0=np.array(sc.q0), options=opts, h=spec.h)
             out.append(res.max_error)
     return out
 t1 = time.perf_counter()
@@ -288,8 +284,8 @@ def cold_start() -> list[str]:
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         for label, engine in (
-            ("kernel, empty numba cache (compiles)", "kernel"),
-            ("kernel, numba cache filled", "kernel"),
+            ("numba, empty numba cache (compiles)", "numba"),
+            ("numba, numba cache filled", "numba"),
             ("numpy engine", "numpy"),
         ):
             t0 = time.perf_counter()

@@ -114,7 +114,9 @@ def test_run_engines_agree_on_the_panda_pose(solver: str, panda_pose: Robot) -> 
     _both(panda_pose, path, solver, duration=0.3, kappa=10.0)
 
 
-@pytest.mark.parametrize(("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "second-order")])
+@pytest.mark.parametrize(
+    ("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "euler"), ("edtzd-k", "second-order")]
+)
 def test_run_engines_agree_on_a_continuous_joint_arm(solver: str, joint_update: str, kinova: Robot) -> None:
     assert kinova.nq > kinova.nv  # continuous joints: q holds (cos, sin) pairs
     _both(kinova, Circle(kinova.fk(kinova.q_reference), 0.05, 2.0), solver, duration=0.3, kappa=10.0,
@@ -123,7 +125,12 @@ def test_run_engines_agree_on_a_continuous_joint_arm(solver: str, joint_update: 
 
 @pytest.mark.parametrize(
     ("solver", "joint_update", "feedforward"),
-    [("tdtzd-u", "euler", "rate"), ("zd-mp-k", "second-order", "rate"), ("pinv", "euler", "displacement")],
+    [
+        ("tdtzd-u", "euler", "rate"),
+        ("edtzd-k", "euler", "rate"),
+        ("zd-mp-k", "second-order", "rate"),
+        ("pinv", "euler", "displacement"),
+    ],
 )
 def test_run_engines_agree_with_nullspace_and_velocity_limits(
     solver: str, joint_update: str, feedforward: str, panda: Robot

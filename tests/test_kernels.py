@@ -1,10 +1,13 @@
-"""The compiled kernels against the numpy engine: same estimates, trajectories, diagnostics, decisions."""
+"""The compiled kernels against the numpy engine: same estimates, trajectories, diagnostics, decisions.
+
+Whole runs go through ``run(..., options=RunOptions(engine="numba"))`` (the kernels' only loop);
+tests/test_engines.py holds the engine-equality contract over every solver, this file the kernels'
+own pieces (the update, the block diagnostics, SO(3), :class:`CompiledTick`) and formulas.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import importlib.util
 import os
 import subprocess
 import sys
@@ -19,7 +22,7 @@ pytest.importorskip("numba")
 from zdpin import diagnostics
 from zdpin.control import RunOptions, RunResult, run
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
-from zdpin.kernels import CompiledTick, KernelModel, model_for, run_compiled
+from zdpin.kernels import CompiledTick, KernelModel, model_for
 from zdpin.kernels import layout as L  # noqa: N812
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import TAYLOR
@@ -27,7 +30,6 @@ from zdpin.kernels.tick import TickSettings, allocate, buffer, estimate, start, 
 from zdpin.kernels.update import update
 from zdpin.paths import Circle, Line, PosePath
 from zdpin.robot import Robot
-from zdpin.scenarios import get_scenario
 from zdpin.solvers import make_solver, solver_names
 
 TAU = 1e-3
@@ -236,11 +238,6 @@ def _span(lay: L.BufferLayout, name: str) -> tuple[int, int]:
 #: The event kinds both engines report (a loop may add its own, e.g. damped-start, reanchor).
 COMMON_EVENTS = {"singular-enter", "singular-exit", "velocity-scaled", "velocity-unscaled", "limit-exit",
                  "limit-enter", "divergence"}  # fmt: skip
-#: A loop that checks ‖J X − I‖ only every few ticks (not every step as run_compiled's block check)
-#: reports a lost estimate up to that many steps later.
-RESIDUAL_EVERY = int(getattr(importlib.import_module("zdpin.control"), "RESIDUAL_EVERY", 1))
-if importlib.util.find_spec("zdpin.control.controller") is not None:
-    RESIDUAL_EVERY = int(getattr(importlib.import_module("zdpin.control.controller"), "RESIDUAL_EVERY", 1))
 
 
 def _events(result: RunResult) -> list[tuple[int, str]]:
@@ -248,66 +245,45 @@ def _events(result: RunResult) -> list[tuple[int, str]]:
 
 
 def _same_run(a: RunResult, b: RunResult, tol: float = 1e-12) -> None:
-    """The kernel's run b reproduces the numpy engine's a: the same decisions and the same numbers."""
+    """The numba run b reproduces the numpy run a: the same decisions and the same numbers."""
+    assert (a.settings["engine"], b.settings["engine"]) == ("numpy", "numba")
     assert (a.status, a.damped_steps, a.scaled_steps) == (b.status, b.damped_steps, b.scaled_steps)
-    if a.status == "diverged":  # an unstable model amplifies rounding: 1e-12 up to 50 steps before it is lost
-        assert b.steps_done <= a.steps_done <= b.steps_done + RESIDUAL_EVERY - 1
-        n = max(b.steps_done - 50, 0)
-        _same_arrays(a, b, slice(0, n), tol)
-        _same_arrays(a, b, slice(n, b.steps_done), 1e3 * tol)
-        assert [e for e in _events(a) if e[0] < b.steps_done] == [e for e in _events(b) if e[0] < b.steps_done]
-    else:
-        assert a.steps_done == b.steps_done
-        assert _events(a) == _events(b)
-        _same_arrays(a, b, slice(None), tol)
-
-
-def _same_arrays(a: RunResult, b: RunResult, rows: slice, tol: float) -> None:
+    assert a.steps_done == b.steps_done
+    assert _events(a) == _events(b)
     for name in ("q", "qdot", "f", "eps", "error_norm", "scale", "nullspace_norm"):
-        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=tol, atol=tol, err_msg=name)
-    np.testing.assert_array_equal(a.damped[rows], b.damped[rows])
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=tol, atol=tol, err_msg=name)
+    np.testing.assert_array_equal(a.damped, b.damped)
     for name in a.residuals:
-        np.testing.assert_allclose(b.residuals[name][rows], a.residuals[name][rows], rtol=tol, atol=tol, err_msg=name)
-    # the numpy engine takes σ from the Gram matrix J Jᵀ (its stated accuracy: 1e-8 relative), and
-    # any SVD gives σ_min only to ε σ_max absolute (1e-12 here: σ_max ≈ 1 to 3)
+        np.testing.assert_allclose(b.residuals[name], a.residuals[name], rtol=tol, atol=tol, err_msg=name)
+    # σ: the numpy engine's comes from the Gram matrix J Jᵀ (1e-8 relative), the kernel's from a Jacobi SVD
     for name in ("sigma_min", "manipulability"):
-        np.testing.assert_allclose(getattr(b, name)[rows], getattr(a, name)[rows], rtol=1e-8, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-8, atol=1e-12, err_msg=name)
 
 
 def _options(**opts: object) -> RunOptions:
-    """RunOptions for both engines.
+    """RunOptions without the loop's own policies a formula written out here does not have.
 
-    A loop's own policies beyond the kernel's (a tracking tolerance, drift re-anchoring) are
-    switched off where RunOptions has them.
+    No tracking tolerance, no drift re-anchoring, no progress bar; τ = 1 ms unless given.
     """
-    fields = {f.name for f in dataclasses.fields(RunOptions)}
-    extra: dict[str, object] = {"tolerance": 1e9, "reanchor": False}
-    return RunOptions(**{k: v for k, v in extra.items() if k in fields}, **opts)  # type: ignore[arg-type]
+    return RunOptions(**{"tau": TAU, "tolerance": 1e9, "reanchor": False, "progress": False, **opts})  # type: ignore[arg-type]
+
+
+def _numba(robot: Robot, path, solver: str, options: RunOptions, **kw):  # type: ignore[no-untyped-def]
+    """The run on the compiled engine (``run(..., options=RunOptions(engine="numba"))``)."""
+    return run(robot, path, solver, options=dataclasses.replace(options, engine="numba"), **kw)
 
 
 def _both(robot: Robot, path, solver: str, q0=None, **opts):  # type: ignore[no-untyped-def]
-    options = _options(tau=TAU, progress=False, block=128, **opts)
     results = []
-    for engine in (run, run_compiled):
+    for engine in ("numpy", "numba"):
+        options = _options(block=128, engine=engine, **opts)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ZdpinWarning)
             try:
-                results.append(engine(robot, path, solver, q0=q0, options=options))
-            except (DivergenceError, SingularityError) as exc:  # e.g. gd loses J⁺ on the pose task
+                results.append(run(robot, path, solver, q0=q0, options=options))
+            except (DivergenceError, SingularityError) as exc:
                 results.append(exc.result)  # type: ignore[attr-defined]
     return results[0], results[1]
-
-
-@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
-def test_engines_agree_on_s1(solver: str, planar5: Robot) -> None:
-    sc = get_scenario("S1")
-    _same_run(*_both(planar5, sc.path(planar5), solver, q0=np.array(sc.q0), duration=0.4))
-
-
-@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
-def test_engines_agree_on_the_panda(solver: str, panda: Robot) -> None:
-    path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
-    _same_run(*_both(panda, path, solver, duration=0.3, kappa=10.0))
 
 
 @pytest.fixture(scope="module")
@@ -315,55 +291,6 @@ def panda_pose() -> Robot:
     from zdpin.robot import load_robot
 
     return load_robot("panda", task="pose")
-
-
-@pytest.mark.parametrize("solver", KERNEL_SOLVERS)
-def test_engines_agree_on_the_panda_pose(solver: str, panda_pose: Robot) -> None:
-    M = panda_pose.placement(panda_pose.q_reference)
-    path = PosePath(Circle(M.translation, 0.1, 2.0), M.rotation, omega=(0.0, 0.0, 0.3))
-    _same_run(*_both(panda_pose, path, solver, duration=0.3, kappa=10.0))
-
-
-@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k", "zd-mp-k", "pinv"])
-def test_engines_agree_with_nullspace_and_velocity_limits(solver: str, panda: Robot) -> None:
-    path = Circle(panda.fk(panda.q_reference), 0.1, 1.0)
-    centre = panda.q_reference.copy()
-
-    def towards_centre(q: np.ndarray, t: float, J: np.ndarray) -> np.ndarray:
-        return 2.0 * (centre + 0.3 * np.sin(t) - q)
-
-    options = _options(tau=TAU, duration=0.3, kappa=10.0, velocity_limit=(0.3,) * 7, progress=False, block=100)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ZdpinWarning)
-        a = run(panda, path, solver, options=options, nullspace=towards_centre)
-        b = run_compiled(panda, path, solver, options=options, nullspace=towards_centre)
-    assert a.scaled_steps > 0 and np.max(a.nullspace_norm) > 0  # both features are exercised
-    _same_run(a, b)
-
-
-def test_engines_agree_on_a_continuous_joint_arm(kinova: Robot) -> None:
-    path = Circle(kinova.fk(kinova.q_reference), 0.05, 2.0)
-    for solver in ("tdtzd-u", "edtzd-k"):
-        _same_run(*_both(kinova, path, solver, duration=0.3, kappa=10.0))
-
-
-def test_integrate_in_the_kernel_is_pinocchio_bit_for_bit(planar5: Robot, panda: Robot) -> None:
-    for robot in (planar5, panda):
-        path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
-        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False)
-        a = run_compiled(robot, path, "tdtzd-u", options=options)
-        b = run_compiled(robot, path, "tdtzd-k", options=options, integrate="kernel")
-        c = run_compiled(robot, path, "tdtzd-k", options=options)
-        assert a.status == b.status == "ok"
-        np.testing.assert_array_equal(b.q, c.q)
-
-
-def test_integrate_in_the_kernel_needs_an_additive_chain(kinova: Robot) -> None:
-    path = Circle(kinova.fk(kinova.q_reference), 0.05, 2.0)
-    with pytest.raises(ConfigError, match="integrate='kernel' needs a chain of revolute/prismatic joints"):
-        run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="kernel")
-    with pytest.raises(ConfigError, match="integrate must be one of pinocchio, kernel, got 'rk4'"):
-        run_compiled(kinova, path, "pinv", options=RunOptions(duration=0.01), integrate="rk4")
 
 
 # -- the second-order joint update ---------------------------------------------------------------------
@@ -401,11 +328,11 @@ def _second_order_reference(  # type: ignore[no-untyped-def]
 def test_second_order_update_equals_its_formula(solver: str, planar5: Robot, panda: Robot) -> None:
     for robot in (planar5, panda):
         path = Circle(robot.fk(robot.q_reference), 0.1, 2.0)
-        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False, block=128)
-        got = run_compiled(robot, path, solver, options=options, joint_update="second-order")
+        options = _options(duration=0.3, kappa=10.0, block=128)
+        got = _numba(robot, path, solver, dataclasses.replace(options, joint_update="second-order"))
         ref = _second_order_reference(robot, path, solver, options.steps, 10.0)
         np.testing.assert_allclose(got.q, ref, rtol=1e-12, atol=1e-12)
-        euler = run_compiled(robot, path, solver, options=options)
+        euler = _numba(robot, path, solver, options)
         assert np.max(np.abs(euler.q - got.q)) > 1e-9  # the correction is applied
 
 
@@ -418,10 +345,8 @@ def test_displacement_feedforward_equals_its_formula(solver: str, planar5: Robot
             path = PosePath(Circle(M.translation, 0.1, 2.0), M.rotation, omega=(0.0, 0.0, 0.3))
         else:
             path = Circle(start, 0.1, 2.0)
-        options = RunOptions(tau=TAU, duration=0.3, kappa=10.0, progress=False, block=128)
-        got = run_compiled(
-            robot, path, solver, options=options, joint_update="second-order", feedforward="displacement"
-        )
+        options = _options(duration=0.3, kappa=10.0, block=128, joint_update="second-order", feedforward="displacement")
+        got = _numba(robot, path, solver, options)
         ref = _second_order_reference(robot, path, solver, options.steps, 10.0, displacement=True)
         np.testing.assert_allclose(got.q, ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(got.rdot_d, path.evaluate(got.t)[1])  # the record keeps ṙ_d
@@ -429,16 +354,16 @@ def test_displacement_feedforward_equals_its_formula(solver: str, planar5: Robot
 
 
 def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None:
-    opts = RunOptions(duration=1.2, kappa=5.0, progress=False)
+    opts = _options(duration=1.2, kappa=5.0, joint_update="second-order")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
-        res = run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="second-order")
+        res = _numba(planar3, _outward(planar3), "tdtzd-u", opts)
     assert res.status == "ok" and res.damped_steps > 0 and np.all(np.isfinite(res.qdot))
-    assert res.settings["joint_update"] == "second-order"
+    assert res.settings["joint_update"] == "second-order" and res.settings["engine"] == "numba"
     with pytest.raises(ConfigError, match="joint_update must be one of euler, second-order, got 'rk2'"):
-        run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, joint_update="rk2")
+        RunOptions(engine="numba", joint_update="rk2")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="feedforward must be one of rate, displacement, got 'guess'"):
-        run_compiled(planar3, _outward(planar3), "tdtzd-u", options=opts, feedforward="guess")
+        RunOptions(engine="numba", feedforward="guess")  # type: ignore[arg-type]
 
 
 # -- CompiledTick: the controller's handle ------------------------------------------------------------
@@ -447,10 +372,10 @@ def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None
 @pytest.mark.parametrize(
     ("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "euler"), ("edtzd-k", "second-order")]
 )
-def test_compiled_tick_driven_as_a_loop_is_run_compiled(solver: str, joint_update: str, panda: Robot) -> None:
+def test_compiled_tick_driven_as_a_loop_is_the_numba_run(solver: str, joint_update: str, panda: Robot) -> None:
     path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
-    options = RunOptions(tau=TAU, duration=0.25, kappa=10.0, progress=False, block=100)
-    ref = run_compiled(panda, path, solver, options=options, joint_update=joint_update)
+    options = _options(duration=0.25, kappa=10.0, block=1000, joint_update=joint_update)
+    ref = _numba(panda, path, solver, options)
     N = options.steps
     settings = TickSettings(tau=TAU, steps=N, kappa=10.0, second_order=joint_update == "second-order")
     ct = CompiledTick(panda, make_solver(solver, tau=TAU), settings, block=N + 1)
@@ -512,6 +437,58 @@ def test_compiled_tick_refuses_a_full_block_and_a_wrong_task(panda: Robot, panda
         CompiledTick(panda_pose, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
 
 
+def _drive(robot: Robot, path, solver: str, settings: TickSettings, steps: int, integrate: bool | None):  # type: ignore[no-untyped-def]
+    """The numba engine's block loop over :meth:`CompiledTick.run_ticks`: every row's q and every stop."""
+    ct = CompiledTick(robot, make_solver(solver, tau=TAU), settings, block=128, integrate=integrate)
+    q = robot.q_reference.copy()
+    ct.reset(q)
+    rows, stops = [], []
+    for k0 in range(0, steps + 1, 128):
+        n = min(128, steps + 1 - k0)
+        t = TAU * np.arange(k0, k0 + n)
+        R, V = path.evaluate(t)
+        ct.fill_block(R, V)
+        more, i = k0 + n <= steps, 0
+        while i < n:
+            q, i, code, _ = ct.run_ticks(q, i, n, t, more)
+            if i == n:
+                break
+            stops.append((k0 + i, code, ct.reanchored))
+            if code == L.LAST_STEP:
+                break
+            assert code == L.OK
+            if i < n - 1 or more:
+                q = ct.next_q(q)
+            i += 1
+        rows.append(ct.layout.view(ct.buf, "q", ct.rows).copy())
+        ct.new_block()
+    return np.concatenate(rows), stops, ct.integrates
+
+
+@pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
+def test_integrate_in_the_tick_is_pinocchios_bit_for_bit(solver: str, planar5: Robot, panda: Robot) -> None:
+    # a 0.25 m circle on the Panda re-anchors: run_ticks stops after an integrated tick and undoes it
+    for robot, radius in ((planar5, 0.1), (panda, 0.25)):
+        path = Circle(robot.fk(robot.q_reference), radius, 3.0)
+        settings = TickSettings(tau=TAU, steps=1500, kappa=10.0, reanchor_every=50)
+        a, stops_a, in_a = _drive(robot, path, solver, settings, 1500, integrate=False)
+        b, stops_b, in_b = _drive(robot, path, solver, settings, 1500, integrate=None)
+        assert (in_a, in_b) == (False, True) and len(a) == 1501
+        np.testing.assert_array_equal(a, b)
+        assert stops_a == stops_b and stops_a[-1][1] == L.LAST_STEP
+        if robot is panda:
+            assert any(reanchored for _, _, reanchored in stops_a[:-1])
+
+
+def test_integrate_in_the_tick_needs_an_additive_chain(kinova: Robot) -> None:
+    settings = TickSettings(tau=TAU, steps=10)
+    assert not CompiledTick(kinova, make_solver("pinv", tau=TAU), settings).integrates  # continuous joints
+    with pytest.raises(ConfigError, match="integrate=True needs a chain of revolute/prismatic joints"):
+        CompiledTick(kinova, make_solver("pinv", tau=TAU), settings, integrate=True)
+    with pytest.raises(ConfigError, match=r"settings\.integrate"):
+        CompiledTick(kinova, make_solver("pinv", tau=TAU), dataclasses.replace(settings, integrate=True))
+
+
 def _drift_reference(robot: Robot, path, solver_name: str, steps: int, every: int, limit: float):  # type: ignore[no-untyped-def]
     """The drift re-anchoring policy written out in numpy.
 
@@ -570,7 +547,7 @@ def test_compiled_tick_checks_the_residual_every_few_ticks(planar5: Robot) -> No
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZdpinWarning)
         with pytest.raises(DivergenceError, match="lost the pseudoinverse") as info:
-            run_compiled(planar5, path, "edtzd-u", options=opts, h=2.5)  # checks every step
+            _numba(planar5, path, "edtzd-u", opts, h=2.5)  # the run checks every step (per block)
         solver = make_solver("edtzd-u", tau=TAU, h=2.5)
     lost_at = info.value.step
     ct = CompiledTick(planar5, solver, TickSettings(tau=TAU, steps=10**9, residual_every=10), block=4000)
@@ -585,20 +562,8 @@ def test_compiled_tick_checks_the_residual_every_few_ticks(planar5: Robot) -> No
     assert code == L.LOST and k == 10 * -(-lost_at // 10) and ct.residual > 0.5  # the next multiple of 10
 
 
-ZEAD_SOLVERS = [n for n in solver_names() if n.startswith("zead") and n[4:5].isdigit()]
-
-
-@pytest.mark.skipif(not ZEAD_SOLVERS, reason="no ZeaD models registered here")
-@pytest.mark.parametrize("solver", ZEAD_SOLVERS or ["none"])
-def test_engines_agree_on_the_zead_models(solver: str, planar5: Robot, panda: Robot) -> None:  # once merged
-    sc = get_scenario("S1")
-    _same_run(*_both(planar5, sc.path(planar5), solver, q0=np.array(sc.q0), duration=0.4))
-    _same_run(*_both(panda, Circle(panda.fk(panda.q_reference), 0.1, 2.0), solver, duration=0.3, kappa=10.0))
-
-
-@pytest.mark.skipif(importlib.util.find_spec("zdpin.control.controller") is None, reason="no Controller here")
-def test_compiled_tick_equals_the_controller() -> None:  # runs once the controller branch is merged
-    controller = importlib.import_module("zdpin.control.controller")
+def test_compiled_tick_equals_the_controller() -> None:
+    from zdpin.control import controller
     from zdpin.robot import load_robot
 
     panda = load_robot("panda")
@@ -651,45 +616,16 @@ def test_same_singularity_handling(policy: str, solver: str, planar3: Robot) -> 
     np.testing.assert_array_equal(a.damped[:n], b.damped[:n])
 
 
-def test_same_singularity_stop(planar3: Robot) -> None:
-    opts = _options(duration=2.0, kappa=5.0, on_singular="stop", progress=False)
-    errors = []
-    for engine in (run, run_compiled):
-        with pytest.raises(SingularityError) as info:
-            engine(planar3, _outward(planar3), "pinv", options=opts)
-        errors.append(info.value)
-    assert errors[0].step == errors[1].step
-    assert errors[0].result.steps_done == errors[1].result.steps_done  # type: ignore[attr-defined]
-
-
-# h = 2.5: J⁺ lost (the residual screen); limit 0.62: ‖X‖_F (0.59 to 0.65 here) crosses it mid-run
-@pytest.mark.parametrize(("h", "limit"), [(2.5, 1e8), (0.3, 0.62)])
-def test_same_divergence(h: float, limit: float, planar5: Robot) -> None:
-    path = Circle(planar5.fk(planar5.q_reference), 0.2, 2.0)
-    opts = _options(duration=2.0, block=64, divergence_limit=limit, progress=False)
-    errors = []
-    for engine in (run, run_compiled):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ZdpinWarning)
-            with pytest.raises(DivergenceError) as info:
-                engine(planar5, path, "edtzd-u", options=opts, h=h)
-        errors.append(info.value)
-    a, b = (e.result for e in errors)  # type: ignore[attr-defined]
-    assert errors[1].step <= errors[0].step <= errors[1].step + RESIDUAL_EVERY - 1
-    assert ("lost the pseudoinverse" in str(errors[0])) == ("lost the pseudoinverse" in str(errors[1]))
-    _same_run(a, b, tol=1e-9)
+# the singular stop and the divergences: tests/test_engines.py (the same step, message and partial result)
 
 
 # -- imports --------------------------------------------------------------------------------------------
 
 
 def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) -> None:  # type: ignore[no-untyped-def]
-    path = Circle(planar3.fk(planar3.q_reference), 0.05, 1.0)
-    opts = RunOptions(duration=0.003, progress=False)
-    run_compiled(planar3, path, "edtzd-k", options=opts, joint_update="second-order")  # every entry point
-    ct = CompiledTick(planar3, make_solver("pinv", tau=TAU), TickSettings(tau=TAU, steps=10))
-    ct.reset(planar3.q_reference)
-    ct.step(planar3.q_reference, planar3.fk(planar3.q_reference), np.zeros(2))
+    from zdpin.kernels.warmup import fill
+
+    fill()  # every entry point, compiled or loaded here
     code = "import zdpin.kernels as k; print(k.ready())"
     # the child must import the zdpin this process imported (an installed copy, or the source tree)
     here = str(Path(diagnostics.__file__).resolve().parents[1])

@@ -80,11 +80,12 @@ def test_measurement_noise_refuses_bad_specs() -> None:
         RunOptions(measurement_noise="uniform:1e-3")  # type: ignore[arg-type]
 
 
-def test_the_compiled_loop_refuses_measurement_noise(planar3: Robot) -> None:
-    kernels = pytest.importorskip("zdpin.kernels.loop")
-    opts = RunOptions(duration=0.1, progress=False, measurement_noise=MeasurementNoise(q="uniform:1e-4"))
-    with pytest.raises(ConfigError, match="measurement_noise: the kernels measure q and J exactly"):
-        kernels.run_compiled(planar3, _circle(planar3), "tdtzd-u", options=opts)
+def test_the_compiled_engine_refuses_measurement_noise(planar3: Robot) -> None:
+    pytest.importorskip("numba")
+    noise = MeasurementNoise(q="uniform:1e-4")
+    opts = RunOptions(duration=0.1, progress=False, measurement_noise=noise, engine="numba")
+    with pytest.raises(ConfigError, match="engine 'numba' cannot run measurement noise on q"):
+        run(planar3, _circle(planar3), "tdtzd-u", options=opts)
 
 
 # -- the dynamics noise series -------------------------------------------------------------------------

@@ -5,13 +5,17 @@ estimate of every model (``docs/theory.md#models``), the command θ̇ = X(ṙ_d 
 velocity scaling, the divergence and singularity screens, the damped fallback, the buffer row
 and the model's update; one call per block computes the diagnostics.
 
-- :func:`run_compiled`: :func:`zdpin.control.run` on the kernels (same arguments, same result).
+Runs use them through ``zdpin.run(..., options=RunOptions(engine="numba"))`` (or ``"auto"``), a
+controller through ``Controller(..., engine="numba")``; this package is their implementation:
+
 - :class:`CompiledTick`: the tick and its state for a controller (``reset(q)``, ``step(q, r_d, ṙ_d)``).
 - :func:`model_for`, :class:`KernelModel`: a solver as coefficient tables for the kernels.
 - :mod:`zdpin.kernels.tick`: the state vector (:func:`~zdpin.kernels.tick.allocate`,
   :func:`~zdpin.kernels.tick.start`) and the per-step calls (``tick``, ``advance``).
 - :func:`available`: whether numba is installed; :func:`ready`: whether the kernels are compiled
   in numba's on-disk cache (so a first run costs no compilation; ``python -m zdpin.kernels`` fills it).
+- :mod:`zdpin.kernels.warmup`: filling that cache now (``fill``) or in a detached low-priority
+  process (``fill_in_background``, what ``engine="auto"`` starts when the cache is empty).
 
 Nothing here imports numba until a kernel is used: ``import zdpin`` and ``zdpin --help`` never do.
 """
@@ -25,18 +29,16 @@ from zdpin.kernels._jit import available
 
 _EXPORTS = {
     "CompiledTick": "zdpin.kernels.engine",
-    "run_compiled": "zdpin.kernels.loop",
     "model_for": "zdpin.kernels.models",
     "KernelModel": "zdpin.kernels.models",
     "Row": "zdpin.kernels.models",
     "TickSettings": "zdpin.kernels.tick",
 }
 
-__all__ = ["CompiledTick", "KernelModel", "Row", "TickSettings", "available", "model_for", "ready", "run_compiled"]
+__all__ = ["CompiledTick", "KernelModel", "Row", "TickSettings", "available", "model_for", "ready"]
 
 if TYPE_CHECKING:
     from zdpin.kernels.engine import CompiledTick
-    from zdpin.kernels.loop import run_compiled
     from zdpin.kernels.models import KernelModel, Row, model_for
     from zdpin.kernels.tick import TickSettings
 
@@ -45,7 +47,7 @@ def ready() -> bool:
     """Whether every kernel entry point has machine code in numba's cache for this source.
 
     Imports numba (~0.3 s) but compiles nothing. A caller can use the numpy engine while this is
-    False (the first compilation takes 10-15 s) and fill the cache with ``python -m zdpin.kernels``.
+    False (the first compilation takes ~15 s) and fill the cache with ``python -m zdpin.kernels``.
     It reads numba's cache index through private attributes: any surprise there gives False.
     """
     if not available():

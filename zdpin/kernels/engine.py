@@ -23,6 +23,22 @@ from zdpin.robot import Robot
 from zdpin.solvers import Solver
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Joints for which Pinocchio's q ⊕ v is q + v (one coordinate each, the same floating-point sum).
+_ADDITIVE = {
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelPrismaticUnaligned",
+}
+
+
+def additive_chain(robot: Robot) -> bool:
+    """Whether every joint of the robot integrates as q + v (revolute about an axis, prismatic)."""
+    return all(robot.model.joints[j].shortname() in _ADDITIVE for j in range(1, robot.model.njoints))
 
 
 class CompiledTick:
@@ -36,14 +52,30 @@ class CompiledTick:
             gives a large number).
         block: Rows of the block buffer: :meth:`step` refuses to go past it until :meth:`diagnostics`
             (or :meth:`new_block`) starts a new block.
+        integrate: Whether :meth:`run_ticks` lets the tick step q ← q + τθ̇ itself instead of calling
+            Pinocchio's ``integrate`` (the same sums, bit for bit, ~0.3 µs less per step; revolute
+            and prismatic chains only). ``None``: whenever the chain allows it.
 
     Raises:
-        ConfigError: A solver without a kernel, settings that do not fit the robot.
+        ConfigError: A solver without a kernel, settings that do not fit the robot, or
+            ``integrate=True`` on a chain with other joints (e.g. continuous ones).
     """
 
-    def __init__(self, robot: Robot, solver: Solver, settings: TickSettings, block: int = 1000) -> None:
+    def __init__(
+        self, robot: Robot, solver: Solver, settings: TickSettings, block: int = 1000, integrate: bool | None = None
+    ) -> None:
         if settings.eps_given != (robot.task == "pose"):
             raise ConfigError(f"settings.eps_given must be {robot.task == 'pose'} for the {robot.task} task")
+        if settings.integrate:
+            raise ConfigError("settings.integrate: a CompiledTick integrates in run_ticks only (integrate=True)")
+        additive = additive_chain(robot)
+        if integrate and not additive:
+            raise ConfigError(
+                "integrate=True needs a chain of revolute/prismatic joints (q + v); "
+                f"{robot.name or robot.urdf_path.name} has others: use integrate=None or False"
+            )
+        #: Whether :meth:`run_ticks` integrates in the tick (else by Pinocchio).
+        self.integrates = additive if integrate is None else integrate
         self.robot, self.solver, self.settings, self.block = robot, solver, settings, block
         self.layout = L.BufferLayout(robot.nq, robot.nv, robot.m)
         self.S = allocate(model_for(solver), self.layout, settings, block)
@@ -53,6 +85,8 @@ class CompiledTick:
         self._dq = view(self.S, L.O_DQ, nv)
         self.dq = self._dq  #: τθ̇_k after :meth:`step` (a view: q ⊕ dq is the next configuration)
         self._z = view(self.S, L.O_Z, nv)
+        self._q = view(self.S, L.O_Q, robot.nq)  # q for run_ticks' in-kernel integrate
+        self._row_q = self.layout.columns["q"][0]
         self._r0 = self.layout.columns["r_d"][0]
         self._v0 = self.layout.columns["rdot_d"][0]
         self._diag = np.zeros((block, len(COLUMNS)))
@@ -148,13 +182,39 @@ class CompiledTick:
         integrate_last: bool,
         z: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None,
     ) -> tuple[np.ndarray, int, int, float]:
-        """Ticks i … count − 1 of a block filled by :meth:`fill_block`, q ⊕ τθ̇ by Pinocchio between them.
+        """Ticks i … count − 1 of a block filled by :meth:`fill_block`, q ⊕ τθ̇ between them.
 
         Stops after the first tick whose code is not OK, that changed the damping flag or that
         re-anchored, and returns (its q, its index, its code, the damping flag before it); q is not
         yet integrated past it. Otherwise returns (the next q, count, 0, 0.0); q is integrated past
-        the block's last tick only with ``integrate_last``.
+        the block's last tick only with ``integrate_last``. The q ⊕ τθ̇ is Pinocchio's ``integrate``,
+        or the tick's own q + τθ̇ when :attr:`integrates`.
         """
+        if not self.integrates:
+            return self._run_ticks(q, i, count, t, integrate_last, z)
+        S, qk = self.S, self._q
+        qk[:] = q
+        S[L.INTEG] = 1.0  # the tick adds τθ̇ to qk after its update
+        try:
+            _, k, code, before = self._run_ticks(qk, i, count, t, False, z)
+        finally:
+            S[L.INTEG] = 0.0
+        if (k < count and code == L.OK) or (k == count and not integrate_last):  # undo the tick's own step
+            first = self._row_q
+            row = int(S[L.ROW]) - 1
+            qk[:] = self.buf[row, first : first + self.robot.nq]
+        return qk.copy(), k, code, before
+
+    def _run_ticks(
+        self,
+        q: np.ndarray,
+        i: int,
+        count: int,
+        t: np.ndarray,
+        integrate_last: bool,
+        z: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None,
+    ) -> tuple[np.ndarray, int, int, float]:
+        """:meth:`run_ticks` with Pinocchio's integrate (none at all while ``S[INTEG]``: the tick's)."""
         S, m, dmp, rea = self.S, self.robot.m, L.DAMPING, L.REANCHORED
         jac, integ, model, data, fid, lwa = (
             pin.computeFrameJacobian,
@@ -167,6 +227,7 @@ class CompiledTick:
         position, rotation, pose, dq, zview = self._position, self._rotation, self._pose, self._dq, self._z
         tick_, finish, last = tick, self._finish, count - 1
         plain = z is None and not pose
+        in_kernel = S[L.INTEG] != 0.0
         damping = S[dmp]
         for k in range(i, count):
             J6 = jac(model, data, q, fid, lwa)
@@ -180,7 +241,7 @@ class CompiledTick:
                 code = finish(code, q)
             if code or S[dmp] != damping or S[rea]:
                 return q, k, int(code), float(damping)
-            if k < last or integrate_last:
+            if not in_kernel and (k < last or integrate_last):
                 q = integ(model, q, dq)
         return q, count, 0, 0.0
 

@@ -56,7 +56,7 @@ class TickSettings:
             θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#second-order-update``).
         residual_every: Check ‖J X − I‖_F ≤ ``residual_limit`` at every tick k with k % this == 0
             (and at every screened, undamped tick), returning LOST otherwise, as the controller does
-            (0: no check in the tick; :func:`zdpin.kernels.run_compiled` checks every row per block).
+            (0: no check in the tick; ``zdpin.run`` checks every row per block).
         reanchor_every: After the update, every this many ticks (k % n == n − 1) or when ‖X_k‖_F²
             exceeds the bound at the last check, restart the model from J_k⁺ if σ_min(J_k)‖X_{k+1}‖_F/√m
             > ``reanchor_limit`` (``S[REANCHORED]`` = 1 for that tick; 0: never; see

@@ -15,8 +15,8 @@ from zdpin_bench.table import Row
 
 NUMBER = 13
 TITLE = (
-    "The two engines of zdpin.run (numpy, numba) vs the floor, Pink and pinv; the compiled prototype "
-    "run_compiled; a recorded numba run vs an unrecorded one."
+    "The two engines of zdpin.run (numpy, numba) vs the floor, Pink and pinv; "
+    "a recorded numba run vs an unrecorded one."
 )
 
 
@@ -27,25 +27,6 @@ def available() -> str | None:
     except ImportError:
         return "zdpin has no kernels package in this installation"
     return None if kernels.available() else "numba not installed (the kernels' dependency)"
-
-
-def kernel_run(bench: Bench, robot: Any, path: Any, q0: np.ndarray | None, duration: float, kappa: float) -> Loop:
-    """The prototype loop ``run_compiled`` (tdtzd-u, h = 0.3): time per step [s]; compiled before the first timing."""
-    from zdpin.kernels import run_compiled
-
-    opts = cases.options(duration, kappa)
-    run_compiled(robot, path, "tdtzd-u", q0=q0, options=cases.options(0.01, kappa), h=0.3)  # compile or load
-    now = bench.now
-
-    def go() -> float:
-        with no_gc():
-            t0 = now()
-            res = run_compiled(robot, path, "tdtzd-u", q0=q0, options=opts, h=0.3)
-            elapsed = now() - t0
-        assert res.status == "ok", res.error
-        return elapsed / res.steps_done
-
-    return go
 
 
 def numba_run(bench: Bench, robot: Any, path: Any, q0: np.ndarray | None, duration: float, kappa: float) -> Loop:
@@ -74,7 +55,7 @@ def _ratio_row(
 
 
 def per_step(bench: Bench, quick: bool) -> list[Row]:
-    """Whole default steps of both engines (and the prototype) vs the floor, planar5 S1 and Panda circle."""
+    """Whole default steps of both engines vs the floor, planar5 S1 and Panda circle."""
     duration, repeats = (2.0, 3) if quick else (10.0, 9)
     steps = round(duration / cases.TAU)
     robot5, path5, q05 = cases.s1()
@@ -88,7 +69,6 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
             {
                 "numba": numba_run(bench, robot, path, q0, duration, kappa),
                 "numpy": cases.zdpin_run(bench, robot, path, q0, duration, kappa),
-                "prototype": kernel_run(bench, robot, path, q0, duration, kappa),
                 "floor": cases.floor(bench, robot, q0, steps),
             },
             repeats,
@@ -111,14 +91,6 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
                 4.0,
             ),
             _ratio_row("13 engines", f"{label}: run engine=numba vs engine=numpy", t["numba"], t["numpy"]),
-            _ratio_row(
-                "13 engines",
-                f"{label}: run_compiled (prototype loop) vs the floor",
-                t["prototype"],
-                t["floor"],
-                "≤ 4× floor",
-                4.0,
-            ),
         ]
     return rows
 

@@ -8,6 +8,7 @@ starts from J₋₁ = J₀), h, and κ.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from zdpin_bench import cases
@@ -110,27 +111,24 @@ def _errors(robot: Any, path: Any, solver: Any, duration: float, kappa: float = 
 
 
 def _compiled_run(bench: Bench, robot: Any, path: Any, duration: float, solver: str, h: float | None) -> Loop | None:
-    """The same run on the compiled tick (``zdpin.kernels.run_compiled``), compiled before it is timed.
+    """The same run on the numba engine (``RunOptions(engine="numba")``), compiled before it is timed.
 
     None where this zdpin has no kernels (or numba is missing).
     """
-    try:
-        from zdpin.kernels import run_compiled
-    except ImportError:
+    from zdpin import kernels
+    from zdpin.control import run
+
+    if not kernels.available():
         return None
-    opts = cases.options(duration, KAPPA)
-    kw: dict[str, Any] = {"joint_update": "second-order", "feedforward": "displacement", "integrate": "kernel"}
-    kw.update({} if h is None else {"h": h})
-    try:
-        run_compiled(robot, path, solver, q0=robot.q_reference, options=cases.options(0.01, KAPPA), **kw)
-    except ImportError:
-        return None
+    opts = cases.options(duration, KAPPA, joint_update="second-order", feedforward="displacement", engine="numba")
+    kw: dict[str, Any] = {} if h is None else {"h": h}
+    run(robot, path, solver, q0=robot.q_reference, options=dataclasses.replace(opts, duration=0.01), **kw)
     now = bench.now
 
     def go() -> float:
         with no_gc():
             t0 = now()
-            res = run_compiled(robot, path, solver, q0=robot.q_reference, options=opts, **kw)
+            res = run(robot, path, solver, q0=robot.q_reference, options=opts, **kw)
             elapsed = now() - t0
         assert res.status == "ok", res.error
         go.last = res  # type: ignore[attr-defined]
@@ -201,7 +199,7 @@ def run(bench: Bench, quick: bool) -> list[Row]:
         study("after 1 s, tdtzd-k vs tdtzd-u h=0.3 (J̇ known vs by difference)", found["tdtzd-k h=0.3"][2], tdtzd[2]),
         study("after 1 s, edtzd-k h=1 vs tdtzd-u h=0.3", found["edtzd-k h=1"][2], tdtzd[2]),
     ]
-    engines = {best: "zdpin.run", "compiled": "zdpin.kernels.run_compiled"}
+    engines = {best: "zdpin.run", "compiled": "zdpin.run engine=numba"}
     for key in [k for k in (best, "compiled") if k in times]:
         ratio = median_ratio(times[key], times["pink+1"])
         err = fns[key].last.max_error  # type: ignore[attr-defined]

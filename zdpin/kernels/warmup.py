@@ -1,0 +1,126 @@
+"""Filling numba's on-disk cache: :func:`fill` (here and now) and :func:`fill_in_background`.
+
+The first compilation of the kernels takes ~15 s of one core; numba keeps the machine code on
+disk (beside the sources, or in ``NUMBA_CACHE_DIR``) and later processes load it in well under a
+second. ``engine="auto"`` never waits for it: when the cache is not filled it runs the numpy
+engine and starts :func:`fill_in_background`, a detached process at the lowest CPU priority that
+compiles into the cache and exits; a later run finds the cache filled and uses the kernels.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import IO, Any
+
+#: Set to ``0`` to keep ``engine="auto"`` from starting the background compilation.
+BACKGROUND_VARIABLE = "ZDPIN_BACKGROUND_COMPILE"
+
+
+def fill() -> float:
+    """Compile (or load from the cache) every kernel entry point; returns the seconds it took.
+
+    One short run of the numba engine with the second-order update (``tick``, ``correct``,
+    ``advance``, ``block_diagnostics``) and one controller tick (``tick_at``) reach them all.
+    """
+    import numpy as np
+
+    from zdpin.control import RunOptions, run
+    from zdpin.errors import ZdpinWarning
+    from zdpin.kernels.engine import CompiledTick
+    from zdpin.kernels.tick import TickSettings
+    from zdpin.paths import Circle
+    from zdpin.robot import load_robot
+    from zdpin.solvers import make_solver
+
+    t0 = time.perf_counter()
+    robot = load_robot("planar3")
+    q0 = robot.check_q(robot.neutral()) + 0.3
+    path = Circle(robot.fk(q0), 0.05, 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZdpinWarning)
+        opts = RunOptions(duration=0.003, progress=False, engine="numba", joint_update="second-order")
+        run(robot, path, "edtzd-k", q0=q0, options=opts)
+        tick = CompiledTick(robot, make_solver("pinv", tau=opts.tau), TickSettings(tau=opts.tau, steps=10))
+        tick.reset(q0)
+        tick.step(q0, robot.fk(q0), np.zeros(robot.m))
+    return time.perf_counter() - t0
+
+
+def lock_path() -> Path:
+    """The lock file of the background compilation for this numba cache and these sources.
+
+    One per ``NUMBA_CACHE_DIR`` (or none) and source folder, in the temporary directory: two
+    processes that would fill the same cache share it.
+    """
+    key = f"{os.environ.get('NUMBA_CACHE_DIR', '')}|{Path(__file__).resolve().parent}|{sys.executable}"
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return Path(tempfile.gettempdir()) / f"zdpin-kernels-{digest}.lock"
+
+
+def try_lock() -> IO[Any] | None:
+    """The lock file, opened and locked, or None when another process holds it (or locks are unavailable)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no background compilation
+        return None
+    handle = open(lock_path(), "a")  # noqa: SIM115 (held until the process exits)
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return None
+    return handle
+
+
+def filling() -> bool:
+    """Whether a background compilation holds the lock now."""
+    handle = try_lock()
+    if handle is None:
+        return lock_path().exists()
+    handle.close()
+    return False
+
+
+def fill_in_background() -> subprocess.Popen[bytes] | None:
+    """Start ``python -m zdpin.kernels --background``, detached, unless one is running or it is switched off.
+
+    The child lowers its own priority (nice 19, and Linux's idle scheduling class), takes the lock
+    of :func:`lock_path` (or exits at once when another holds it), runs :func:`fill` and exits; its
+    output goes nowhere. ``ZDPIN_BACKGROUND_COMPILE=0`` switches it off.
+
+    Returns:
+        The child (the caller need not wait for it), or None when nothing was started.
+    """
+    if os.environ.get(BACKGROUND_VARIABLE, "1") == "0" or filling():
+        return None
+    # the child must import this zdpin (an installed copy, or a source tree on sys.path)
+    here = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)}
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-m", "zdpin.kernels", "--background"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            close_fds=True,
+            start_new_session=True,  # not in the caller's process group: Ctrl-C there does not stop it
+        )
+    except OSError:
+        return None
+
+
+def lower_priority() -> None:
+    """This process at the lowest CPU priority (nice 19; Linux: the idle scheduling class too)."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.nice(19)
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
