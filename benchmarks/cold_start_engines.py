@@ -1,65 +1,131 @@
-"""Cold start of ``zdpin paper`` per engine: a new process, an empty numba cache, wall time.
+"""Cold start of ``zdpin paper`` per engine: a fresh install's first run and its second, side by side.
 
-    python benchmarks/cold_start_engines.py [--engines numpy,auto,numba] [--warm]
+    python benchmarks/cold_start_engines.py [--engines default,auto,numba] [--repeats 3]
 
-Each measurement runs ``zdpin paper`` (the chapter's scenarios, outputs to a temporary folder) in a
-new Python process with ``NUMBA_CACHE_DIR`` set to a new empty directory (a fresh install's first
-run), with the scenarios' ``RunOptions`` given the engine (``zdpin paper`` itself uses the default
-engine). ``--warm`` also runs each engine a second time on the now-filled cache; ``--filled``
-runs ``auto`` once more after ``python -m zdpin.kernels`` filled an empty cache.
+Each repeat gives every engine a new empty numba cache (``NUMBA_CACHE_DIR`` set to a new
+directory: a fresh install) and runs ``zdpin paper --no-progress`` (the chapter's scenarios and
+the second-order table, no outputs) twice in new processes: the *first* run (compilation
+included where the engine compiles) and the *second* (on the cache the first left). The engine is
+given to the scenarios' ``RunOptions`` in both of paper's processes (``zdpin paper`` itself uses
+the default engine, ``default`` here). With ``auto`` the first run starts the background
+compilation; the script waits for it to end before the second run and reports how long after the
+first run's end it finished. Wall times in seconds: median [min-max] over the repeats; the repeats
+are interleaved (default, auto, numba, default, ...), so a busy machine slows all alike.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import platform
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
+
+#: The child: a script file (not ``-c``), so that paper's spawned second process re-imports it as
+#: ``__mp_main__`` and gets the same engine.
 CHILD = """
-import functools, sys
-import zdpin.scenarios as sc
-from zdpin.control import RunOptions
-engine = sys.argv[1]
+import functools, os, sys
+engine = os.environ["ZDPIN_BENCH_ENGINE"]
 if engine != "default":
+    import zdpin.scenarios as sc
+    from zdpin.control import RunOptions
     sc.RunOptions = functools.partial(RunOptions, engine=engine)
-from zdpin.cli import main
-sys.exit(main(["paper", "--no-progress"]))
+if __name__ == "__main__":
+    from zdpin.cli import main
+    sys.exit(main(["paper", "--no-progress"]))
 """
 
 
-def once(engine: str, cache: str) -> float:
+def cpu_model() -> str:
+    """The CPU model from /proc/cpuinfo (or platform's guess)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def paper(script: Path, engine: str, cache: str) -> float:
     """Wall time [s] of one ``zdpin paper`` in a new process with numba's cache at ``cache``."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "ZDPIN_BENCH_ENGINE": engine}
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", CHILD, engine], env=env, capture_output=True, text=True, check=False)
+    proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     if proc.returncode not in (0, 3):
         raise SystemExit(f"zdpin paper failed with engine {engine}: {proc.stderr[-2000:]}")
     return wall
 
 
+def wait_for_background(cache: str, timeout: float = 600.0) -> float:
+    """Seconds until the background compilation for ``cache`` has taken and released its lock."""
+    from zdpin.kernels import warmup
+
+    before = os.environ.get("NUMBA_CACHE_DIR")
+    os.environ["NUMBA_CACHE_DIR"] = cache  # the lock's key names the cache
+    try:
+        lock = warmup.lock_path()
+        t0 = time.perf_counter()
+        while not lock.exists() or warmup.filling():
+            if time.perf_counter() - t0 > timeout:
+                raise SystemExit(f"the background compilation did not end within {timeout:g} s")
+            time.sleep(0.1)
+        waited = time.perf_counter() - t0
+        failure = warmup.last_failure()
+        if failure:
+            raise SystemExit(f"the background compilation failed: {failure}")
+        lock.unlink()
+        return waited
+    finally:
+        if before is None:
+            del os.environ["NUMBA_CACHE_DIR"]
+        else:
+            os.environ["NUMBA_CACHE_DIR"] = before
+
+
+def spread(values: list[float]) -> str:
+    """``median [min-max]``."""
+    return f"{statistics.median(values):6.2f} [{min(values):5.2f}-{max(values):5.2f}]"
+
+
 def main() -> None:
-    """Print the wall time of each engine's first (and with --warm, second) run."""
+    """Print each engine's first and second run of ``zdpin paper`` on a fresh cache."""
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--engines", default="default,auto,numba")
-    p.add_argument("--warm", action="store_true")
-    p.add_argument("--filled", action="store_true")
+    p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
-    if args.filled:
-        with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
-            env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-            subprocess.run([sys.executable, "-m", "zdpin.kernels"], env=env, check=True, capture_output=True)
-            print(f"auto     after python -m zdpin.kernels:    {once('auto', cache):6.2f} s", flush=True)
-    for engine in args.engines.split(","):
-        with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
-            first = once(engine, cache)
-            line = f"{engine:8s} first run (empty numba cache): {first:6.2f} s"
-            if args.warm:
-                line += f"   second run: {once(engine, cache):6.2f} s"
-            print(line, flush=True)
+    sys.path.insert(0, str(ROOT))
+    engines = args.engines.split(",")
+    first: dict[str, list[float]] = {e: [] for e in engines}
+    second: dict[str, list[float]] = {e: [] for e in engines}
+    background: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="zdpin-cold-") as tmp:
+        script = Path(tmp) / "paper_child.py"
+        script.write_text(CHILD, encoding="utf-8")
+        for r in range(args.repeats):
+            for engine in engines:
+                cache = str(Path(tmp) / f"cache-{engine}-{r}")
+                os.mkdir(cache)
+                first[engine].append(paper(script, engine, cache))
+                if engine == "auto":
+                    background.append(wait_for_background(cache))
+                second[engine].append(paper(script, engine, cache))
+                a, b = first[engine][-1], second[engine][-1]
+                print(f"  repeat {r + 1} {engine:8s} first {a:6.2f} s  second {b:6.2f} s", flush=True)
+    print(f"\nzdpin paper, wall [s], median [min-max] of {args.repeats}; CPU: {cpu_model()}, {os.cpu_count()} cores")
+    print(f"{'engine':9s} {'first run (empty cache)':>24s} {'second run':>22s}")
+    for engine in engines:
+        print(f"{engine:9s} {spread(first[engine]):>24s} {spread(second[engine]):>22s}")
+    if background:
+        print(f"auto: the background compilation ended {spread(background)} s after the first run's end")
 
 
 if __name__ == "__main__":

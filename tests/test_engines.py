@@ -320,14 +320,29 @@ def test_numba_refuses_what_the_kernels_do_not_cover(planar5: Robot) -> None:
 
 
 def test_auto_uses_numpy_until_the_cache_is_filled(planar5: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    from zdpin.kernels import warmup
+
     path = Circle(planar5.fk(planar5.q_reference), 0.05, 2.0)
     opts = RunOptions(duration=0.01, progress=False, engine="auto")
+    started: list[int] = []
+    monkeypatch.setattr(warmup, "fill_in_background", lambda: started.append(1) or object())  # no process here
     monkeypatch.setattr(controller_module, "_kernels_ready", lambda: False)
-    result = run(planar5, path, "tdtzd-u", options=opts)
-    assert result.settings["engine"] == "numpy" and "cache" in result.settings["engine_fallback"]
+    controller_module._fill_kernels.cache_clear()
+    try:
+        for _ in range(2):
+            result = run(planar5, path, "tdtzd-u", options=opts)
+            assert result.settings["engine"] == "numpy"
+            assert result.settings["engine_fallback"] == (
+                "the compiled kernels are not in numba's cache yet (a background process was started to compile them)"
+            )
+    finally:
+        controller_module._fill_kernels.cache_clear()
+    assert started == [1]  # the background compilation is started once per process
     monkeypatch.setattr(controller_module, "_kernels_ready", lambda: True)
     result = run(planar5, path, "tdtzd-u", options=opts)
     assert result.settings["engine"] == "numba" and "engine_fallback" not in result.settings
+    numpy = run(planar5, path, "tdtzd-u", options=RunOptions(duration=0.01, progress=False))
+    assert numpy.settings["engine"] == "numpy" and "engine_fallback" not in numpy.settings  # the default
 
 
 def test_measurement_noise_is_numpy_only(planar5: Robot) -> None:

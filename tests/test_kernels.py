@@ -627,13 +627,10 @@ def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) 
 
     fill()  # every entry point, compiled or loaded here
     code = "import zdpin.kernels as k; print(k.ready())"
-    # the child must import the zdpin this process imported (an installed copy, or the source tree)
-    here = str(Path(diagnostics.__file__).resolve().parents[1])
-    path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
     for env, expected in (({}, "True"), ({"NUMBA_CACHE_DIR": str(tmp_path)}, "False")):
         proc = subprocess.run(
             [sys.executable, "-c", code],
-            env={**os.environ, "PYTHONPATH": path, **env},
+            env=_child_env(**env),
             cwd=tmp_path,
             capture_output=True,
             text=True,
@@ -652,3 +649,43 @@ def test_import_zdpin_and_help_do_not_load_numba() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def _child_env(**extra: str) -> dict[str, str]:
+    """The environment of a child that imports the zdpin this process imported."""
+    here = str(Path(diagnostics.__file__).resolve().parents[1])
+    path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, "PYTHONPATH": path, **extra}
+
+
+@pytest.mark.skipif(os.name != "posix", reason="the background compilation needs POSIX file locks")
+def test_background_fill_is_one_at_a_time_and_can_be_switched_off(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from zdpin.kernels import warmup
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # a lock of this test's own (the key names the cache)
+    monkeypatch.setenv(warmup.BACKGROUND_VARIABLE, "0")
+    assert warmup.fill_in_background() is None
+    monkeypatch.delenv(warmup.BACKGROUND_VARIABLE)
+    held = warmup.try_lock()
+    assert held is not None
+    try:
+        assert warmup.filling() and warmup.fill_in_background() is None
+        # the child itself: with the lock taken it exits at once, having compiled nothing
+        proc = subprocess.run(
+            [sys.executable, "-m", "zdpin.kernels", "--background"],
+            env=_child_env(NUMBA_CACHE_DIR=str(tmp_path)),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.returncode == 0 and proc.stdout == "", proc.stderr
+        assert not any(tmp_path.iterdir())
+    finally:
+        held.close()
+    assert not warmup.filling()
+    warmup.lock_path().write_text("failed: OSError: no space left\n", encoding="utf-8")
+    assert warmup.last_failure() == "failed: OSError: no space left"
+    assert warmup.fill_in_background() is None  # a failed compilation is not started again
+    warmup.clear_failure()
+    assert warmup.last_failure() is None
+    warmup.lock_path().unlink()

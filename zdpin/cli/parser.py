@@ -197,7 +197,8 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         choices=["numpy", "numba", "auto"],
         default="numpy",
         help="the tick's engine: numpy (the reference), numba (compiled kernels; the first use compiles "
-        "for ~15 s, cached on disk), auto (numba once its cache is filled, else numpy; default %(default)s)",
+        "for ~15 s, cached on disk), auto (numba once its cache is filled, else numpy while a background "
+        "process at the lowest priority fills the cache; default %(default)s)",
     )
     g.add_argument(
         "--feedforward",

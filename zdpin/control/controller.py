@@ -66,6 +66,20 @@ def _kernels_ready() -> bool:
     return kernels.ready()
 
 
+@lru_cache(maxsize=1)
+def _fill_kernels() -> str:
+    """Start filling numba's cache in the background (once per process); the reason auto runs numpy."""
+    from zdpin.kernels import warmup
+
+    if warmup.fill_in_background() is not None:
+        how = "a background process was started to compile them"
+    elif warmup.filling():
+        how = "another process is compiling them"
+    else:
+        how = "python -m zdpin.kernels fills it"
+    return f"the compiled kernels are not in numba's cache yet ({how})"
+
+
 def kernel_coverage(solver: Solver) -> str | None:
     """Why the compiled kernels cannot run ``solver`` (``None``: they can).
 
@@ -88,7 +102,9 @@ def choose_engine(engine: str, solver: Solver, uncovered: str | None = None) -> 
     ``numpy`` is numpy; ``numba`` is numba or a :class:`~zdpin.errors.ConfigError` naming what the
     kernels do not cover (``uncovered``: an option of the caller's they do not have, e.g. noise);
     ``auto`` is numba when the solver is covered and numba's on-disk cache holds the compiled
-    kernels (so no 10-15 s compilation happens here), else numpy.
+    kernels (so no ~15 s compilation happens here), else numpy; with the cache not filled it also
+    starts :func:`zdpin.kernels.warmup.fill_in_background` (once per process), so that a later
+    process finds it filled.
 
     Raises:
         ConfigError: An unknown engine, or ``numba`` for a solver the kernels do not cover.
@@ -104,7 +120,7 @@ def choose_engine(engine: str, solver: Solver, uncovered: str | None = None) -> 
             )
         return "numba", None
     if reason is None and not _kernels_ready():
-        reason = "the compiled kernels are not in numba's cache yet (python -m zdpin.kernels fills it)"
+        reason = _fill_kernels()
     return ("numpy", reason) if reason is not None else ("numba", None)
 
 

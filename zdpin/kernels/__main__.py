@@ -19,14 +19,9 @@ def main(argv: list[str] | None = None) -> int:
     from zdpin.kernels import warmup
 
     if args.background:
-        warmup.lower_priority()
-        lock = warmup.try_lock()
-        if lock is None:  # another process is filling the cache
-            return 0
-        with lock:
-            warmup.fill()
-        return 0
+        return warmup.run_background()
     seconds = warmup.fill()
+    warmup.clear_failure()
     print(f"zdpin kernels ready: compile or cache load {seconds:.2f} s")
     return 0
 

@@ -55,23 +55,32 @@ def fill() -> float:
 
 
 def lock_path() -> Path:
-    """The lock file of the background compilation for this numba cache and these sources.
+    """The lock file of the background compilation for this numba cache, these sources and this numba.
 
-    One per ``NUMBA_CACHE_DIR`` (or none) and source folder, in the temporary directory: two
-    processes that would fill the same cache share it.
+    One per ``NUMBA_CACHE_DIR`` (or none), source folder, interpreter and numba version, in the
+    temporary directory: two processes that would fill the same cache share it. It also keeps
+    the error of a background compilation that failed (see :func:`last_failure`).
     """
-    key = f"{os.environ.get('NUMBA_CACHE_DIR', '')}|{Path(__file__).resolve().parent}|{sys.executable}"
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        numba_version = version("numba")
+    except PackageNotFoundError:
+        numba_version = ""
+    here = Path(__file__).resolve().parent
+    key = f"{os.environ.get('NUMBA_CACHE_DIR', '')}|{here}|{sys.executable}|{numba_version}"
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     return Path(tempfile.gettempdir()) / f"zdpin-kernels-{digest}.lock"
 
 
 def try_lock() -> IO[Any] | None:
-    """The lock file, opened and locked, or None when another process holds it (or locks are unavailable)."""
+    """The lock file, opened and locked, or None when another process holds it or it cannot be opened."""
     try:
         import fcntl
-    except ImportError:  # not POSIX: no background compilation
+
+        handle = open(lock_path(), "a")  # noqa: SIM115 (held until the process exits)
+    except (ImportError, OSError):  # not POSIX, or a temporary directory we cannot write
         return None
-    handle = open(lock_path(), "a")  # noqa: SIM115 (held until the process exits)
     try:
         fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -81,12 +90,53 @@ def try_lock() -> IO[Any] | None:
 
 
 def filling() -> bool:
-    """Whether a background compilation holds the lock now."""
+    """Whether a background compilation holds the lock now (False where there are no file locks)."""
+    if os.name != "posix" or not lock_path().exists():
+        return False
     handle = try_lock()
     if handle is None:
-        return lock_path().exists()
+        return os.access(lock_path(), os.W_OK)  # held, not merely unwritable
     handle.close()
     return False
+
+
+def last_failure() -> str | None:
+    """The error of the last background compilation for this cache if it failed (then none is started again).
+
+    ``python -m zdpin.kernels`` shows the error in full and, once it succeeds, clears it.
+    """
+    try:
+        text = lock_path().read_text(encoding="utf-8").strip()
+    except OSError:
+        return None
+    return text or None
+
+
+def run_background() -> int:
+    """The body of ``python -m zdpin.kernels --background``: lowest priority, the lock, :func:`fill`.
+
+    Exits at once (0) when another process holds the lock; a failure is written into the lock
+    file (exit status 1) so that ``engine="auto"`` stops starting compilations that fail.
+    """
+    lower_priority()
+    lock = try_lock()
+    if lock is None:
+        return 0
+    with lock:
+        try:
+            fill()
+        except Exception as exc:
+            lock.truncate(0)
+            lock.write(f"failed: {type(exc).__name__}: {exc}\n")
+            lock.flush()
+            return 1
+    return 0
+
+
+def clear_failure() -> None:
+    """Forget a failed background compilation (after a successful :func:`fill`)."""
+    with contextlib.suppress(OSError):
+        lock_path().write_text("", encoding="utf-8")
 
 
 def fill_in_background() -> subprocess.Popen[bytes] | None:
@@ -94,12 +144,16 @@ def fill_in_background() -> subprocess.Popen[bytes] | None:
 
     The child lowers its own priority (nice 19, and Linux's idle scheduling class), takes the lock
     of :func:`lock_path` (or exits at once when another holds it), runs :func:`fill` and exits; its
-    output goes nowhere. ``ZDPIN_BACKGROUND_COMPILE=0`` switches it off.
+    output goes nowhere. ``ZDPIN_BACKGROUND_COMPILE=0`` switches it off; nothing is started after
+    a background compilation for this cache failed (:func:`last_failure`).
 
     Returns:
-        The child (the caller need not wait for it), or None when nothing was started.
+        The child (the caller need not wait for it), or None when nothing was started (also where
+        there are no POSIX file locks to keep it to one at a time).
     """
-    if os.environ.get(BACKGROUND_VARIABLE, "1") == "0" or filling():
+    if os.name != "posix" or os.environ.get(BACKGROUND_VARIABLE, "1") == "0":
+        return None
+    if filling() or last_failure() is not None:
         return None
     # the child must import this zdpin (an installed copy, or a source tree on sys.path)
     here = str(Path(__file__).resolve().parents[2])
