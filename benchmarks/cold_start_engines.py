@@ -9,8 +9,9 @@ included where the engine compiles) and the *second* (on the cache the first lef
 given to the scenarios' ``RunOptions`` in both of paper's processes (``zdpin paper`` itself uses
 the default engine, ``default`` here). With ``auto`` the first run starts the background
 compilation; the script waits for it to end before the second run and reports how long after the
-first run's end it finished. Wall times in seconds: median [min-max] over the repeats; the repeats
-are interleaved (default, auto, numba, default, ...), so a busy machine slows all alike.
+first run's end it finished. Wall times in seconds, and the CPU time (user + system) of paper's two
+processes (not of the detached background compilation): median [min-max] over the repeats; the
+repeats are interleaved (default, auto, numba, default, ...), so a busy machine slows all alike.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -53,16 +55,18 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def paper(script: Path, engine: str, cache: str) -> float:
-    """Wall time [s] of one ``zdpin paper`` in a new process with numba's cache at ``cache``."""
+def paper(script: Path, engine: str, cache: str) -> tuple[float, float]:
+    """Wall and CPU time [s] of one ``zdpin paper`` in a new process with numba's cache at ``cache``."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache, "ZDPIN_BENCH_ENGINE": engine}
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # paper and its waited-for pool process
     if proc.returncode not in (0, 3):
         raise SystemExit(f"zdpin paper failed with engine {engine}: {proc.stderr[-2000:]}")
-    return wall
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def wait_for_background(cache: str, timeout: float = 600.0) -> float:
@@ -104,8 +108,8 @@ def main() -> None:
     args = p.parse_args()
     sys.path.insert(0, str(ROOT))
     engines = args.engines.split(",")
-    first: dict[str, list[float]] = {e: [] for e in engines}
-    second: dict[str, list[float]] = {e: [] for e in engines}
+    first: dict[str, list[tuple[float, float]]] = {e: [] for e in engines}
+    second: dict[str, list[tuple[float, float]]] = {e: [] for e in engines}
     background: list[float] = []
     with tempfile.TemporaryDirectory(prefix="zdpin-cold-") as tmp:
         script = Path(tmp) / "paper_child.py"
@@ -118,12 +122,16 @@ def main() -> None:
                 if engine == "auto":
                     background.append(wait_for_background(cache))
                 second[engine].append(paper(script, engine, cache))
-                a, b = first[engine][-1], second[engine][-1]
-                print(f"  repeat {r + 1} {engine:8s} first {a:6.2f} s  second {b:6.2f} s", flush=True)
-    print(f"\nzdpin paper, wall [s], median [min-max] of {args.repeats}; CPU: {cpu_model()}, {os.cpu_count()} cores")
-    print(f"{'engine':9s} {'first run (empty cache)':>24s} {'second run':>22s}")
+                (a, ca), (b, cb) = first[engine][-1], second[engine][-1]
+                line = f"first {a:6.2f} s (CPU {ca:5.2f})  second {b:6.2f} s (CPU {cb:5.2f})"
+                print(f"  repeat {r + 1} {engine:8s} {line}", flush=True)
+    print(f"\nzdpin paper [s], median [min-max] of {args.repeats}; CPU: {cpu_model()}, {os.cpu_count()} cores")
+    head = ("first run wall", "first run CPU", "second run wall", "second run CPU")
+    print(f"{'engine':9s}" + "".join(f"{h:>22s}" for h in head))
     for engine in engines:
-        print(f"{engine:9s} {spread(first[engine]):>24s} {spread(second[engine]):>22s}")
+        cols = [[w for w, _ in first[engine]], [c for _, c in first[engine]]]
+        cols += [[w for w, _ in second[engine]], [c for _, c in second[engine]]]
+        print(f"{engine:9s}" + "".join(f"{spread(c):>22s}" for c in cols))
     if background:
         print(f"auto: the background compilation ended {spread(background)} s after the first run's end")
 

@@ -689,3 +689,14 @@ def test_background_fill_is_one_at_a_time_and_can_be_switched_off(tmp_path, monk
     warmup.clear_failure()
     assert warmup.last_failure() is None
     warmup.lock_path().unlink()
+
+
+def test_the_background_fill_waits_for_its_parent_to_close_the_pipe() -> None:
+    from zdpin.kernels import warmup
+
+    read, write = os.pipe()
+    os.write(write, b"ignored")
+    os.close(write)  # what the parent's exit does to the child's stdin
+    with os.fdopen(read, "rb") as stream:
+        warmup.wait_for_eof(stream, timeout=600.0)  # returns at the end of the stream, not at the timeout
+        assert stream.read() == b""

@@ -15,11 +15,14 @@ def main(argv: list[str] | None = None) -> int:
     """Compile (or load) every kernel entry point (:func:`zdpin.kernels.warmup.fill`)."""
     parser = argparse.ArgumentParser(prog="python -m zdpin.kernels", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--background", action="store_true", help="lowest priority, one at a time, silent")
+    parser.add_argument(
+        "--after-parent", action="store_true", help="with --background: start once stdin closes (at most 60 s)"
+    )
     args = parser.parse_args(argv)
     from zdpin.kernels import warmup
 
     if args.background:
-        return warmup.run_background()
+        return warmup.run_background(after_parent=args.after_parent)
     seconds = warmup.fill()
     warmup.clear_failure()
     print(f"zdpin kernels ready: compile or cache load {seconds:.2f} s")

@@ -22,6 +22,10 @@ from typing import IO, Any
 
 #: Set to ``0`` to keep ``engine="auto"`` from starting the background compilation.
 BACKGROUND_VARIABLE = "ZDPIN_BACKGROUND_COMPILE"
+#: The longest the background compilation waits for the process that started it to end [s].
+PARENT_WAIT = 60.0
+#: The children started here: each holds the write end of its stdin pipe open until this process ends.
+_STARTED: list[subprocess.Popen[bytes]] = []
 
 
 def fill() -> float:
@@ -112,17 +116,22 @@ def last_failure() -> str | None:
     return text or None
 
 
-def run_background() -> int:
+def run_background(after_parent: bool = False) -> int:
     """The body of ``python -m zdpin.kernels --background``: lowest priority, the lock, :func:`fill`.
 
     Exits at once (0) when another process holds the lock; a failure is written into the lock
-    file (exit status 1) so that ``engine="auto"`` stops starting compilations that fail.
+    file (exit status 1) so that ``engine="auto"`` stops starting compilations that fail. With
+    ``after_parent`` (what :func:`fill_in_background` asks for), it compiles once its stdin is
+    closed, i.e. once the process that started it has ended (at most :data:`PARENT_WAIT` later), so
+    that it never competes with that run for the CPU.
     """
     lower_priority()
     lock = try_lock()
     if lock is None:
         return 0
     with lock:
+        if after_parent:
+            wait_for_eof(sys.stdin.buffer, PARENT_WAIT)
         try:
             fill()
         except Exception as exc:
@@ -131,6 +140,18 @@ def run_background() -> int:
             lock.flush()
             return 1
     return 0
+
+
+def wait_for_eof(stream: IO[bytes], timeout: float) -> None:
+    """Read ``stream`` until it ends (its writer closed it) or ``timeout`` seconds have passed."""
+    import select
+
+    deadline = time.monotonic() + timeout
+    with contextlib.suppress(OSError, ValueError):
+        while (left := deadline - time.monotonic()) > 0:
+            readable, _, _ = select.select([stream], [], [], left)
+            if readable and not os.read(stream.fileno(), 4096):
+                return
 
 
 def clear_failure() -> None:
@@ -143,8 +164,9 @@ def fill_in_background() -> subprocess.Popen[bytes] | None:
     """Start ``python -m zdpin.kernels --background``, detached, unless one is running or it is switched off.
 
     The child lowers its own priority (nice 19, and Linux's idle scheduling class), takes the lock
-    of :func:`lock_path` (or exits at once when another holds it), runs :func:`fill` and exits; its
-    output goes nowhere. ``ZDPIN_BACKGROUND_COMPILE=0`` switches it off; nothing is started after
+    of :func:`lock_path` (or exits at once when another holds it), waits for this process to end
+    (its stdin is a pipe this process holds; at most :data:`PARENT_WAIT` s), runs :func:`fill` and
+    exits; its output goes nowhere. ``ZDPIN_BACKGROUND_COMPILE=0`` switches it off; nothing is started after
     a background compilation for this cache failed (:func:`last_failure`).
 
     Returns:
@@ -159,9 +181,9 @@ def fill_in_background() -> subprocess.Popen[bytes] | None:
     here = str(Path(__file__).resolve().parents[2])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)}
     try:
-        return subprocess.Popen(
-            [sys.executable, "-m", "zdpin.kernels", "--background"],
-            stdin=subprocess.DEVNULL,
+        child = subprocess.Popen(
+            [sys.executable, "-m", "zdpin.kernels", "--background", "--after-parent"],
+            stdin=subprocess.PIPE,  # never written: it closes when this process ends
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             env=env,
@@ -170,6 +192,8 @@ def fill_in_background() -> subprocess.Popen[bytes] | None:
         )
     except OSError:
         return None
+    _STARTED.append(child)
+    return child
 
 
 def lower_priority() -> None:
