@@ -298,8 +298,9 @@ def test_no_option_is_silently_dropped(
 ) -> None:
     """Property: every option given either shows in the path and solver that the run gets, or the command
     fails with an error naming it (``--path circle --side 0.5`` used to keep the radius at 0.1)."""
-    from zdpin.cli import _make_path, build_parser, check_args
-    from zdpin.cli.parser import _UsageError, check_task_options, takes_gain
+    from zdpin.cli import build_parser, check_args
+    from zdpin.cli.parser import UsageError, check_task_options, takes_gain
+    from zdpin.cli.runs import path_from_args
 
     argv = ["run", "--robot", robot, "--path", kind, "--solver", solver]
     given_opts = {"side": side, "radius": radius, "size": size, "period": period, "plane": plane, "bind": bind}
@@ -315,12 +316,12 @@ def test_no_option_is_silently_dropped(
     try:
         check_args(args)
         check_task_options(args, arm)
-    except _UsageError as exc:
+    except UsageError as exc:
         named = [f"--{n}" for n, v in given_opts.items() if v is not None] + ([gain] if gain else [])
         named += ["--spawn"] if spawn_connect else []
         assert any(opt in str(exc) for opt in named), (argv, str(exc))
         return
-    path, _ = _make_path(args, arm, None)
+    path, _ = path_from_args(args, arm, None)
     shape = getattr(path, "position", path)
     length = {"square": "side", "circle": "radius", "lissajous": "a", "figure8": "a"}
     want = side if kind == "square" and side else radius if kind == "circle" and radius else size

@@ -236,7 +236,7 @@ def test_controller_gives_the_loops_commands(planar5: Robot) -> None:
 
 
 def test_controller_settings_are_checked(planar5: Robot) -> None:
-    with pytest.raises(ConfigError, match="kappa must be a finite value >= 0"):
+    with pytest.raises(ConfigError, match="kappa must be a finite number >= 0"):
         Controller(planar5, "pinv", kappa=-1.0)
     with pytest.raises(ConfigError, match="joint_update must be one of euler, second-order"):
         Controller(planar5, "pinv", joint_update="rk4")
@@ -389,7 +389,7 @@ def test_options_accept_numpy_scalars(planar3: Robot) -> None:
     assert res.steps == 100
     with pytest.raises(ConfigError, match=r"block must be an integer >= 1, got 2\.5"):
         RunOptions(block=2.5)  # type: ignore[arg-type]
-    with pytest.raises(ConfigError, match="duration must be a finite value > 0, got True"):
+    with pytest.raises(ConfigError, match="duration must be a finite number > 0, got True"):
         RunOptions(duration=True)
 
 

@@ -191,7 +191,7 @@ def test_default_start_is_said_to_be_the_reference(tmp_path: Path, capsys: pytes
 
 
 def test_joint_figure_is_labelled_and_drawn_in_joint_terms(gen3: Robot, gen3_run: RunResult) -> None:
-    from zdpin.plots import _plt, joint_figure
+    from zdpin.plots import joint_figure, pyplot
 
     fig = joint_figure(gen3_run, robot=gen3)
     try:
@@ -200,7 +200,7 @@ def test_joint_figure_is_labelled_and_drawn_in_joint_terms(gen3: Robot, gen3_run
         assert [ln.get_label() for ln in ax2.lines] == gen3.joint_names
         np.testing.assert_allclose(ax1.lines[6].get_ydata(), gen3.angles(gen3_run.q)[:, 6])
     finally:
-        _plt().close(fig)
+        pyplot().close(fig)
 
 
 # -- exit codes of bad robots --------------------------------------------------------------------------

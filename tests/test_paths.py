@@ -95,7 +95,7 @@ def test_pose_path_holds_orientation() -> None:
 
 
 def test_bad_paths() -> None:
-    with pytest.raises(ConfigError, match="side must be a finite value > 0, got -1"):
+    with pytest.raises(ConfigError, match="side must be a finite number > 0, got -1"):
         Square([0, 0], -1, 1)
     with pytest.raises(UnknownNameError, match=r"unknown path 'spiral'.*square, circle"):
         make_path("spiral", [0, 0], 1.0)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from zdpin.checks import check_positive
 from zdpin.errors import ConfigError, UnknownNameError
 
 __all__ = ["ACTIVATIONS", "LINEAR", "Activation", "parse_activation"]
@@ -49,11 +50,6 @@ ACTIVATIONS: dict[str, tuple[tuple[str, float], ...]] = {
 def _odd_power(p: float) -> None:
     if not (math.isfinite(p) and p == int(p) and p >= 3 and int(p) % 2 == 1):
         raise ConfigError(f"the power p must be an odd integer >= 3, got {p:g}")
-
-
-def _positive(name: str, x: float) -> None:
-    if not (math.isfinite(x) and x > 0):
-        raise ConfigError(f"{name} must be a finite number > 0, got {x:g}")
 
 
 @dataclass(frozen=True)
@@ -89,7 +85,7 @@ class Activation:
             if pname == "p":
                 _odd_power(value)
             elif pname == "xi":
-                _positive("xi", value)
+                check_positive("xi", value)
             elif pname == "r" and not (0.0 < value < 1.0):
                 raise ConfigError(f"the sign-bi-power exponent r must lie in (0, 1), got {value:g}")
 

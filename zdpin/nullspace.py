@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from zdpin.checks import check_nonneg, check_positive
 from zdpin.errors import ConfigError, UnknownNameError, ZdpinWarning
 from zdpin.robot import Robot
 
@@ -53,10 +54,7 @@ def _reference(robot: Robot) -> Array:
 
 
 def _weight(value: float, what: str = "weight") -> float:
-    w = float(value)
-    if not (math.isfinite(w) and w >= 0):
-        raise ConfigError(f"{what} must be a finite value >= 0, got {value!r}")
-    return w
+    return check_nonneg(what, value)
 
 
 class _Limited:
@@ -292,9 +290,7 @@ class Manipulability(Objective):
         self._layout = self._hessian_layout()
         self.scale = 1.0
         if scale is not None:
-            if not (math.isfinite(scale) and scale > 0):
-                raise ConfigError(f"manipulability scale must be a finite value > 0, got {scale!r}")
-            self.scale = float(scale)
+            self.scale = check_positive("manipulability scale", scale)
             return
         w0 = self.value(_reference(robot))
         if w0 > 1e-12:

@@ -19,17 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from zdpin.checks import check_positive
 from zdpin.errors import ConfigError, UnknownNameError
 
 Array = np.ndarray
 PathFunction = Callable[[float], tuple[Any, Any]]
-
-
-def _positive(name: str, value: float) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
-    return v
 
 
 def _vector(name: str, value: Sequence[float] | Array, dim: int | None = None) -> Array:
@@ -127,8 +121,8 @@ class Square(PlanarShape):
 
     def __init__(self, start: Sequence[float] | Array, side: float, period: float, plane: Any = "xy") -> None:
         super().__init__(start, plane)
-        self.side = _positive("side", side)
-        self.period = _positive("period", period)
+        self.side = check_positive("side", side)
+        self.period = check_positive("period", period)
 
     def shape(self, t: Array) -> tuple[Array, Array, Array, Array]:
         a, quarter = self.side, self.period / 4
@@ -154,8 +148,8 @@ class Circle(PlanarShape):
 
     def __init__(self, start: Sequence[float] | Array, radius: float, period: float, plane: Any = "xy") -> None:
         super().__init__(start, plane)
-        self.radius = _positive("radius", radius)
-        self.period = _positive("period", period)
+        self.radius = check_positive("radius", radius)
+        self.period = check_positive("period", period)
 
     def shape(self, t: Array) -> tuple[Array, Array, Array, Array]:
         om = 2 * math.pi / self.period
@@ -187,10 +181,10 @@ class Lissajous(PlanarShape):
         plane: Any = "xy",
     ) -> None:
         super().__init__(start, plane)
-        self.a = _positive("a", a)
-        self.b = _positive("b", b)
-        self.period = _positive("period", period)
-        self.p, self.q = int(_positive("p", p)), int(_positive("q", q))
+        self.a = check_positive("a", a)
+        self.b = check_positive("b", b)
+        self.period = check_positive("period", period)
+        self.p, self.q = int(check_positive("p", p)), int(check_positive("q", q))
         if not math.isfinite(delta):
             raise ConfigError(f"delta must be finite, got {delta!r}")
         self.delta = float(delta)
@@ -246,7 +240,7 @@ class Waypoints(DesiredPath):
         if not np.all(np.isfinite(pts)):
             raise ConfigError("waypoints must be finite")
         if np.ndim(times) == 0:
-            seg = _positive("segment duration", float(times))  # type: ignore[arg-type]
+            seg = check_positive("segment duration", float(times))  # type: ignore[arg-type]
             tk = seg * np.arange(pts.shape[0])
         else:
             tk = np.asarray(times, dtype=float)
@@ -278,7 +272,7 @@ class Line(Waypoints):
     name = "line"
 
     def __init__(self, start: Sequence[float] | Array, offset: Sequence[float] | Array, duration: float) -> None:
-        super().__init__(np.asarray([offset], dtype=float), [_positive("duration", duration)], start=start)
+        super().__init__(np.asarray([offset], dtype=float), [check_positive("duration", duration)], start=start)
 
 
 class CallablePath(DesiredPath):

@@ -19,7 +19,8 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
-def _plt() -> Any:
+def pyplot() -> Any:
+    """``matplotlib.pyplot``, on the Agg backend unless the process chose one before."""
     import matplotlib
 
     if "matplotlib.pyplot" not in __import__("sys").modules:
@@ -38,7 +39,7 @@ def joint_figure(result: RunResult, title: str = "", robot: Robot | None = None)
     """
     from zdpin.io import timeseries
 
-    plt = _plt()
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     cols = timeseries(result, robot)
     names = robot.joint_names if robot is not None else result.settings.get("joint_names")
@@ -81,7 +82,7 @@ def _chain_points(robot: Robot, q: np.ndarray) -> np.ndarray:
 
 def motion_figure(result: RunResult, robot: Robot, frames: int = 40, title: str = "") -> Figure:
     """The arm's motion drawn over the desired and actual paths, and ‖ε‖(t) (chapter Fig. 1.4)."""
-    plt = _plt()
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
     idx = np.linspace(0, result.q.shape[0] - 1, frames).astype(int)
     for k in idx:
@@ -113,7 +114,7 @@ def error_axes(ax: Any, runs: Sequence[tuple[str, RunResult]]) -> None:
 
 def error_figure(runs: Sequence[tuple[str, RunResult]], title: str = "") -> Figure:
     """‖ε‖(t) of several runs on one log axis (chapter Figs. 1.5 and 1.6)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
     error_axes(ax, runs)
     if title:
@@ -126,5 +127,5 @@ def save(fig: Figure, path: str | Path) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
-    _plt().close(fig)
+    pyplot().close(fig)
     return out

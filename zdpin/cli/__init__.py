@@ -24,33 +24,15 @@ import warnings
 from collections.abc import Sequence
 from typing import Any
 
-from zdpin.cli.paper import _cmd_paper as _cmd_paper
-from zdpin.cli.paper import _paper_plots as _paper_plots
+from zdpin.cli.paper import cmd_paper
 from zdpin.cli.parser import EXIT_FAILED as EXIT_FAILED
 from zdpin.cli.parser import EXIT_INTERRUPTED as EXIT_INTERRUPTED
 from zdpin.cli.parser import EXIT_TRACKING_LOST as EXIT_TRACKING_LOST
 from zdpin.cli.parser import EXIT_USAGE as EXIT_USAGE
-from zdpin.cli.parser import _add_task_args as _add_task_args
-from zdpin.cli.parser import _add_viewer_args as _add_viewer_args
-from zdpin.cli.parser import _floats as _floats
-from zdpin.cli.parser import _nonneg_float as _nonneg_float
-from zdpin.cli.parser import _number as _number
-from zdpin.cli.parser import _Parser as _Parser
-from zdpin.cli.parser import _positive_float as _positive_float
-from zdpin.cli.parser import _UsageError as _UsageError
+from zdpin.cli.parser import UsageError, solver_list
 from zdpin.cli.parser import build_parser as build_parser
 from zdpin.cli.parser import check_args as check_args
-from zdpin.cli.parser import solver_list as solver_list
-from zdpin.cli.runs import _check_outputs as _check_outputs
-from zdpin.cli.runs import _cmd_run as _cmd_run
-from zdpin.cli.runs import _compare_table as _compare_table
-from zdpin.cli.runs import _load_robot as _load_robot
-from zdpin.cli.runs import _make_path as _make_path
-from zdpin.cli.runs import _nullspace as _nullspace
-from zdpin.cli.runs import _open_viewer as _open_viewer
-from zdpin.cli.runs import _options as _options
-from zdpin.cli.runs import _solver_kw as _solver_kw
-from zdpin.cli.runs import _summary_lines as _summary_lines
+from zdpin.cli.runs import cmd_run
 
 __all__ = ["EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_TRACKING_LOST", "EXIT_USAGE", "build_parser", "main"]
 
@@ -123,12 +105,12 @@ def _resolve_outputs(args: argparse.Namespace) -> None:
             for name in solver_list(args.solvers):
                 target = str(output_target(export_path(value, name), f"--export (for {name})", notice=True))
                 if target in targets:
-                    raise _UsageError(f"--{targets[target]} and --export both name {target}: give each its own file")
+                    raise UsageError(f"--{targets[target]} and --export both name {target}: give each its own file")
                 targets[target] = dest
             continue
         target = str(output_target(value, f"--{dest}", notice=True))
         if target in targets:
-            raise _UsageError(f"--{targets[target]} and --{dest} both name {target}: give each its own file")
+            raise UsageError(f"--{targets[target]} and --{dest} both name {target}: give each its own file")
         targets[target] = dest
         setattr(args, dest, target)
 
@@ -147,9 +129,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         _resolve_outputs(args)
         if args.command in ("run", "compare"):
             solvers = [args.solver] if args.command == "run" else solver_list(args.solvers)
-            return _cmd_run(args, solvers)
+            return cmd_run(args, solvers)
         if args.command == "paper":
-            return _cmd_paper(args)
+            return cmd_paper(args)
         if args.command == "inspect":
             from zdpin.cli.inspect import cmd_inspect
 
@@ -163,7 +145,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         if args.command == "solvers":
             return _cmd_solvers()
         return _cmd_sweep(args)
-    except _UsageError as exc:
+    except UsageError as exc:
         print(f"zdpin: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except INPUT_ERRORS as exc:  # bad input of any kind, robot models included: exit 2

@@ -73,7 +73,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
     from zdpin.errors import ZdpinWarning
     from zdpin.robot import KNOWN_ROBOTS, load_robot
-    from zdpin.robot.catalog import _robot_file, example_robot_data_share
+    from zdpin.robot.catalog import example_robot_data_share, robot_file
     from zdpin.robot.meshes import MeshResolver, is_mesh_file
     from zdpin.robot.tree import AmbiguousFrameError, chains, choose_tool_frame, excluded_reason, gripper_joints
     from zdpin.robot.urdf import build_model, read_urdf
@@ -83,7 +83,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     if args.urdf:
         path = Path(args.urdf)
     elif args.robot in KNOWN_ROBOTS:
-        path = _robot_file(KNOWN_ROBOTS[args.robot], KNOWN_ROBOTS[args.robot].urdf)
+        path = robot_file(KNOWN_ROBOTS[args.robot], KNOWN_ROBOTS[args.robot].urdf)
     else:
         load_robot(args.robot)  # raises the unknown-name error with the list
         return 2
@@ -174,12 +174,12 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _locks(items: list[str]) -> dict[str, float | None] | None:
-    from zdpin.cli.parser import _floats
+    from zdpin.cli.parser import parse_floats
 
     if not items:
         return None
     out: dict[str, float | None] = {}
     for item in items:
         name, _, value = item.partition("=")
-        out[name] = float(_floats(value, f"--lock {name}")[0]) if value else None
+        out[name] = float(parse_floats(value, f"--lock {name}")[0]) if value else None
     return out

@@ -16,7 +16,7 @@ TABLE_MD, TABLE_JSON, RECORDING = "table.md", "table.json", "noise.rrd"
 
 def add_noise_parser(sub: Any) -> None:
     """The ``noise`` subcommand's arguments."""
-    from zdpin.cli.parser import _folder
+    from zdpin.cli.parser import folder_arg
     from zdpin.experiments.noise import CASES, NOISES
 
     p = sub.add_parser(
@@ -29,7 +29,7 @@ def add_noise_parser(sub: Any) -> None:
         ),
     )
     p.add_argument(
-        "--out", metavar="DIR", type=_folder, default="noise-out", help="output folder (default %(default)s)"
+        "--out", metavar="DIR", type=folder_arg, default="noise-out", help="output folder (default %(default)s)"
     )
     p.add_argument("--cases", default=",".join(CASES), metavar="A,B", help="arms to run (default %(default)s)")
     p.add_argument("--noises", default=",".join(NOISES), metavar="A,B", help="noise kinds to run (default %(default)s)")
@@ -39,12 +39,12 @@ def add_noise_parser(sub: Any) -> None:
 
 
 def _names(text: str, option: str, known: Any) -> list[str]:
-    from zdpin.cli.parser import _UsageError
+    from zdpin.cli.parser import UsageError
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in known]
     if not names or bad:
-        raise _UsageError(f"{option} {text!r}: unknown {', '.join(bad) or 'empty'}; choose from {', '.join(known)}")
+        raise UsageError(f"{option} {text!r}: unknown {', '.join(bad) or 'empty'}; choose from {', '.join(known)}")
     return names
 
 

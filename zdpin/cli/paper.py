@@ -29,7 +29,8 @@ PLOTS = {
 }
 
 
-def _cmd_paper(args: argparse.Namespace) -> int:
+def cmd_paper(args: argparse.Namespace) -> int:
+    """``zdpin paper``: the chapter's two scenarios, their table, recordings and figures. Returns the exit code."""
     from zdpin.io import check_writable, check_writable_dir, output_target
     from zdpin.scenarios import SCENARIOS
 

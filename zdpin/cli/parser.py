@@ -7,7 +7,8 @@ import math
 import warnings
 from typing import Any
 
-from zdpin.errors import ZdpinWarning
+from zdpin.checks import check_nonneg, check_positive
+from zdpin.errors import ConfigError, ZdpinWarning
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
@@ -25,17 +26,18 @@ EXIT_CODES = """exit codes:
 """
 
 
-class _UsageError(Exception):
+class UsageError(Exception):
     """A bad command-line value (exit code 2)."""
 
 
-def _floats(text: str, what: str) -> list[float]:
+def parse_floats(text: str, what: str) -> list[float]:
+    """Parse ``"a,b,c"`` into floats; a bad item is a usage error naming ``what``."""
     try:
         values = [float(x) for x in text.replace(" ", "").split(",") if x]
     except ValueError:
-        raise _UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
+        raise UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
     if not values:
-        raise _UsageError(f"{what} is empty")
+        raise UsageError(f"{what} is empty")
     return values
 
 
@@ -47,15 +49,16 @@ def _number(strict: bool) -> Any:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not (math.isfinite(v) and (v > 0 if strict else v >= 0)):
-            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if strict else '>='} 0, got {text}")
-        return v
+        try:
+            return (check_positive if strict else check_nonneg)("the value", v)  # the library's rule
+        except ConfigError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix("the value ")) from None
 
     return parse
 
 
-_positive_float = _number(strict=True)
-_nonneg_float = _number(strict=False)
+positive_float = _number(strict=True)
+nonneg_float = _number(strict=False)
 
 
 def _name(kind: str) -> Any:
@@ -76,7 +79,7 @@ def _url(text: str) -> str:
 
 
 _file = _name("file")
-_folder = _name("folder")
+folder_arg = _name("folder")
 
 
 class _Given(argparse.Action):
@@ -100,7 +103,8 @@ _TRACKED = ("plane", "bind")  # options with a non-None default, tracked by _Giv
 # -- arguments ---------------------------------------------------------------------------------------
 
 
-def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun recording to FILE.rrd") -> None:
+def add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun recording to FILE.rrd") -> None:
+    """Add the Rerun output options (``--save``, ``--spawn``, ``--connect``, ...) to ``p``."""
     g = p.add_argument_group("Rerun output")
     g.add_argument("--save", metavar="FILE", type=_file, help=save_help)
     g.add_argument("--spawn", action="store_true", help="spawn the native Rerun viewer")
@@ -122,7 +126,8 @@ def _add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Reru
     )
 
 
-def _add_task_args(p: argparse.ArgumentParser) -> None:
+def add_task_args(p: argparse.ArgumentParser) -> None:
+    """Add the robot, path and loop options shared by ``run``, ``compare`` and ``sweep`` to ``p``."""
     g = p.add_argument_group("robot and task")
     src = g.add_mutually_exclusive_group()
     src.add_argument("--robot", default="planar5", help="a named arm (see `zdpin robots`; default %(default)s)")
@@ -143,15 +148,15 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         choices=["square", "circle", "line", "lissajous", "figure8"],
         help="desired path, placed at the start (default %(default)s)",
     )
-    g.add_argument("--side", type=_positive_float, help="square side [m] (--path square)")
-    g.add_argument("--radius", type=_positive_float, help="circle radius [m] (--path circle)")
+    g.add_argument("--side", type=positive_float, help="square side [m] (--path square)")
+    g.add_argument("--radius", type=positive_float, help="circle radius [m] (--path circle)")
     g.add_argument(
         "--size",
-        type=_positive_float,
+        type=positive_float,
         help="line length or Lissajous amplitude [m] (for a square or circle: its side or radius)",
     )
     g.add_argument(
-        "--period", type=_positive_float, help="period of a periodic path [s] (default: --duration; not for a line)"
+        "--period", type=positive_float, help="period of a periodic path [s] (default: --duration; not for a line)"
     )
     g.add_argument(
         "--plane",
@@ -161,14 +166,14 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         help="plane of the path (3-D tasks; a planar task moves in xy)",
     )
     g = p.add_argument_group("loop")
-    g.add_argument("--duration", type=_positive_float, default=10.0, help="T [s] (default %(default)s)")
-    g.add_argument("--tau", type=_positive_float, default=1e-3, help="sampling period τ [s] (default %(default)s)")
+    g.add_argument("--duration", type=positive_float, default=10.0, help="T [s] (default %(default)s)")
+    g.add_argument("--tau", type=positive_float, default=1e-3, help="sampling period τ [s] (default %(default)s)")
     gg = g.add_mutually_exclusive_group()
-    gg.add_argument("--h", type=_positive_float, help="step size h = τγ (default: the solver's)")
-    gg.add_argument("--gamma", type=_positive_float, help="ZD gain γ [1/s]")
+    gg.add_argument("--h", type=positive_float, help="step size h = τγ (default: the solver's)")
+    gg.add_argument("--gamma", type=positive_float, help="ZD gain γ [1/s]")
     g.add_argument(
         "--kappa",
-        type=_nonneg_float,
+        type=nonneg_float,
         default=None,
         help="position-feedback gain κ [1/s] (default 10 for `run`/`compare`)",
     )
@@ -207,7 +212,7 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--tolerance",
-        type=_positive_float,
+        type=positive_float,
         metavar="E",
         help="tracking tolerance [m]: a larger error ends the run with status tracking-lost (exit 3); "
         "default 10%% of the path's size, at least 1 mm",
@@ -228,7 +233,7 @@ def _add_task_args(p: argparse.ArgumentParser) -> None:
         help="write the per-step time series (.npz, .csv or .mat; compare: FILE-SOLVER.csv per solver)",
     )
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_viewer_args(p)
+    add_viewer_args(p)
 
 
 # -- noise branch: the ZD options and the measurement noise -------------------------------------------
@@ -247,7 +252,7 @@ def _add_zd_option_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--integral",
-        type=_nonneg_float,
+        type=nonneg_float,
         metavar="H2",
         help="integration-enhanced (noise-tolerant) ZD: gain h2 = lambda tau^2 of the running-sum term",
     )
@@ -286,7 +291,7 @@ def _check_zd_options(args: argparse.Namespace, names: list[str]) -> None:
         flag = f"--{dest}"
         without = [n for n in names if not takes_option(n, dest)]
         if len(without) == len(names):
-            raise _UsageError(
+            raise UsageError(
                 f"{flag} does not apply to solver {', '.join(names)}: "
                 f"{'it takes' if len(names) == 1 else 'they take'} no {dest} (see `zdpin solvers`: the ZD models "
                 "edtzd, tdtzd, zead, zd-mp take it)"
@@ -303,23 +308,24 @@ def _check_zd_options(args: argparse.Namespace, names: list[str]) -> None:
 # --
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """argparse with one-line errors: ``zdpin run: error: ... (see zdpin run --help)``, exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        """Print the one-line error and exit with :data:`EXIT_USAGE`."""
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``zdpin``."""
-    parser = _Parser(
+    parser = Parser(
         prog="zdpin",
         description="Redundancy resolution of robot arms with zeroing-dynamics pseudoinverse solvers.",
         epilog=EXIT_CODES,  # one table of exit codes, here and in run/compare --help
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version="zdpin 0.1.0")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
 
     p = sub.add_parser(
@@ -330,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--solver", default="tdtzd-u", help="pseudoinverse model (see `zdpin solvers`)")
-    _add_task_args(p)
+    add_task_args(p)
 
     p = sub.add_parser(
         "compare",
@@ -339,12 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--solvers", default="tdtzd-u,edtzd-u,newton,pinv", help="comma-separated solver names")
-    _add_task_args(p)
+    add_task_args(p)
 
     p = sub.add_parser("paper", help="reproduce the chapter's scenarios S1 and S2")
     p.add_argument("--json", metavar="FILE", type=_file, help="write the records as JSON")
-    p.add_argument("--save", metavar="DIR", type=_folder, help="write one .rrd per scenario into DIR")
-    p.add_argument("--plots", metavar="DIR", type=_folder, help="write the chapter-style PNG figures into DIR")
+    p.add_argument("--save", metavar="DIR", type=folder_arg, help="write one .rrd per scenario into DIR")
+    p.add_argument("--plots", metavar="DIR", type=folder_arg, help="write the chapter-style PNG figures into DIR")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument(
         "--explain",
@@ -386,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
     p.add_argument(
-        "--out", metavar="DIR", type=_folder, default="sweep-out", help="output folder (default %(default)s)"
+        "--out", metavar="DIR", type=folder_arg, default="sweep-out", help="output folder (default %(default)s)"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
@@ -401,8 +407,6 @@ def takes_gain(name: str) -> bool:
     Its ``has_gain`` trait where solvers declare one; else: a default h that is a number, Newton
     aside (its h = 1 is the iteration itself). Raises UnknownNameError for an unknown name.
     """
-    import math
-
     from zdpin.solvers import solver_class
 
     cls = solver_class(name)
@@ -427,12 +431,12 @@ def solver_list(text: str) -> list[str]:
     """The names of ``--solvers``: comma-separated, none empty, none twice."""
     names = [s.strip() for s in text.split(",")]
     if not any(names):
-        raise _UsageError(f"--solvers {text!r} names no solver; give comma-separated names (see `zdpin solvers`)")
+        raise UsageError(f"--solvers {text!r} names no solver; give comma-separated names (see `zdpin solvers`)")
     if "" in names:
-        raise _UsageError(f"--solvers {text!r} has an empty name; give comma-separated names (see `zdpin solvers`)")
+        raise UsageError(f"--solvers {text!r} has an empty name; give comma-separated names (see `zdpin solvers`)")
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
-        raise _UsageError(f"--solvers {text!r} names {', '.join(twice)} more than once")
+        raise UsageError(f"--solvers {text!r} names {', '.join(twice)} more than once")
     return names
 
 
@@ -440,29 +444,29 @@ def check_args(args: argparse.Namespace) -> None:
     """Fail on options that would be silently dropped: given, but not applying to what else was given.
 
     Raises:
-        _UsageError: naming the option, what it applies to and what was given instead.
+        UsageError: naming the option, what it applies to and what was given instead.
     """
     if args.command in ("run", "compare"):
         _check_task_args(args)
     if args.command == "sweep" and args.workers is not None and args.backend == "inline":
-        raise _UsageError("--workers does not apply to --backend inline (one point after the other in this process)")
+        raise UsageError("--workers does not apply to --backend inline (one point after the other in this process)")
 
 
 def _check_task_args(args: argparse.Namespace) -> None:
     for option, path in (("side", "square"), ("radius", "circle")):
         if given(args, option) and args.path != path:
             other = _SIZE_OPTION.get(args.path, ("size", f"the {args.path}'s size"))
-            raise _UsageError(
+            raise UsageError(
                 f"--{option} applies to --path {path} only; for --path {args.path} give --{other[0]} ({other[1]})"
             )
         if given(args, option) and given(args, "size"):
-            raise _UsageError(f"--{option} and --size both set {_SIZE_OPTION[path][1]}: give one")
+            raise UsageError(f"--{option} and --size both set {_SIZE_OPTION[path][1]}: give one")
     if given(args, "period") and args.path == "line":
-        raise _UsageError("--period does not apply to --path line (a line runs once over --duration)")
+        raise UsageError("--period does not apply to --path line (a line runs once over --duration)")
     if given(args, "bind") and not args.serve:
-        raise _UsageError(f"--bind {args.bind} applies to --serve only (the address the web viewer listens on)")
+        raise UsageError(f"--bind {args.bind} applies to --serve only (the address the web viewer listens on)")
     if args.spawn and args.connect is not None:
-        raise _UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
+        raise UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
     _check_zd_options(args, names)  # noise branch
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
@@ -475,7 +479,7 @@ def _check_task_args(args: argparse.Namespace) -> None:
             stacklevel=2,
         )
     if gain and len(without) == len(names):
-        raise _UsageError(
+        raise UsageError(
             f"--{gain} does not apply to {', '.join(names)}: "
             f"{'it takes' if len(names) == 1 else 'they take'} no ZD gain "
             f"({', '.join(gainless_solvers())} run without one)"
@@ -486,10 +490,10 @@ def check_task_options(args: argparse.Namespace, robot: Any) -> None:
     """Options that do not apply to the loaded robot's task (``--plane`` on a planar task).
 
     Raises:
-        _UsageError: naming the option and the task.
+        UsageError: naming the option and the task.
     """
     if given(args, "plane") and robot.task == "planar":
-        raise _UsageError(
+        raise UsageError(
             f"--plane {args.plane} does not apply to the planar task of {robot.name} (it moves in its xy plane); "
             "leave --plane out, or use --task position"
         )

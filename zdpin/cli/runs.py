@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, _floats, _UsageError
+from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, UsageError, parse_floats
 
 # -- helpers -------------------------------------------------------------------------------------------
 
@@ -23,15 +23,16 @@ def _load_robot(args: argparse.Namespace) -> Any:
         lock = {}
         for item in args.lock:
             name, _, value = item.partition("=")
-            lock[name] = float(_floats(value, f"--lock {name}")[0]) if value else None
-    q0 = _floats(args.q0, "--q0") if args.q0 else None
+            lock[name] = float(parse_floats(value, f"--lock {name}")[0]) if value else None
+    q0 = parse_floats(args.q0, "--q0") if args.q0 else None
     from zdpin.cli.inspect import robot_file_kwargs
 
     kw = robot_file_kwargs(args)  # --package-dir, --xacro-arg
     return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None, **kw), q0
 
 
-def _make_path(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
+def path_from_args(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
+    """The desired path the options describe, started at the tool's pose at ``q0``; returns (path, q0)."""
     import numpy as np
 
     from zdpin.paths import PosePath, make_path
@@ -115,10 +116,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
         if value:
             final = Path(value).resolve()  # through a symlink: its target is what gets written
             if final.exists() and not final.is_file():
-                raise _UsageError(f"--{flag} {value}: not a regular file (a device, a pipe?); give a file path")
+                raise UsageError(f"--{flag} {value}: not a regular file (a device, a pipe?); give a file path")
             check_writable(final, f"--{flag}")
     if getattr(args, "export", None) and Path(args.export).suffix.lower() not in EXPORT_FORMATS:
-        raise _UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
+        raise UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
 
 
 def _partial_name(save: str) -> Path:
@@ -185,7 +186,7 @@ def _summary_lines(result: Any) -> list[str]:
 # -- commands ------------------------------------------------------------------------------------------
 
 
-def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
+def cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     """``zdpin run`` / ``zdpin compare``.
 
     Signals (SIGINT, SIGTERM, SIGHUP) stop the runs between two blocks; the outputs are written
@@ -210,7 +211,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
 
     _check_outputs(args)
     robot, q0 = _load_robot(args)
-    path, q = _make_path(args, robot, q0)
+    path, q = path_from_args(args, robot, q0)
     opts = _options(args, robot)
     # -- robust branch: options that do not apply to this robot, and the task checked before any run
     from zdpin.cli.parser import check_task_options

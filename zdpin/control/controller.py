@@ -23,7 +23,8 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
-from zdpin.control.options import ENGINES, SingularPolicy, check_choice, check_nonneg, check_positive
+from zdpin.checks import check_choice, check_nonneg, check_positive
+from zdpin.control.options import ENGINES, SingularPolicy
 from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
 from zdpin.kernels import layout as L  # noqa: N812 (numba-free: the kernels' state indices)

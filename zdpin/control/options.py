@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import numbers
-from collections.abc import Sequence
 from dataclasses import dataclass, fields, is_dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from zdpin.checks import check_choice, check_nonneg, check_positive
 from zdpin.errors import ConfigError
 from zdpin.noise import Noise, parse_noise
 
@@ -29,35 +28,6 @@ TOLERANCE_SHARE = 0.1
 MAX_STEPS = 10**10
 #: A run keeping its arrays refuses to start when they would need more than this share of the free memory.
 MEMORY_SHARE = 0.5
-
-
-def _real(name: str, value: object, rule: str) -> float:
-    """``value`` as a float (Python or numpy number, not bool), else ConfigError naming ``rule``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be a finite value {rule}, got {value!r}")
-    return float(value)
-
-
-def check_positive(name: str, value: object) -> float:
-    """``value`` as a float if it is a finite number > 0, else ConfigError."""
-    x = _real(name, value, "> 0")
-    if not (math.isfinite(x) and x > 0):
-        raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
-    return x
-
-
-def check_nonneg(name: str, value: object) -> float:
-    """``value`` as a float if it is a finite number >= 0, else ConfigError."""
-    x = _real(name, value, ">= 0")
-    if not (math.isfinite(x) and x >= 0):
-        raise ConfigError(f"{name} must be a finite value >= 0, got {value!r}")
-    return x
-
-
-def check_choice(name: str, value: object, choices: Sequence[str]) -> None:
-    """ConfigError unless ``value`` is one of ``choices``."""
-    if value not in choices:
-        raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
 
 
 def noise_spec(noise: Noise | str | None) -> str | None:

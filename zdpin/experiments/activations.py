@@ -196,9 +196,9 @@ def convergence_table(runs: Sequence[Convergence]) -> str:
 
 def convergence_figure(runs: Sequence[Convergence], title: str = "") -> Figure:
     """max|J X − I|(t) of each run on a log axis, the tolerance dashed."""
-    from zdpin.plots import _plt
+    from zdpin.plots import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.5), constrained_layout=True)
     for r in runs:
         label = f"{r.activation}, e0 = {r.e0:g}: {r.describe()}" + (" s" if r.status == "converged" else "")

@@ -25,6 +25,7 @@ import numpy as np
 from zdpin.control import RunOptions, RunResult, Sink, run
 from zdpin.errors import DivergenceError, SingularityError, UnknownNameError
 from zdpin.paths import Circle, DesiredPath, Square
+from zdpin.plots import pyplot
 from zdpin.robot import Robot, load_robot
 from zdpin.scenarios import SCENARIOS
 
@@ -294,15 +295,9 @@ def noise_table(runs: Sequence[NoiseRun]) -> str:
     return "\n".join(lines)
 
 
-def _plt() -> Any:
-    from zdpin.plots import _plt as plt  # the Agg backend unless one is chosen
-
-    return plt()
-
-
 def _grid(runs: Sequence[NoiseRun], case: str, title: str, draw: Callable[[Any, NoiseRun], None]) -> Figure:
     """One log panel per noise of ``case`` (plain and enhanced), and one of the noise applied."""
-    plt = _plt()
+    plt = pyplot()
     mine = [r for r in runs if r.case.name == case]
     kinds = list(dict.fromkeys(r.noise for r in mine))
     panels = len(kinds) + 1

@@ -137,7 +137,8 @@ def example_robot_data_share() -> Path:
     return share
 
 
-def _robot_file(entry: KnownRobot, relative: str) -> Path:
+def robot_file(entry: KnownRobot, relative: str) -> Path:
+    """The file ``relative`` of a known robot, in zdpin's ``robots/`` or example-robot-data's share."""
     if entry.source == "zdpin":
         return shipped_robots_dir() / relative
     return example_robot_data_share() / "example-robot-data" / "robots" / relative

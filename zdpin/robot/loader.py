@@ -13,10 +13,10 @@ import numpy as np
 import pinocchio as pin
 
 from zdpin.errors import ConfigError, RobotFileError, RobotModelError, UnknownNameError, ZdpinWarning
-from zdpin.robot.catalog import KNOWN_ROBOTS, KnownRobot, _robot_file, example_robot_data_share
+from zdpin.robot.catalog import KNOWN_ROBOTS, KnownRobot, example_robot_data_share, robot_file
 from zdpin.robot.model import TASKS, Robot
 from zdpin.robot.tree import choose_tool_frame
-from zdpin.robot.urdf import UrdfText, _fill_reference, _parse_q, _reference_from_srdf, build_model, read_urdf
+from zdpin.robot.urdf import UrdfText, build_model, fill_reference, parse_q, read_urdf, reference_from_srdf
 
 
 def load_robot(
@@ -65,7 +65,7 @@ def load_robot(
     path = Path(robot)
     if isinstance(robot, str) and robot in KNOWN_ROBOTS:
         entry = KNOWN_ROBOTS[robot]
-        path = _robot_file(entry, entry.urdf)
+        path = robot_file(entry, entry.urdf)
     elif isinstance(robot, str) and not (path.suffix or os.sep in robot or "/" in robot):
         raise UnknownNameError(
             f"unknown robot {robot!r}; known robots: {', '.join(KNOWN_ROBOTS)} (or give the path of a URDF file)"
@@ -99,10 +99,10 @@ def load_robot(
     if q_reference is not None:
         source = "given (q_reference)"
         given_full = _fill_given(full, q_full, q_reference)
-    elif srdf is not None and (found := _reference_from_srdf(full, urdf, srdf, entry.reference if entry else None)):
+    elif srdf is not None and (found := reference_from_srdf(full, urdf, srdf, entry.reference if entry else None)):
         q_full, source = found[0], f"SRDF state {found[1]!r} of {srdf.name}"
     elif entry is not None and entry.q_reference is not None:
-        _fill_reference(full, q_full, entry)
+        fill_reference(full, q_full, entry)
         source = f"the reference of the named robot {name!r}"
 
     joint_ids, locked = _locks(full, urdf, lock_map, q_full, path.name)
@@ -153,7 +153,7 @@ def load_robot(
 def _srdf_for(path: Path, entry: KnownRobot | None) -> Path | None:
     """The SRDF of a known robot, or one beside a plain URDF (``arm.srdf`` or ``../srdf/arm.srdf``)."""
     if entry is not None:
-        return _robot_file(entry, entry.srdf) if entry.srdf else None
+        return robot_file(entry, entry.srdf) if entry.srdf else None
     stem = path.name.split(".")[0]
     for candidate in (path.with_name(stem + ".srdf"), path.parent.parent / "srdf" / (stem + ".srdf")):
         if candidate.is_file():
@@ -234,7 +234,7 @@ def _fill_given(full: pin.Model, q_full: np.ndarray, values: Sequence[float] | n
     independent = [j for j in range(1, full.njoints) if full.joints[j].shortname() != "JointModelMimic"]
     if a.size != len(independent):
         return False
-    a = _parse_q(a, a.size, "q_reference")
+    a = parse_q(a, a.size, "q_reference")
     for i, j in enumerate(independent):
         joint = full.joints[j]
         if joint.nq == 2:

@@ -12,7 +12,7 @@ import pinocchio as pin
 
 from zdpin.errors import ConfigError, RobotModelError, UnknownNameError
 from zdpin.robot.meshes import MeshResolver
-from zdpin.robot.urdf import UrdfText, _frame_id, _parse_q, read_urdf
+from zdpin.robot.urdf import UrdfText, frame_id_of, parse_q, read_urdf
 
 TASKS: dict[str, tuple[int, ...]] = {
     "planar": (0, 1),
@@ -81,7 +81,7 @@ class Robot:
         if not self.model.existFrame(self.frame):
             names = ", ".join(f.name for f in self.model.frames if f.name != "universe")
             raise UnknownNameError(f"unknown frame {self.frame!r} in {self.urdf_path.name}; frames: {names}")
-        self.frame_id = _frame_id(self.model, self.frame)
+        self.frame_id = frame_id_of(self.model, self.frame)
         if self.model.frames[self.frame_id].parentJoint == 0:
             raise RobotModelError(
                 f"frame {self.frame!r} is attached to the base: no joint moves it, so J is identically zero"
@@ -176,7 +176,7 @@ class Robot:
             raise ConfigError(
                 f"{what} must have {self.nv} values, got {size} (one per joint: {', '.join(self.joint_names)})"
             )
-        a = _parse_q(values, self.nv, what)
+        a = parse_q(values, self.nv, what)
         q = np.empty(self.nq)
         for j in self._independent:
             joint = self.model.joints[j]
@@ -280,7 +280,7 @@ class Robot:
             raise ConfigError(
                 f"{what} must have {self.nv} values, got {size} (one per joint: {', '.join(self.joint_names)})"
             )
-        out = _parse_q(q, self.nq, what)
+        out = parse_q(q, self.nq, what)
         for i in self._continuous():
             r = math.hypot(out[i], out[i + 1])
             if abs(r - 1.0) > 1e-6:
@@ -292,7 +292,7 @@ class Robot:
 
     def check_v(self, v: Sequence[float] | np.ndarray, what: str = "v") -> np.ndarray:
         """Validate a velocity: size nv, finite."""
-        return _parse_q(v, self.nv, what)
+        return parse_q(v, self.nv, what)
 
     def limit_violations(self, q: np.ndarray) -> np.ndarray:
         """Amount by which each coordinate of q lies outside its limits (0 inside) [rad or m]."""

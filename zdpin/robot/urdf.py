@@ -381,7 +381,7 @@ def _build_model(path: Path) -> pin.Model:
     return build_model(read_urdf(path))
 
 
-def _reference_from_srdf(
+def reference_from_srdf(
     model: pin.Model, urdf: UrdfText, srdf: Path, state: str | None
 ) -> tuple[np.ndarray, str] | None:
     """The SRDF group state ``state`` (``None``: the first of default, home, ready, zero, else any) as a
@@ -410,14 +410,14 @@ def _reference_from_srdf(
     return q, state
 
 
-def _frame_id(model: pin.Model, name: str) -> int:
+def frame_id_of(model: pin.Model, name: str) -> int:
     """Index of the frame called ``name``; a body frame wins where a joint frame shares its name."""
     matches = [i for i, f in enumerate(model.frames) if f.name == name]
     order = [pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.FIXED_JOINT, pin.FrameType.JOINT]
     return min(matches, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else 9)
 
 
-def _fill_reference(full: pin.Model, q_full: np.ndarray, entry: KnownRobot) -> None:
+def fill_reference(full: pin.Model, q_full: np.ndarray, entry: KnownRobot) -> None:
     """Write a known robot's reference (of the joints it does not lock by default) into q_full."""
     values = np.array(entry.q_reference, dtype=float)
     i = 0
@@ -431,7 +431,8 @@ def _fill_reference(full: pin.Model, q_full: np.ndarray, entry: KnownRobot) -> N
         raise ConfigError(f"reference of {entry.urdf} has {values.size} values, expected {i}")
 
 
-def _parse_q(values: Sequence[float] | np.ndarray, size: int, what: str) -> np.ndarray:
+def parse_q(values: Sequence[float] | np.ndarray, size: int, what: str) -> np.ndarray:
+    """``values`` as a float vector of ``size`` finite entries, or a ConfigError naming ``what``."""
     try:
         q = np.asarray(values, dtype=float).reshape(-1)
     except (TypeError, ValueError):

@@ -30,6 +30,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from zdpin.checks import check_positive
 from zdpin.errors import ConfigError, StateError, UnknownNameError, ZdpinWarning
 
 FloatArray = NDArray[np.float64]
@@ -53,19 +54,6 @@ __all__ = [
 INIT_CHOICES = ("pinv", "transpose")
 
 
-def _positive_finite(name: str, value: object, unit: str = "") -> float:
-    """Return ``value`` as a float, or raise ConfigError unless it is finite and > 0."""
-    try:
-        if isinstance(value, (bool, np.bool_)):
-            raise TypeError
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a finite number > 0{unit}, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0.0):
-        raise ConfigError(f"{name} must be a finite number > 0{unit}, got {value!r}")
-    return x
-
-
 @dataclass(frozen=True)
 class StepSize:
     """Sampling period and ZD gain of a solver.
@@ -79,9 +67,9 @@ class StepSize:
     h: float
 
     def __post_init__(self) -> None:
-        _positive_finite("tau", self.tau, " [s]")
+        object.__setattr__(self, "tau", check_positive("tau", self.tau, " [s]"))
         if not math.isnan(self.h):
-            _positive_finite("h", self.h)
+            check_positive("h", self.h)
 
     @property
     def gamma(self) -> float:
@@ -101,14 +89,12 @@ class StepSize:
         Raises:
             ConfigError: τ, h or γ not finite and > 0, or both h and γ given.
         """
-        tau_f = _positive_finite("tau", tau, " [s]")
         if h is not None and gamma is not None:
             raise ConfigError(f"give either h (= tau*gamma) or gamma, not both: got h={h!r}, gamma={gamma!r}")
-        if gamma is not None:
-            return cls(tau_f, tau_f * _positive_finite("gamma", gamma, " [1/s]"))
-        if h is not None:
-            return cls(tau_f, _positive_finite("h", h))
-        return cls(tau_f, default_h)
+        if gamma is None:
+            return cls(tau, default_h if h is None else check_positive("h", h))  # NaN: the model has no gain
+        period = cls(tau, math.nan)  # τ checked before it multiplies γ
+        return cls(period.tau, period.tau * check_positive("gamma", gamma, " [1/s]"))
 
 
 FIXED_POINTS = ("right inverse", "Moore-Penrose", "exact", "damped")
@@ -365,7 +351,7 @@ class Solver(ABC):
                     raise ConfigError("alpha applies to init='transpose' only")
                 X = np.ascontiguousarray(np.linalg.pinv(J))
             elif choice == "transpose":
-                a = 1.0 / float(np.linalg.norm(J @ J.T)) if alpha is None else _positive_finite("alpha", alpha)
+                a = 1.0 / float(np.linalg.norm(J @ J.T)) if alpha is None else check_positive("alpha", alpha)
                 X = np.ascontiguousarray(a * J.T)
             else:
                 raise ConfigError(f"unknown init {choice!r}; choose one of {', '.join(INIT_CHOICES)} or pass X0")

@@ -16,9 +16,10 @@ from typing import cast
 import numpy as np
 
 from zdpin.activations import Activation
+from zdpin.checks import check_positive
 from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.noise import Noise
-from zdpin.solvers.base import FloatArray, Solver, SolverTraits, _positive_finite, register
+from zdpin.solvers.base import FloatArray, Solver, SolverTraits, register
 from zdpin.solvers.formulas import EULER
 from zdpin.solvers.options import check_zd_options, zd_options
 
@@ -80,7 +81,7 @@ class DLS(_Direct):
         damping: float = 1e-2,
     ) -> None:
         super().__init__(tau=tau, h=h, gamma=gamma)
-        self.damping = _positive_finite("damping", damping)
+        self.damping = check_positive("damping", damping)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._l2I = np.eye(J0.shape[0]) * self.damping**2

@@ -241,7 +241,7 @@ def four_instant(a: float) -> ZeaDFormula:
     return ZeaDFormula((0.5 + a, -3.0 * a, 3.0 * a - 0.5, -a), f"4-instant formula a={a:g}")
 
 
-def _as_formula(c: Sequence[float] | ZeaDFormula, label: str = "user formula") -> ZeaDFormula:
+def as_formula(c: Sequence[float] | ZeaDFormula, label: str = "user formula") -> ZeaDFormula:
     return c if isinstance(c, ZeaDFormula) else ZeaDFormula(tuple(c), label)
 
 

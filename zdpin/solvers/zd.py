@@ -45,7 +45,7 @@ RK4_REAL_STABILITY = 2.785
 """RK4 is stable for real λΔt in (−2.785, 0); a substep covers h/substeps of it here."""
 
 
-class _KnownGain:
+class KnownGain:
     """G = h J_k + τ J̇_k of the J̇-known rules, in one product over preallocated buffers."""
 
     def __init__(self, shape: tuple[int, int], h: float, tau: float) -> None:
@@ -274,7 +274,7 @@ class EDTZDKnown(_WithOptions):
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         self._cI = np.eye(J0.shape[0]) * (1.0 + self.h)
-        self._gain = _KnownGain(J0.shape, self.h, self.tau)
+        self._gain = KnownGain(J0.shape, self.h, self.tau)
 
     def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} = X_k ((1 + h) I − (τ J̇_k + h J_k) X_k)."""
@@ -396,7 +396,7 @@ class TDTZDKnown(_Taylor):
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         super()._reset_state(J0, X0)
-        self._gain = _KnownGain(J0.shape, self.h, self.tau)
+        self._gain = KnownGain(J0.shape, self.h, self.tau)
 
     def _rule(self, X: FloatArray, J: FloatArray, Jdot: FloatArray | None) -> FloatArray:
         """X_{k+1} by the Taylor rule with τJ̇_k from ``Jdot`` (Newton for k < 2)."""

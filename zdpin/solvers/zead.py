@@ -35,9 +35,9 @@ from zdpin.activations import Activation
 from zdpin.errors import ConfigError
 from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, History, Solver, SolverTraits, register
-from zdpin.solvers.formulas import FORMULAS, ZeaDFormula, _as_formula, backward_difference
+from zdpin.solvers.formulas import FORMULAS, ZeaDFormula, as_formula, backward_difference
 from zdpin.solvers.options import check_zd_options, zd_options
-from zdpin.solvers.zd import _KnownGain
+from zdpin.solvers.zd import KnownGain
 
 __all__ = [
     "ZeaD",
@@ -135,7 +135,7 @@ class ZeaD(Solver):
         else:
             if coefficients is None:
                 raise ConfigError(f"{type(self).__name__} needs coefficients (c_0 ... c_(s-1), newest first)")
-            self.zead = _as_formula(coefficients)
+            self.zead = as_formula(coefficients)
             self.traits = zead_traits(self.zead, self.jdot_known)
         if start not in STARTS:
             raise ConfigError(f"start must be one of {', '.join(STARTS)}, got {start!r}")
@@ -183,7 +183,7 @@ class ZeaD(Solver):
         if self.options.noise is not None:
             self.options.noise.reset()
         if self.jdot_known:
-            self._gain = _KnownGain(J0.shape, h, self.tau)
+            self._gain = KnownGain(J0.shape, h, self.tau)
         else:
             d = self.difference
             self._Jh = History(len(d), (m, n))

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from zdpin.io import atomic_open
+from zdpin.plots import pyplot
 from zdpin.sweep.grid import PARAM_NAMES
 
 Row = Mapping[str, Any]
@@ -228,22 +229,10 @@ def format_stability(entries: Sequence[Mapping[str, Any]], column: str = "max_er
     return "\n".join(lines)
 
 
-def _plt() -> Any:
-    import sys
-
-    import matplotlib
-
-    if "matplotlib.pyplot" not in sys.modules:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=120)
-    _plt().close(fig)
+    pyplot().close(fig)
     return Path(path)
 
 
@@ -253,7 +242,7 @@ def plot_residual_vs_tau(
     title: str = "steady-state residual vs tau",
 ) -> Path:
     """Log–log plot of the residual against τ per model, its fitted slope in the legend (PNG)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     for e in entries:
         order = e.get("order")
@@ -291,7 +280,7 @@ def plot_stability_map(
     Each model's row carries its stable interval in the label and a red bar where h crosses the
     interval's upper end (between the two h columns it falls between).
     """
-    plt = _plt()
+    plt = pyplot()
     labels, hs, cells = _map_grid(entries, column)
     Z = np.full((len(labels), len(hs)), np.nan)
     for (lab, h), e in cells.items():
