@@ -168,6 +168,31 @@ def test_every_solver_runs_the_loop(planar5: Robot, solver: str) -> None:
     assert math.isfinite(res.summary()["max_residual"]["right_inverse"])
 
 
+# -- one owner of tau: the solver's step size ------------------------------------------------------
+
+
+def test_a_solver_object_brings_its_tau_to_the_run(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.1, 2.0)
+    solver = make_solver("edtzd-k", tau=2e-3)
+    res = run(planar5, path, solver, options=RunOptions(duration=0.5))
+    assert res.settings["tau"] == 2e-3 and res.steps == 250
+    assert np.allclose(np.diff(res.t), 2e-3)
+    by_name = run(planar5, path, "edtzd-k", options=RunOptions(tau=2e-3, duration=0.5))
+    assert np.array_equal(by_name.q, res.q)  # the same run, τ given once either way
+    default = run(planar5, path, "edtzd-k", options=RunOptions(duration=0.5))
+    assert default.settings["tau"] == 1e-3 and default.steps == 500
+
+
+def test_tau_given_twice_is_refused_even_when_equal(planar5: Robot) -> None:
+    path = Circle(planar5.fk(planar5.q_reference), 0.1, 2.0)
+    for tau in (1e-3, 2e-3):  # nothing is reconciled: the solver owns tau
+        with pytest.raises(ConfigError, match=r"tau is given twice.*tau = 0\.001 s.*leave RunOptions\.tau unset"):
+            run(planar5, path, make_solver("edtzd-k", tau=1e-3), options=RunOptions(tau=tau, duration=0.1))
+    with pytest.raises(ConfigError, match="tau is given twice"):
+        Controller(planar5, make_solver("edtzd-k", tau=1e-3), tau=1e-3)
+    assert Controller(planar5, make_solver("edtzd-k", tau=4e-3)).tau == 4e-3
+
+
 # -- the controller ---------------------------------------------------------------------------------
 
 #: The README's "Your own control loop" example, run as written (the test below asserts what it reaches).

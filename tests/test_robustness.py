@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import os
 import signal
 import subprocess
@@ -73,17 +74,17 @@ def test_task_rows_that_no_joint_moves(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"tau": 0.0}, "tau must be a finite number > 0, got 0.0"),
-        ({"tau": -1e-3}, "tau must be a finite number > 0, got -0.001"),
+        ({"tau": 0.0}, "tau must be a finite number > 0 [s], got 0.0"),
+        ({"tau": -1e-3}, "tau must be a finite number > 0 [s], got -0.001"),
         ({"duration": 0.0}, "duration must be a finite number > 0, got 0.0"),
         ({"duration": -2.0}, "duration must be a finite number > 0, got -2.0"),
         ({"kappa": -1.0}, "kappa must be a finite number >= 0, got -1.0"),
-        ({"tau": math.nan}, "tau must be a finite number > 0, got nan"),
+        ({"tau": math.nan}, "tau must be a finite number > 0 [s], got nan"),
         ({"kappa": math.inf}, "kappa must be a finite number >= 0, got inf"),
     ],
 )
 def test_bad_run_options(kwargs: dict[str, float], message: str) -> None:
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(".", r"\.")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         RunOptions(**kwargs)
 
 

@@ -57,8 +57,7 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         from zdpin.nullspace import velocity_limits
 
         vlim = velocity_limits(robot, True)
-    return RunOptions(
-        tau=args.tau,
+    return RunOptions(  # τ is the solvers' (made with --tau)
         duration=args.duration,
         kappa=default_kappa if args.kappa is None else args.kappa,
         on_singular=args.on_singular,
@@ -218,11 +217,11 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     from zdpin.preflight import check_task
 
     check_task_options(args, robot)
-    check_task(robot, path, opts.tau, opts.duration, q, allow_singular=True)  # the policy handles a singular q0
+    check_task(robot, path, args.tau, opts.duration, q, allow_singular=True)  # the policy handles a singular q0
     # --
     kw = _solver_kw(args)
     made = [
-        make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {}), **_zd_kw(args, name))
+        make_solver(name, tau=args.tau, **(kw if solver_class(name).traits.has_gain else {}), **_zd_kw(args, name))
         for name in solvers
     ]
     nullspace = _nullspace(args, robot)

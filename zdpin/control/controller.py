@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 import numpy as np
 
 from zdpin.checks import check_choice, check_nonneg, check_positive
-from zdpin.control.options import ENGINES, SingularPolicy
+from zdpin.control.options import DEFAULT_TAU, ENGINES, SingularPolicy
 from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
 from zdpin.kernels import layout as L  # noqa: N812 (numba-free: the kernels' state indices)
@@ -312,11 +312,14 @@ class Controller:
         elif loop or safety:
             raise ConfigError(f"settings {sorted(loop) + sorted(safety)} given with a ControlSettings object")
         if isinstance(solver, str):
-            solver = make_solver(solver, tau=1e-3 if tau is None else tau, **options)
+            solver = make_solver(solver, tau=DEFAULT_TAU if tau is None else tau, **options)
         elif options:
             raise ConfigError(f"solver options {sorted(options)} given with a solver object")
-        elif tau is not None and not math.isclose(solver.tau, tau):
-            raise ConfigError(f"the solver was made with tau = {solver.tau} but tau = {tau} was given")
+        elif tau is not None:
+            raise ConfigError(
+                f"tau is given twice: the solver object {solver!r} brings its own (tau = {solver.tau:g} s); "
+                "give tau only with a solver name"
+            )
         vlim = None if settings.velocity_limit is None else np.asarray(settings.velocity_limit, dtype=float)
         if vlim is not None and vlim.shape != (robot.nv,):  # +inf allowed: a joint without a limit
             raise ConfigError(f"velocity_limit must have nv = {robot.nv} values, got {vlim.size}")

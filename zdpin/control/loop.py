@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 import os
 import time
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -59,11 +59,11 @@ def run_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptio
         "task": robot.task,
         "locked": dict(robot.locked),
         "solver": solver.name,
-        "tau": opts.tau,
+        "tau": opts.period,
         "h": getattr(solver, "h", None),
         "gamma": getattr(solver, "gamma", None),
         "kappa": opts.kappa,
-        "duration": opts.steps * opts.tau,
+        "duration": opts.steps * opts.period,
         "steps": opts.steps,
         "q0": q0.tolist(),
         "joint_names": list(robot.joint_names),  # so an export names its columns after the joints
@@ -99,10 +99,10 @@ def _warn_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOpt
         )
     if robot.m > robot.nv:
         raise ConfigError(f"the task has m = {robot.m} rows but the arm only nv = {robot.nv} joints")
-    if abs(opts.steps * opts.tau - opts.duration) > 1e-9 * max(opts.duration, 1.0):
+    if abs(opts.steps * opts.period - opts.duration) > 1e-9 * max(opts.duration, 1.0):
         warnings.warn(
-            f"duration {opts.duration} s is not a multiple of tau {opts.tau} s: running N = {opts.steps} steps "
-            f"to T = {opts.steps * opts.tau:.9g} s",
+            f"duration {opts.duration} s is not a multiple of tau {opts.period} s: running N = {opts.steps} steps "
+            f"to T = {opts.steps * opts.period:.9g} s",
             ZdpinWarning,
             stacklevel=3,
         )
@@ -124,7 +124,7 @@ def _tolerance(path: DesiredPath, opts: RunOptions) -> float:
     """The tracking tolerance: the given one, or a share of the path's size (at least 1 mm)."""
     if opts.tolerance is not None:
         return opts.tolerance
-    pts = np.asarray(path.polyline(opts.steps * opts.tau, samples=200), dtype=float)[:, :3]
+    pts = np.asarray(path.polyline(opts.steps * opts.period, samples=200), dtype=float)[:, :3]
     size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if pts.size else 0.0
     return max(TOLERANCE_SHARE * size, 1e-3)
 
@@ -178,13 +178,14 @@ class Run:
         nullspace: NullspaceFunction | None = None,
         **solver_options: Any,
     ) -> None:
-        opts = options or RunOptions()
+        given = options or RunOptions()
         if isinstance(solver, str):
-            solver = make_solver(solver, tau=opts.tau, **solver_options)
+            solver = make_solver(solver, tau=given.period, **solver_options)
+            opts = replace(given, tau=solver.tau)
         elif solver_options:
             raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
-        elif not math.isclose(solver.tau, opts.tau):
-            raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
+        else:
+            opts = given.for_solver(solver)  # τ is the solver's
         q = robot.check_q(robot.q_reference if q0 is None else q0, "q0")  # type: ignore[arg-type]
         _warn_settings(robot, path, solver, opts, q)
         measured = opts.measurement_noise
@@ -273,7 +274,7 @@ class Run:
 
     def _steps(self, pending: Any) -> None:
         opts, robot = self.options, self.robot
-        N, tau = opts.steps, opts.tau
+        N, tau = opts.steps, opts.period
         n_total = N + 1
         if opts.keep_arrays:  # inside the run: an interrupt here leaves an (empty) result too
             names = tuple(self.result.residuals)
@@ -313,7 +314,7 @@ class Run:
     def _blocks(self) -> Any:
         """Per block: k0, its times, r_d, ṙ_d and the feed-forward (ṙ_d or the displacement rate)."""
         opts = self.options
-        N, tau, B = opts.steps, opts.tau, opts.block
+        N, tau, B = opts.steps, opts.period, opts.block
         displacement = opts.feedforward == "displacement"
         for k0 in range(0, N + 1, B):
             count = min(B, N + 1 - k0)
@@ -388,7 +389,7 @@ class Run:
 
     def _displacement(self, R: Array) -> Array:
         """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row: the path's own difference (rotations by log3)."""
-        tau = self.options.tau
+        tau = self.options.period
         if self.robot.task != "pose":
             return np.diff(R, axis=0) / tau
         error = self.robot.task_error
@@ -431,7 +432,7 @@ class Run:
         self.result.status = _STATUS_OF.get(type(exc), "failed")
         self.result.error = str(exc) or type(exc).__name__
         if isinstance(exc, DivergenceError):
-            self._diag.events.append(Event(exc.step, exc.step * self.options.tau, "divergence", str(exc)))
+            self._diag.events.append(Event(exc.step, exc.step * self.options.period, "divergence", str(exc)))
         return exc
 
     def _end(self, wall: float) -> None:

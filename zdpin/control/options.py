@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass, fields, is_dataclass, replace
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -14,6 +14,7 @@ from zdpin.noise import Noise, parse_noise
 
 if TYPE_CHECKING:
     from zdpin.control.controller import ControlSettings
+    from zdpin.solvers import Solver
 
 SingularPolicy = Literal["damp", "continue", "stop"]
 _POLICIES = ("damp", "continue", "stop")
@@ -24,6 +25,8 @@ Engine = Literal["numpy", "numba", "auto"]
 ENGINES: tuple[str, ...] = ("numpy", "numba", "auto")
 #: The default tracking tolerance as a share of the path's size (the diagonal of its bounding box).
 TOLERANCE_SHARE = 0.1
+#: τ [s] of a solver made by name when no τ is given.
+DEFAULT_TAU = 1e-3
 #: The most steps a run takes (about 2 days at 20 µs a step): more is refused as a mistake.
 MAX_STEPS = 10**10
 #: A run keeping its arrays refuses to start when they would need more than this share of the free memory.
@@ -69,7 +72,11 @@ class RunOptions:
     Numbers may be Python or numpy scalars; they are stored as Python numbers.
 
     Attributes:
-        tau: Sampling period τ [s], > 0.
+        tau: Sampling period τ [s], > 0, of a solver given to the run by name (``None``:
+            :data:`DEFAULT_TAU`). τ has one owner, the solver's step size: a solver object brings its
+            own, and a run given one with ``tau`` also set here is refused (there is nothing to
+            reconcile). The options a run keeps (``Run.options``, ``RunInfo.options``) carry the
+            solver's τ.
         duration: Duration T [s], > 0; the run has N = round(T/τ) steps (a warning says so when T is
             not a multiple of τ).
         kappa: Position-feedback gain κ [1/s], ≥ 0.
@@ -114,7 +121,7 @@ class RunOptions:
             (:class:`MeasurementNoise`; ``None``: exact measurements).
     """
 
-    tau: float = 1e-3
+    tau: float | None = None
     duration: float = 10.0
     kappa: float = 0.0
     singular_threshold: float = 0.05
@@ -143,7 +150,9 @@ class RunOptions:
                 f"measurement_noise must be a MeasurementNoise(q=..., J=...), got {self.measurement_noise!r}"
             )
 
-        for name in ("tau", "duration", "damping", "divergence_limit", "residual_limit"):
+        if self.tau is not None:
+            store("tau", check_positive("tau", self.tau, " [s]"))
+        for name in ("duration", "damping", "divergence_limit", "residual_limit"):
             store(name, check_positive(name, getattr(self, name)))
         store("kappa", check_nonneg("kappa", self.kappa))
         store("singular_threshold", check_nonneg("singular_threshold", self.singular_threshold))
@@ -156,10 +165,10 @@ class RunOptions:
         if isinstance(self.block, (bool, np.bool_)) or not isinstance(self.block, numbers.Integral) or self.block < 1:
             raise ConfigError(f"block must be an integer >= 1, got {self.block!r}")
         store("block", int(self.block))
-        ratio = self.duration / self.tau
+        ratio = self.duration / self.period
         if not ratio <= MAX_STEPS:
             raise ConfigError(
-                f"duration {self.duration:g} s at tau {self.tau:g} s is {ratio:.3g} steps, more than the "
+                f"duration {self.duration:g} s at tau {self.period:g} s is {ratio:.3g} steps, more than the "
                 f"{MAX_STEPS:.0e} a run may take: shorten it or raise tau"
             )
         if self.velocity_limit is not None:
@@ -169,9 +178,28 @@ class RunOptions:
             store("velocity_limit", tuple(float(x) for x in v))
 
     @property
+    def period(self) -> float:
+        """τ [s]: :attr:`tau`, or :data:`DEFAULT_TAU` when it is unset."""
+        return DEFAULT_TAU if self.tau is None else self.tau
+
+    @property
     def steps(self) -> int:
-        """N, the number of steps; the run holds N + 1 samples t_0 … t_N."""
-        return max(1, round(self.duration / self.tau))
+        """N, the number of steps at :attr:`period`; the run holds N + 1 samples t_0 … t_N."""
+        return max(1, round(self.duration / self.period))
+
+    def for_solver(self, solver: Solver) -> RunOptions:
+        """These options with the solver's τ, the one the run keeps.
+
+        Raises:
+            ConfigError: ``tau`` is set here as well: τ belongs to the solver object.
+        """
+        if self.tau is not None:
+            raise ConfigError(
+                f"tau is given twice: the solver object {solver!r} was made with tau = {solver.tau:g} s and "
+                f"RunOptions has tau = {self.tau:g} s; a solver object brings its own tau, leave RunOptions.tau "
+                "unset (or give the solver by name)"
+            )
+        return replace(self, tau=solver.tau)
 
     def control(self, check_residual: bool = False) -> ControlSettings:
         """The settings of the controller the run drives (the residual is checked per block)."""

@@ -30,7 +30,7 @@ def main() -> None:
         warnings.simplefilter("ignore", ZdpinWarning)
         opts = RunOptions(duration=0.003, progress=False)
         run_compiled(robot, path, "edtzd-k", q0=q0, options=opts, joint_update="second-order")
-        ct = CompiledTick(robot, make_solver("edtzd-k", tau=opts.tau), TickSettings(tau=opts.tau, steps=10))
+        ct = CompiledTick(robot, make_solver("edtzd-k", tau=opts.period), TickSettings(tau=opts.period, steps=10))
         ct.reset(q0)
         ct.step(q0, path.evaluate(np.zeros(1))[0][0], np.zeros(robot.m))
     t2 = time.perf_counter()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -93,11 +94,12 @@ def run_compiled(
     if opts.measurement_noise is not None:  # noise branch: not dropped in silence
         raise ConfigError("measurement_noise: the kernels measure q and J exactly; use zdpin.control.run")
     if isinstance(solver, str):
-        solver = make_solver(solver, tau=opts.tau, **solver_options)
+        solver = make_solver(solver, tau=opts.period, **solver_options)
+        opts = replace(opts, tau=solver.tau)
     elif solver_options:
         raise ConfigError(f"solver options {sorted(solver_options)} given with a solver object")
-    elif not math.isclose(solver.tau, opts.tau):
-        raise ConfigError(f"the solver was made with tau = {solver.tau} but the run has tau = {opts.tau}")
+    else:
+        opts = opts.for_solver(solver)
     if joint_update not in _JOINT_UPDATES:
         raise ConfigError(f"joint_update must be one of {', '.join(_JOINT_UPDATES)}, got {joint_update!r}")
     if feedforward not in _FEEDFORWARDS:
@@ -120,7 +122,7 @@ def run_compiled(
     model = model_for(solver)
     layout = L.BufferLayout(robot.nq, robot.nv, robot.m)
     settings = TickSettings(
-        tau=opts.tau,
+        tau=opts.period,
         steps=opts.steps,
         kappa=opts.kappa,
         singular_threshold=opts.singular_threshold,
@@ -179,7 +181,7 @@ class _Run:
     def go(self) -> RunResult:
         robot, opts, S, buf, layout = self.robot, self.opts, self.S, self.buf, self.layout
         model, data, fid, m, nq, nv = robot.model, robot.data, robot.frame_id, robot.m, robot.nq, robot.nv
-        tau, N, B = opts.tau, opts.steps, opts.block
+        tau, N, B = opts.period, opts.steps, opts.block
         info = RunInfo(robot, self.path, self.solver, opts, self.q0.copy(), N, self.settings_dict)
         for s in self.sinks:
             s.on_start(info)
@@ -287,14 +289,14 @@ class _Run:
 
     def _displacement(self, R: np.ndarray) -> np.ndarray:
         """(r_d(t_{k+1}) ⊖ r_d(t_k))/τ per row (rotations by log3, as the numpy loop)."""
-        tau = self.opts.tau
+        tau = self.opts.period
         if self.robot.task != "pose":
             return np.diff(R, axis=0) / tau
         error = self.robot.task_error
         return np.array([error(R[i + 1], R[i]) for i in range(R.shape[0] - 1)]) / tau
 
     def _failure(self, code: int, k: int) -> Exception:
-        S, tau, name = self.S, self.opts.tau, self.solver.name
+        S, tau, name = self.S, self.opts.period, self.solver.name
         if code == L.DIVERGED:
             xx, qq = S[L.XX], S[L.QQ]
             return DivergenceError(

@@ -181,7 +181,7 @@ class Recorder(Sink):
         self._color = _PALETTE[(len(runs) - 1) % len(_PALETTE)]
         self._info = info
         self._robot = info.robot
-        self._tau = info.options.tau
+        self._tau = info.options.period
         self._coords = task_positions(info.robot, info.q0)
         self._limited = limited_joints(info.robot)
         self._margins = getattr(info.robot, "limit_margins", None) or (lambda Q: limit_margins(info.robot, Q))
@@ -346,7 +346,7 @@ class Recorder(Sink):
         self._joints, self._joint_columns = log_robot(self.recording, robot, self._P)
 
     def _log_path(self, info: RunInfo) -> Array:
-        duration = info.steps * info.options.tau
+        duration = info.steps * info.options.period
         samples = min(info.steps + 1, self.path_samples) if info.steps >= 1 else 2
         pts = np.asarray(info.path.polyline(duration, samples=samples), dtype=float).copy()
         if info.robot.task == "planar":
