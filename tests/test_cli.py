@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -16,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from zdpin.cli import main
+from zdpin.cli import build_parser, check_args, main
 from zdpin.recording import runs_in
 
 SHORT = ["--duration", "0.5", "--no-progress"]
@@ -508,3 +509,70 @@ def test_a_gain_that_applies_to_some_solvers_warns(capsys: pytest.CaptureFixture
     )
     assert got == 0, err
     assert "warning: --h applies to tdtzd-u only: newton run without a ZD gain" in err, err
+
+
+# -- Rerun's script flags ---------------------------------------------------------------------------
+
+
+def test_every_rerun_script_flag_is_a_zdpin_run_flag() -> None:
+    """The flags come from ``rr.script_add_args`` itself: a flag Rerun adds fails this test."""
+    import rerun as rr
+
+    theirs = argparse.ArgumentParser()
+    rr.script_add_args(theirs)
+    flags = {s for a in theirs._actions for s in a.option_strings if s not in ("-h", "--help")}
+    assert {"--connect", "--url", "--save", "--serve", "--stdout", "--headless"} <= flags
+    for command in ("run", "compare"):
+        sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+        ours = {s for a in sub._actions for s in a.option_strings}
+        assert flags <= ours, f"zdpin {command} lacks {sorted(flags - ours)}"
+
+
+@pytest.mark.parametrize(
+    ("argv", "connect"),
+    [
+        (["--connect", "--url", "rerun+http://10.0.0.2:9876/proxy"], "rerun+http://10.0.0.2:9876/proxy"),
+        (["--url", "rerun+http://10.0.0.2:9876/proxy"], "rerun+http://10.0.0.2:9876/proxy"),
+        (["--connect"], "rerun+http://127.0.0.1:9876/proxy"),
+        (["--headless"], None),
+    ],
+)
+def test_rerun_spellings_mean_what_they_mean_in_rerun(argv: list[str], connect: str | None) -> None:
+    args = build_parser().parse_args(["run", *argv])
+    check_args(args)
+    assert args.connect == connect
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--connect", "rerun+http://a:1/proxy", "--url", "rerun+http://b:2/proxy"], "name two viewers"),
+        (["--headless", "--spawn"], "--headless opens no viewer, --spawn opens one"),
+        (["--stdout", "--save", "x.rrd"], "does not combine with --save"),
+        (["--stdout", "--connect"], "does not combine with --connect"),
+    ],
+)
+def test_contradicting_rerun_flags_are_usage_errors(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["run", "--duration", "0.01", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_stdout_is_a_readable_recording_and_the_text_goes_to_stderr(tmp_path: Path) -> None:
+    from zdpin.recording import read_scalars
+
+    out = tmp_path / "piped.rrd"
+    with out.open("wb") as f:
+        proc = subprocess.run(
+            [sys.executable, "-m", "zdpin", "run", "--duration", "0.05", "--stdout"],
+            stdout=f,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+    assert proc.returncode == 0, proc.stderr
+    assert "status ok, 50 steps" in proc.stderr
+    steps, _ = read_scalars(out, "run/error/norm")
+    assert steps.tolist() == list(range(51))

@@ -72,6 +72,9 @@ def _name(kind: str) -> Any:
     return parse
 
 
+_DEFAULT_VIEWER = "rerun+http://127.0.0.1:9876/proxy"
+
+
 def _url(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("empty URL; expected rerun+http://HOST:PORT/proxy")
@@ -111,12 +114,21 @@ def add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun
     g.add_argument(
         "--connect",
         nargs="?",
-        const="rerun+http://127.0.0.1:9876/proxy",
+        const=_DEFAULT_VIEWER,
         type=_url,
         metavar="URL",
         help="stream to a running viewer (default %(const)s)",
     )
+    g.add_argument(
+        "--url", type=_url, metavar="URL", help="the running viewer to stream to (Rerun's spelling of --connect URL)"
+    )
     g.add_argument("--serve", action="store_true", help="serve the web viewer (on --bind, loopback by default)")
+    g.add_argument(
+        "--stdout",
+        action="store_true",
+        help="write the recording to standard output, e.g. `| rerun -` (the text goes to stderr)",
+    )
+    g.add_argument("--headless", action="store_true", help="open no viewer (zdpin's default; Rerun's flag accepted)")
     g.add_argument(
         "--bind",
         default="127.0.0.1",
@@ -452,6 +464,23 @@ def check_args(args: argparse.Namespace) -> None:
         raise UsageError("--workers does not apply to --backend inline (one point after the other in this process)")
 
 
+def _check_viewer_args(args: argparse.Namespace) -> None:
+    """The Rerun outputs: zdpin's flags and Rerun's ``rr.script_add_args`` ones, one meaning each."""
+    if args.url is not None:  # --connect --url URL (Rerun) is --connect URL (zdpin)
+        default = args.connect in (None, _DEFAULT_VIEWER)
+        if not default and args.connect != args.url:
+            raise UsageError(f"--connect {args.connect} and --url {args.url} name two viewers: give one")
+        args.connect = args.url
+    if args.spawn and args.connect is not None:
+        raise UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
+    if args.headless and (args.spawn or args.serve):
+        raise UsageError(f"--headless opens no viewer, --{'spawn' if args.spawn else 'serve'} opens one: give one")
+    others = [f"--{o}" for o in ("save", "spawn", "serve") if getattr(args, o)]
+    others += ["--connect"] if args.connect is not None else []
+    if args.stdout and others:
+        raise UsageError(f"--stdout writes the recording to standard output only; it does not combine with {others[0]}")
+
+
 def _check_task_args(args: argparse.Namespace) -> None:
     for option, path in (("side", "square"), ("radius", "circle")):
         if given(args, option) and args.path != path:
@@ -465,8 +494,7 @@ def _check_task_args(args: argparse.Namespace) -> None:
         raise UsageError("--period does not apply to --path line (a line runs once over --duration)")
     if given(args, "bind") and not args.serve:
         raise UsageError(f"--bind {args.bind} applies to --serve only (the address the web viewer listens on)")
-    if args.spawn and args.connect is not None:
-        raise UsageError("--spawn streams to the viewer it starts; --connect streams to a running one: give one")
+    _check_viewer_args(args)
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
     _check_zd_options(args, names)  # noise branch
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None

@@ -136,10 +136,14 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     A saved recording is written under a temporary name (:func:`_partial_name`) and moved over
     ``--save`` when the command ends, so an older recording stays whole until then.
     """
-    if not (args.save or args.spawn or args.connect or args.serve):
+    if not (args.save or args.spawn or args.connect or args.serve or args.stdout):
         return None
     from zdpin.recording import open_recording
 
+    if args.stdout:  # the only output (check_args): the .rrd stream on file descriptor 1
+        rec = open_recording(application_id="zdpin", recording_name=name)
+        rec.stdout()
+        return rec
     return open_recording(
         application_id="zdpin",
         recording_name=name,
@@ -193,13 +197,20 @@ def cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     """
     from zdpin.control.interrupts import TERMINATING, deferred_signals
 
-    with deferred_signals(TERMINATING) as pending:
+    with deferred_signals(TERMINATING) as pending, _text_to_stderr(args.stdout):
         status, serving = _run_all(args, solvers, pending)
     if serving is not None:  # outside the deferral: Ctrl-C stops the served viewer at once
         from zdpin.recording import wait_for_viewers
 
         wait_for_viewers(serving)
     return status
+
+
+def _text_to_stderr(on: bool) -> Any:
+    """With ``--stdout`` the recording owns standard output: zdpin's own text goes to stderr."""
+    import contextlib
+
+    return contextlib.redirect_stdout(sys.stderr) if on else contextlib.nullcontext()
 
 
 def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> tuple[int, Any]:
