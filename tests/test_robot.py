@@ -495,3 +495,15 @@ def test_a_one_joint_arm_has_a_two_dimensional_jacobian(tmp_path: Path) -> None:
     _f, J = robot.kinematics(robot.q_reference)
     assert J.shape == (2, 1) and robot.jacobian_dot(robot.q_reference, np.ones(1)).shape == (2, 1)
     np.testing.assert_allclose(J[:, 0], [-math.sin(0.4), math.cos(0.4)], atol=1e-12)
+
+
+def test_limit_margins_live_on_the_robot(panda: Robot, kinova: Robot) -> None:
+    """The limited joints and their margins are the robot's (recording and objectives ask it)."""
+    assert panda.limited.names == panda.joint_names  # every Panda joint has finite limits
+    assert kinova.limited.names == [n for n in kinova.joint_names if n.endswith(("2", "3", "5"))]
+    beyond = panda.upper + 0.1
+    np.testing.assert_allclose(panda.limit_margins(beyond), -0.1)
+    np.testing.assert_allclose(panda.limit_violations(beyond), 0.1)
+    mid = 0.5 * (panda.lower + panda.upper)
+    np.testing.assert_allclose(panda.limit_margins(mid, relative=True), 1.0)
+    assert panda.limit_margins(np.stack([mid, beyond])).shape == (2, 7)

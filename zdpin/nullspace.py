@@ -57,57 +57,14 @@ def _weight(value: float, what: str = "weight") -> float:
     return check_nonneg(what, value)
 
 
-class _Limited:
-    """The coordinates with finite position limits: their q and v indices and ranges."""
-
-    def __init__(self, robot: Robot) -> None:
-        iq: list[int] = []
-        iv: list[int] = []
-        names: list[str] = []
-        lo_all, hi_all = robot.lower, robot.upper
-        model = robot.model
-        for j in range(1, model.njoints):
-            joint = model.joints[j]
-            if joint.nq == 1 and joint.nv == 1:
-                i = joint.idx_q
-                if math.isfinite(lo_all[i]) and math.isfinite(hi_all[i]) and hi_all[i] > lo_all[i]:
-                    iq.append(i)
-                    iv.append(joint.idx_v)
-                    names.append(str(model.names[j]))
-        self.iq = np.array(iq, dtype=int)
-        self.iv = np.array(iv, dtype=int)
-        self.names = names
-        self.lower = lo_all[self.iq]
-        self.upper = hi_all[self.iq]
-        self.centre = 0.5 * (self.lower + self.upper)
-        self.half_range = 0.5 * (self.upper - self.lower)
-
-
 def limited_joints(robot: Robot) -> list[str]:
-    """Names of the joints with finite position limits, in model order (the columns of
-    :func:`limit_margins`)."""
-    return _Limited(robot).names
+    """Names of the joints with finite position limits (:attr:`Robot.limited`), in model order."""
+    return robot.limited.names
 
 
 def limit_margins(robot: Robot, Q: Array, relative: bool = False) -> Array:
-    """Distance of each limited joint to its nearest position limit, per configuration.
-
-    Args:
-        robot: The arm.
-        Q: Configurations, (N, nq) (e.g. ``result.q``) or one (nq,).
-        relative: Divide by the half range (u − l)/2: 1 at the middle, 0 at a limit.
-
-    Returns:
-        (N, n_limited) (or (n_limited,) for one configuration) [rad or m, or 1 if relative];
-        negative outside the limits. Columns follow :func:`limited_joints`.
-    """
-    lim = _Limited(robot)
-    Qa = np.asarray(Q, dtype=float)
-    if Qa.shape[-1] != robot.nq or Qa.ndim not in (1, 2):
-        raise ConfigError(f"Q must have shape (N, {robot.nq}) or ({robot.nq},), got {Qa.shape}")
-    q = Qa[..., lim.iq]
-    margin = np.minimum(q - lim.lower, lim.upper - q)
-    return margin / lim.half_range if relative else margin
+    """Distance of each limited joint to its nearest position limit: :meth:`Robot.limit_margins`."""
+    return robot.limit_margins(Q, relative)
 
 
 def velocity_limits(robot: Robot, on: bool = True) -> tuple[float, ...] | None:
@@ -180,7 +137,7 @@ class JointCentring(Objective):
 
     def __init__(self, robot: Robot, weight: float = 1.0) -> None:
         super().__init__(robot, weight)
-        lim = _Limited(robot)
+        lim = robot.limited
         self._iq, self._iv, self._c = lim.iq, lim.iv, lim.centre
         self._inv_rho2 = 1.0 / lim.half_range**2
 
@@ -209,7 +166,7 @@ class JointLimitAvoidance(Objective):
         super().__init__(robot, weight)
         if not (math.isfinite(clip) and 0 < clip < 0.5):
             raise ConfigError(f"clip must lie in (0, 0.5), got {clip!r}")
-        lim = _Limited(robot)
+        lim = robot.limited
         self._iq, self._iv = lim.iq, lim.iv
         self._lo, self._hi, self._c = lim.lower, lim.upper, lim.centre
         self._rho2 = lim.half_range**2

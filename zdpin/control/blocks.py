@@ -203,7 +203,7 @@ class BlockDiagnostics:
             events.append(Event(k0 + i, float(t[i]), kind, f"joint velocity command scaled by {scale[i]:.3g}"))
         self.scaling = bool(scaled[-1])
         # joint limits left / re-entered
-        excess = np.maximum(self.lower - Q, 0.0) + np.maximum(Q - self.upper, 0.0)
+        excess = self.robot.limit_violations(Q)
         out = excess > 0
         if np.any(out) or np.any(self.outside):
             self.count += np.count_nonzero(out, axis=0)

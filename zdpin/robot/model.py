@@ -24,6 +24,39 @@ _FLOATING = {"JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical", "
 MAX_NV = 256  # Pinocchio's data grows as nv³ (about 55·nv³ bytes): 256 joints take about 1 GB
 
 
+class LimitedJoints:
+    """The coordinates of a robot with finite position limits: their q and v indices and ranges.
+
+    One-coordinate joints (revolute, prismatic) whose lower limit is below the upper one; a
+    continuous joint has none.
+
+    Attributes:
+        iq, iv: Their indices in q and in v.
+        names: Their joint names, in model order.
+        lower, upper: Their limits [rad or m]; ``centre`` and ``half_range`` (u − l)/2.
+    """
+
+    def __init__(self, model: pin.Model, lower: np.ndarray, upper: np.ndarray) -> None:
+        iq: list[int] = []
+        iv: list[int] = []
+        names: list[str] = []
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            if joint.nq == 1 and joint.nv == 1:
+                i = joint.idx_q
+                if math.isfinite(lower[i]) and math.isfinite(upper[i]) and upper[i] > lower[i]:
+                    iq.append(i)
+                    iv.append(joint.idx_v)
+                    names.append(str(model.names[j]))
+        self.iq = np.array(iq, dtype=int)
+        self.iv = np.array(iv, dtype=int)
+        self.names = names
+        self.lower = lower[self.iq]
+        self.upper = upper[self.iq]
+        self.centre = 0.5 * (self.lower + self.upper)
+        self.half_range = 0.5 * (self.upper - self.lower)
+
+
 @dataclass
 class Robot:
     """An arm, its task frame and task kind, on a Pinocchio model with fixed base.
@@ -295,8 +328,36 @@ class Robot:
         return parse_q(v, self.nv, what)
 
     def limit_violations(self, q: np.ndarray) -> np.ndarray:
-        """Amount by which each coordinate of q lies outside its limits (0 inside) [rad or m]."""
+        """Amount by which each coordinate of q (or of each row of Q) lies outside its limits (0 inside)."""
         return np.maximum(self.lower - q, 0.0) + np.maximum(q - self.upper, 0.0)
+
+    @property
+    def limited(self) -> LimitedJoints:
+        """The joints with finite position limits (computed once)."""
+        found = self.__dict__.get("_limited")
+        if found is None:
+            found = self.__dict__["_limited"] = LimitedJoints(self.model, self.lower, self.upper)
+        return found
+
+    def limit_margins(self, Q: np.ndarray, relative: bool = False) -> np.ndarray:
+        """Distance of each limited joint to its nearest position limit, per configuration.
+
+        Args:
+            Q: Configurations, (N, nq) (e.g. ``result.q``) or one (nq,).
+            relative: Divide by the half range (u − l)/2: 1 at the middle, 0 at a limit.
+
+        Returns:
+            (N, n_limited) (or (n_limited,) for one configuration) [rad or m, or 1 if relative];
+            negative outside the limits. Columns follow ``limited.names``.
+        """
+        lim = self.limited
+        Qa = np.asarray(Q, dtype=float)
+        if Qa.shape[-1] != self.nq or Qa.ndim not in (1, 2):
+            raise ConfigError(f"Q must have shape (N, {self.nq}) or ({self.nq},), got {Qa.shape}")
+        q = Qa[..., lim.iq]
+        margin = np.minimum(q - lim.lower, lim.upper - q)
+        result: np.ndarray = margin / lim.half_range if relative else margin
+        return result
 
     # -- kinematics --------------------------------------------------------------------------------------
 
