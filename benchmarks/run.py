@@ -20,6 +20,7 @@ says how). Items (one module each in ``zdpin_bench/items``):
  11. The ZeaD models' residual orders                         (needs the zead* solvers).
  12. Second-order + displacement feed-forward vs a look-ahead Pink (needs both, and Pink).
  13. The compiled kernel's step vs the floor and the numpy engine (needs zdpin.kernels, numba).
+ 14. Every model on the Panda circle (second-order, displacement) vs a look-ahead Pink (needs Pink).
 
 An item whose feature or peer is missing here is skipped with the reason printed under the table.
 Item 4 and 12 need the bench extra (pip install "zdpin[bench]": pin-pink, daqp); threadpoolctl, if

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import tempfile
+from pathlib import Path
 
 from zdpin_bench import cases
 from zdpin_bench.harness import Bench, median
@@ -21,12 +23,13 @@ def run(bench: Bench, quick: bool) -> list[Row]:
     """Wall and CPU time (user + system) of ``zdpin paper --no-progress``, median of the repeats."""
     repeats = 1 if quick else 3
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [
-            bench.subprocess_times([*cases.zdpin_command(), "paper", "--no-progress"], cwd=tmp) for _ in range(repeats)
-        ]
+        command = [*cases.zdpin_command(), "paper", "--no-progress", "--json", "paper.json"]
+        runs = [bench.subprocess_times(command, cwd=tmp) for _ in range(repeats)]
+        steps = sum(r["steps"] for r in json.loads((Path(tmp) / "paper.json").read_text()))  # what it ran
     wall = median([w for w, _ in runs])
     cpu = median([c for _, c in runs])
+    case = f"zdpin paper (S1 + S2, {steps / 1000:.0f}k steps), wall"
     return [
-        Row("5 end to end", "zdpin paper (S1 + S2, 168k steps), wall", wall, 5.0, "s", wall / 5.0, "< 5 s", wall < 5.0),
+        Row("5 end to end", case, wall, 5.0, "s", wall / 5.0, "< 5 s", wall < 5.0),
         Row("5 end to end", "zdpin paper, CPU time (user + sys)", cpu, 5.0, "s", cpu / 5.0, "< 5 s", cpu < 5.0),
     ]
