@@ -113,7 +113,9 @@ def test_noise_series_reach_the_recording_and_the_export(planar3: Robot, tmp_pat
     _run(planar3, sinks=[Recorder.to_file(clean_path, prefix="runs/clean")])
     assert not any("signals/noise" in e or "_noise" in e for e in Rrd(clean_path).temporal)
     cols = np.load(export_timeseries(res, tmp_path / "x.npz"))
-    np.testing.assert_array_equal(cols["q_noise"], res.q_noise)
+    assert "q_noise" not in cols  # per joint, named like qdot
+    for i, name in enumerate(planar3.joint_names):
+        np.testing.assert_array_equal(cols[f"q_noise_{name}"], res.q_noise[:, i])
     np.testing.assert_array_equal(cols["noise"], res.noise)
 
 

@@ -24,6 +24,7 @@ from typing import IO, Any
 import numpy as np
 
 from zdpin.control import RunResult
+from zdpin.control.records import SERIES
 from zdpin.errors import ConfigError, ZdpinError, ZdpinWarning
 from zdpin.robot import Robot
 
@@ -307,9 +308,10 @@ def timeseries(result: RunResult, robot: Robot | None = None) -> dict[str, np.nd
 
     The columns are :meth:`RunResult.columns` (so a series declared in
     :data:`zdpin.control.records.SERIES` is exported without an edit here), with the joint values in
-    joint terms: ``q`` and ``qdot`` become one column per joint of ``robot.joint_names``,
-    ``q_<joint>`` [rad or m] (a continuous joint as one angle, never Pinocchio's (cos, sin)) and
-    ``qdot_<joint>`` [rad/s or m/s], names made column-safe by :func:`joint_column_names`.
+    joint terms: ``q`` and every series one value per velocity coordinate (``qdot``, ``q_noise``)
+    become one column per joint of ``robot.joint_names``, ``q_<joint>`` [rad or m] (a continuous
+    joint as one angle, never Pinocchio's (cos, sin)), ``qdot_<joint>`` [rad/s or m/s] and
+    ``q_noise_<joint>``, names made column-safe by :func:`joint_column_names`.
 
     Args:
         result: The run (its arrays kept).
@@ -323,13 +325,14 @@ def timeseries(result: RunResult, robot: Robot | None = None) -> dict[str, np.nd
         return cols
     names, angles = terms
     safe = joint_column_names(names)
-    qdot = _rows(result.qdot)
+    per_joint = {s.export or s.name for s in SERIES if s.width == "nv"}  # qdot, q_noise, ...: one per joint
     out: dict[str, np.ndarray] = {}
     for key, value in cols.items():
+        rows = _rows(value) if key in per_joint else None
         if key == "q":
             out.update({f"q_{n}": angles[:, i] for i, n in enumerate(safe)})
-        elif key == "qdot" and qdot.shape[1] == len(safe):
-            out.update({f"qdot_{n}": qdot[:, i] for i, n in enumerate(safe)})
+        elif rows is not None and rows.shape[1] == len(safe):
+            out.update({f"{key}_{n}": rows[:, i] for i, n in enumerate(safe)})
         else:
             out[key] = value
     return out
