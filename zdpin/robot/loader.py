@@ -60,6 +60,53 @@ def load_robot(
             a branched tree with no single tool frame (:class:`~zdpin.robot.tree.AmbiguousFrameError`).
         ConfigError: a configuration of the wrong size or with NaN/inf, an unknown task.
     """
+    entry, name, path, dirs = _source(robot, package_dirs)
+    urdf = read_urdf(path, xacro_args, dirs)
+    full = build_model(urdf)
+    task = task or (entry.task if entry else "position")
+    if task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}; choose one of: {', '.join(TASKS)}")
+    if frame:
+        frame_reason = "given"
+    elif entry is not None:
+        frame, frame_reason = entry.frame, f"the default of the named robot {name!r}"
+    else:
+        choice = choose_tool_frame(urdf)
+        frame, frame_reason = choice.frame, choice.reason
+
+    q_full, source, given_full = _full_reference(full, urdf, path, entry, name, q_reference)
+    joint_ids, locked = _locks(full, urdf, _lock_map(lock, entry), q_full, path.name)
+    model = pin.buildReducedModel(full, sorted(joint_ids), q_full) if joint_ids else full
+    robot_obj = Robot(
+        model=model,
+        frame=frame,
+        task=task,
+        urdf_path=path.resolve(),
+        package_dirs=tuple(dirs),
+        locked=locked,
+        q_reference=_reduced(model, full, q_full) if source else None,
+        name=name,
+        urdf=urdf,
+        reference_source=source,
+        frame_reason=frame_reason,
+    )
+    if q_reference is not None and not given_full:
+        robot_obj.q_reference = robot_obj.check_q(q_reference, "q_reference")
+    elif entry is None and source.startswith("SRDF") and robot_obj.q_reference is not None:
+        # a plain URDF's SRDF state is tried first, under the same full-rank test as the others
+        from zdpin.robot.reference import choose_reference
+
+        robot_obj.q_reference, robot_obj.reference_source, _ = choose_reference(
+            robot_obj, first=(source, robot_obj.q_reference)
+        )
+    _warn_missing_meshes(robot_obj, path)
+    return robot_obj
+
+
+def _source(
+    robot: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]]
+) -> tuple[KnownRobot | None, str, Path, list[Path]]:
+    """The known robot's entry (or None), the robot's name, its URDF path and the package folders."""
     entry: KnownRobot | None = None
     name = str(robot)
     path = Path(robot)
@@ -76,68 +123,42 @@ def load_robot(
     if entry is None or entry.source == "example-robot-data":
         with contextlib.suppress(RobotFileError):
             dirs.append(example_robot_data_share())
-    urdf = read_urdf(path, xacro_args, dirs)
-    full = build_model(urdf)
+    return entry, name, path, dirs
 
-    task = task or (entry.task if entry else "position")
-    if task not in TASKS:
-        raise ConfigError(f"unknown task {task!r}; choose one of: {', '.join(TASKS)}")
-    if frame:
-        frame_reason = "given"
-    elif entry is not None:
-        frame, frame_reason = entry.frame, f"the default of the named robot {name!r}"
-    else:
-        choice = choose_tool_frame(urdf)
-        frame, frame_reason = choice.frame, choice.reason
 
-    # reference configuration of the full model
+def _full_reference(
+    full: pin.Model,
+    urdf: UrdfText,
+    path: Path,
+    entry: KnownRobot | None,
+    name: str,
+    q_reference: Sequence[float] | np.ndarray | None,
+) -> tuple[np.ndarray, str, bool]:
+    """The reference configuration of the whole model, where it came from ("" : none yet), and
+    whether ``q_reference`` was given for the whole model (locked joints included)."""
     q_full = np.asarray(pin.neutral(full))
-    source = ""
     srdf = _srdf_for(path, entry)
-    lock_map = _lock_map(lock, entry)
-    given_full = False
     if q_reference is not None:
-        source = "given (q_reference)"
-        given_full = _fill_given(full, q_full, q_reference)
-    elif srdf is not None and (found := reference_from_srdf(full, urdf, srdf, entry.reference if entry else None)):
-        q_full, source = found[0], f"SRDF state {found[1]!r} of {srdf.name}"
-    elif entry is not None and entry.q_reference is not None:
+        return q_full, "given (q_reference)", _fill_given(full, q_full, q_reference)
+    if srdf is not None and (found := reference_from_srdf(full, urdf, srdf, entry.reference if entry else None)):
+        return found[0], f"SRDF state {found[1]!r} of {srdf.name}", False
+    if entry is not None and entry.q_reference is not None:
         fill_reference(full, q_full, entry)
-        source = f"the reference of the named robot {name!r}"
+        return q_full, f"the reference of the named robot {name!r}", False
+    return q_full, "", False
 
-    joint_ids, locked = _locks(full, urdf, lock_map, q_full, path.name)
-    model = pin.buildReducedModel(full, sorted(joint_ids), q_full) if joint_ids else full
 
-    q_ref: np.ndarray | None = None
-    if source:
-        q_ref = np.empty(model.nq)
-        for j in range(1, model.njoints):
-            jf = full.getJointId(model.names[j])
-            a, b = model.joints[j], full.joints[jf]
-            q_ref[a.idx_q : a.idx_q + a.nq] = q_full[b.idx_q : b.idx_q + b.nq]
-    robot_obj = Robot(
-        model=model,
-        frame=frame,
-        task=task,
-        urdf_path=path.resolve(),
-        package_dirs=tuple(dirs),
-        locked=locked,
-        q_reference=q_ref,
-        name=name,
-        urdf=urdf,
-        reference_source=source,
-        frame_reason=frame_reason,
-    )
-    if q_reference is not None and not given_full:
-        robot_obj.q_reference = robot_obj.check_q(q_reference, "q_reference")
-    elif entry is None and source.startswith("SRDF") and robot_obj.q_reference is not None:
-        # a plain URDF's SRDF state is tried first, under the same full-rank test as the others
-        from zdpin.robot.reference import choose_reference
+def _reduced(model: pin.Model, full: pin.Model, q_full: np.ndarray) -> np.ndarray:
+    """The part of a configuration of the whole model that the reduced (locked) model keeps."""
+    q = np.empty(model.nq)
+    for j in range(1, model.njoints):
+        a, b = model.joints[j], full.joints[full.getJointId(model.names[j])]
+        q[a.idx_q : a.idx_q + a.nq] = q_full[b.idx_q : b.idx_q + b.nq]
+    return q
 
-        robot_obj.q_reference, robot_obj.reference_source, _ = choose_reference(
-            robot_obj, first=(source, robot_obj.q_reference)
-        )
-    missing = robot_obj.missing_meshes()
+
+def _warn_missing_meshes(robot: Robot, path: Path) -> None:
+    missing = robot.missing_meshes()
     if missing:
         shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
         warnings.warn(
@@ -145,9 +166,8 @@ def load_robot(
             "viewers will not show them (add the folder that holds their package with --package-dir DIR, "
             "package_dirs= in Python, or ROS_PACKAGE_PATH)",
             ZdpinWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
-    return robot_obj
 
 
 def _srdf_for(path: Path, entry: KnownRobot | None) -> Path | None:
