@@ -65,11 +65,12 @@ def planar_chain(n: int, folder: Path) -> Any:
     return load_robot(path, task="planar", q_reference=q0)
 
 
-def options(duration: float, kappa: float, **kw: Any) -> Any:
-    """RunOptions at τ = 1 ms, no progress bar."""
+def options(duration: float, kappa: float, solver: Any = None, **kw: Any) -> Any:
+    """RunOptions at τ = 1 ms, no progress bar (a solver object brings its own τ: pass it as ``solver``)."""
     from zdpin.control import RunOptions
 
-    return RunOptions(tau=TAU, duration=duration, kappa=kappa, progress=False, **kw)
+    tau = TAU if solver is None or isinstance(solver, str) else None
+    return RunOptions(tau=tau, duration=duration, kappa=kappa, progress=False, **kw)
 
 
 def gain_options(name: str, h: float = 0.3) -> dict[str, Any]:

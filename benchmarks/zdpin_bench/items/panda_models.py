@@ -102,7 +102,7 @@ def _errors(robot: Any, path: Any, solver: Any, duration: float, kappa: float = 
     """Max ‖ε‖ [m], its time [s] and the max ‖ε‖ after t = 1 s [m] of one run."""
     from zdpin.control import run
 
-    opts = cases.options(duration, kappa, joint_update="second-order", feedforward="displacement")
+    opts = cases.options(duration, kappa, solver, joint_update="second-order", feedforward="displacement")
     res = run(robot, path, solver, q0=robot.q_reference, options=opts)
     assert res.status == "ok", res.error
     late = float(res.error_norm[res.t > 1.0].max())
