@@ -51,7 +51,9 @@ class TickSettings:
         velocity_limit: Joint velocity limits (nv) or None.
         nullspace: Whether a null-space vector z is passed.
         eps_given: A pose task: the caller passes f = [p, pin.log3(R)] and the tick computes ε.
-        integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only).
+        integrate: Whether the tick itself steps q ← q + τθ̇ (revolute/prismatic chains only; the
+            flag lives in ``S[INTEG]``: :class:`~zdpin.kernels.CompiledTick` sets it only inside
+            ``run_ticks`` and refuses settings with it).
         second_order: The second-order joint update: :func:`tick` returns NEED_CORRECTION with
             θ̇⁰ in "v", the caller passes J̇(θ_k, θ̇⁰) to :func:`correct` (``docs/theory.md#second-order-update``).
         residual_every: Check ‖J X − I‖_F ≤ ``residual_limit`` at every tick k with k % this == 0

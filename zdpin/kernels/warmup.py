@@ -52,7 +52,7 @@ def fill() -> float:
         warnings.simplefilter("ignore", ZdpinWarning)
         opts = RunOptions(duration=0.003, progress=False, engine="numba", joint_update="second-order")
         run(robot, path, "edtzd-k", q0=q0, options=opts)
-        tick = CompiledTick(robot, make_solver("pinv", tau=opts.tau), TickSettings(tau=opts.tau, steps=10))
+        tick = CompiledTick(robot, make_solver("pinv", tau=opts.period), TickSettings(tau=opts.period, steps=10))
         tick.reset(q0)
         tick.step(q0, robot.fk(q0), np.zeros(robot.m))
     return time.perf_counter() - t0
