@@ -23,7 +23,6 @@ from zdpin.diagnostics import Residuals
 from zdpin.errors import ConfigError, DivergenceError, StateError, ZdpinWarning
 from zdpin.paths import Circle, Square
 from zdpin.recording import (
-    STEP,
     TIME,
     Recorder,
     close_recording,
@@ -40,12 +39,10 @@ from zdpin.recording._urdf import JointSet, _urdf_joints
 from zdpin.robot import Robot
 
 PREFIX = "runs/tdtzd-u"
-#: Every series a Recorder logs per step, and its number of values per row (None: task/joint sized).
+TAU = 1e-3  # of every run here
+#: Every series a Recorder logs at every step.
 SERIES = [
     "ee",
-    "trace",
-    "target",
-    "error/norm",
     "error/log10_norm",
     "error/eps",
     "joints/q",
@@ -55,6 +52,9 @@ SERIES = [
     "diagnostics/command",
     "joints/limit_margin",
 ]
+#: The 3-D drawings, logged once they have moved a visible amount (1 mm, 1 mrad by default).
+DRAWINGS = ["trace", "target"]
+JOINTS = [f"robot/joints/joint{i}" for i in range(1, 6)]  # planar5's
 
 
 def assert_f32(actual: Any, desired: Any, err_msg: str = "") -> None:
@@ -63,9 +63,13 @@ def assert_f32(actual: Any, desired: Any, err_msg: str = "") -> None:
 
 
 class Rrd:
-    """Chunks of a saved recording, grouped by entity: static batches and temporal rows by step."""
+    """Chunks of a saved recording, grouped by entity: static batches and temporal rows by time.
 
-    def __init__(self, path: Path) -> None:
+    Steps are t / τ (the recording has one timeline, ``time``).
+    """
+
+    def __init__(self, path: Path, tau: float = TAU) -> None:
+        self.tau = tau
         reader = rr.chunk.RrdReader(path)
         self.recordings = reader.recordings()
         self.blueprints = reader.blueprints()
@@ -74,7 +78,7 @@ class Rrd:
         for chunk in reader.stream():
             batch = chunk.to_record_batch()
             (self.static if chunk.is_static else temporal)[chunk.entity_path].append(batch)
-        self.temporal = {e: pa.Table.from_batches(b).sort_by(STEP) for e, b in temporal.items()}
+        self.temporal = {e: pa.Table.from_batches(b).sort_by(TIME) for e, b in temporal.items()}
 
     def entity(self, name: str) -> pa.Table:
         return self.temporal["/" + name]
@@ -83,7 +87,11 @@ class Rrd:
         return np.array(self.entity(name).column(column).to_pylist(), dtype=float)
 
     def steps(self, name: str) -> np.ndarray:
-        return np.array(self.entity(name).column(STEP).to_pylist())
+        return self._steps(self.entity(name))
+
+    def _steps(self, table: pa.Table) -> np.ndarray:
+        ns = np.array(table.column(TIME).cast(pa.int64()).to_pylist(), dtype=float)
+        return np.rint(ns / (1e9 * self.tau)).astype(np.int64)
 
     def static_columns(self, name: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -96,7 +104,7 @@ class Rrd:
         return [
             (s, lvl[0], txt[0])
             for s, lvl, txt in zip(
-                t.column(STEP).to_pylist(),
+                self._steps(t).tolist(),
                 t.column("TextLog:level").to_pylist(),
                 t.column("TextLog:text").to_pylist(),
                 strict=True,
@@ -149,9 +157,9 @@ def test_every_series_has_one_row_per_step(planar_run: tuple[RunResult, Rrd]) ->
         np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(n), err_msg=name)
         ns = np.array(rrd.entity(f"{PREFIX}/{name}").column(TIME).cast(pa.int64()).to_pylist())
         np.testing.assert_array_equal(ns, np.round(1e9 * result.t).astype(np.int64), err_msg=name)
-    # nothing else per step but the joints (one row per joint and step) and the events
+    # nothing else but the drawings, one entity per moving joint, and the events
     logged = {e.strip("/") for e in rrd.temporal}
-    expected = {f"{PREFIX}/{s}" for s in SERIES} | {f"{PREFIX}/robot/joints", f"{PREFIX}/events"}
+    expected = {f"{PREFIX}/{s}" for s in SERIES + DRAWINGS + JOINTS} | {f"{PREFIX}/events"}
     assert logged == expected
 
 
@@ -162,12 +170,13 @@ def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult
     def scalars(name: str) -> np.ndarray:
         return rrd.values(f"{P}/{name}", "Scalars:scalars")
 
-    # float64 series are exact
-    np.testing.assert_array_equal(scalars("error/norm")[:, 0], result.error_norm)
+    # float64 series are exact; ‖ε‖ is the norm of ε
     np.testing.assert_array_equal(scalars("error/eps"), result.eps)
+    np.testing.assert_allclose(np.linalg.norm(scalars("error/eps"), axis=1), result.error_norm, rtol=1e-15)
     np.testing.assert_array_equal(scalars("joints/q"), planar5.joint_angles(result.q))
     np.testing.assert_array_equal(scalars("joints/qdot"), result.qdot)
-    names = [r for r in Residuals._fields if r != "pinv_error"]
+    names = [r for r in Residuals._fields if r not in ("pinv_error", "penrose2")]  # penrose2 is zd
+    np.testing.assert_array_equal(result.residuals["penrose2"], result.residuals["zd"])
     residuals = np.column_stack([result.residuals[r] for r in names])
     np.testing.assert_array_equal(scalars("diagnostics/residuals"), residuals)
     cond = np.column_stack([result.sigma_min, result.manipulability])
@@ -180,8 +189,8 @@ def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult
     target = np.column_stack([result.r_d, np.full(len(result.r_d), z)])
     positions = "Points3D:positions"
     assert_f32(rrd.values(f"{P}/ee", positions)[:, 0], ee)
-    assert_f32(rrd.values(f"{P}/trace", positions)[:, 0], ee)
-    assert_f32(rrd.values(f"{P}/target", positions)[:, 0], target)
+    for name, points in (("trace", ee), ("target", target)):  # the drawings at the steps they were logged
+        assert_f32(rrd.values(f"{P}/{name}", positions)[:, 0], points[rrd.steps(f"{P}/{name}")])
     # the command: velocity scale, damped flag, null-space velocity norm; the joint-limit margins
     command = np.column_stack([result.scale, result.damped.astype(float), np.zeros(result.scale.size)])
     np.testing.assert_array_equal(scalars("diagnostics/command"), command)
@@ -207,16 +216,52 @@ def test_static_path_settings_and_planar_geometry(planar5: Robot, planar_run: tu
     assert {"Cylinders3D", "Ellipsoids3D"} <= kinds
 
 
-def test_each_moving_joint_has_one_transform_per_step(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
+def _lag(logged: np.ndarray, values: np.ndarray, euclidean: bool) -> np.ndarray:
+    """Per step, how far the drawing (its last logged value at or before the step) is from the run."""
+    held = values[logged][np.searchsorted(logged, np.arange(len(values)), side="right") - 1]
+    diff = values - held
+    return np.linalg.norm(diff, axis=1) if euclidean else np.abs(diff).max(axis=1)
+
+
+def test_drawings_follow_the_run_within_their_tolerance(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = planar_run
-    joints = rrd.entity(f"{PREFIX}/robot/joints")
-    child = joints.column("Transform3D:child_frame").to_pylist()
-    steps = np.array(joints.column(STEP).to_pylist())
-    links = [f"{PREFIX}/link{i}" for i in range(1, 6)]
-    assert sorted({c[0] for c in child}) == links
-    for link in links:
-        mine = np.array([c[0] == link for c in child])
-        np.testing.assert_array_equal(steps[mine], np.arange(result.steps + 1))
+    n = result.steps + 1
+    z = planar5.placement(result.q[0]).translation[2]
+    ee = np.column_stack([result.f, np.full(n, z)])
+    target = np.column_stack([result.r_d, np.full(n, z)])
+    for name, points, last in (("trace", ee, False), ("target", target, True)):
+        steps = rrd.steps(f"{PREFIX}/{name}")
+        assert steps[0] == 0 and (steps[-1] == n - 1 or not last) and 1 < steps.size < n, name
+        assert _lag(steps, points, euclidean=True).max() <= 1e-3 + 1e-7, name  # float32 positions
+    angles = planar5.joint_angles(result.q)
+    steps = rrd.steps(f"{PREFIX}/{JOINTS[0]}")
+    assert steps[0] == 0 and steps[-1] == n - 1 and steps.size < n
+    assert _lag(steps, angles, euclidean=False).max() <= 1e-3 + 1e-12
+    for joint in JOINTS:  # every joint at the same steps
+        np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{joint}"), steps, err_msg=joint)
+
+
+def test_zero_tolerances_log_the_drawings_at_every_step(planar5: Robot, tmp_path: Path) -> None:
+    path = tmp_path / "every.rrd"
+    recorder = Recorder.to_file(path, trace_spacing=0, robot_tolerance=0)
+    result = _run(planar5, _square(planar5), [recorder], duration=0.05)
+    rrd = Rrd(path)
+    for name in DRAWINGS + JOINTS:
+        np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(result.steps + 1), err_msg=name)
+    with pytest.raises(ConfigError, match="trace_spacing"):
+        Recorder(open_recording(), trace_spacing=-1.0)
+    with pytest.raises(ConfigError, match="robot_tolerance"):
+        Recorder(open_recording(), robot_tolerance=math.nan)
+
+
+def test_each_moving_joint_is_one_entity_with_its_urdf_frames(planar_run: tuple[RunResult, Rrd]) -> None:
+    _, rrd = planar_run
+    for i, joint in enumerate(JOINTS, start=1):
+        table = rrd.entity(f"{PREFIX}/{joint}")
+        parent = {c[0] for c in table.column("Transform3D:parent_frame").to_pylist()}
+        child = {c[0] for c in table.column("Transform3D:child_frame").to_pylist()}
+        assert child == {f"{PREFIX}/link{i}"}  # the viewer reads the frames of each row
+        assert parent == {f"{PREFIX}/{'base_link' if i == 1 else f'link{i - 1}'}"}
     # the fixed tip joint is static, the URDF root is attached to the run's own entity frame
     tip = rrd.static_columns(f"{PREFIX}/robot/static/end_effector_joint")
     assert tip["Transform3D:child_frame"] == [f"{PREFIX}/end_effector"]
@@ -260,24 +305,23 @@ def test_panda_meshes_resolved_and_collision_left_out(panda_run: tuple[RunResult
 def test_panda_joint_transform_equals_pinocchio_placement(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = panda_run
     P = PREFIX
-    joints = rrd.entity(f"{P}/robot/joints")
-    steps = np.array(joints.column(STEP).to_pylist())
-    child = [c[0] for c in joints.column("Transform3D:child_frame").to_pylist()]
-    parent = [c[0] for c in joints.column("Transform3D:parent_frame").to_pylist()]
-    translation = np.array([t[0] for t in joints.column("Transform3D:translation").to_pylist()])
-    quaternion = np.array([q[0] for q in joints.column("Transform3D:quaternion").to_pylist()])
-    assert len(set(child)) == 7
-    for link in set(child):
-        assert np.count_nonzero(np.array(child) == link) == result.steps + 1
+    joints = [e.strip("/") for e in rrd.temporal if e.startswith(f"/{P}/robot/joints/")]
+    assert len(joints) == 7
     model, data = panda.model, panda.model.createData()
-    for k in (0, 37, result.steps):
-        pin.framesForwardKinematics(model, data, result.q[k])
-        for i in np.flatnonzero(steps == k):
-            a, b = parent[i].removeprefix(f"{P}/"), child[i].removeprefix(f"{P}/")
-            M = data.oMf[model.getFrameId(a)].inverse() * data.oMf[model.getFrameId(b)]
+    for entity in joints:
+        table = rrd.entity(entity)
+        steps = rrd.steps(entity)
+        assert steps[0] == 0 and steps[-1] == result.steps
+        (parent,) = {c[0].removeprefix(f"{P}/") for c in table.column("Transform3D:parent_frame").to_pylist()}
+        (child,) = {c[0].removeprefix(f"{P}/") for c in table.column("Transform3D:child_frame").to_pylist()}
+        translation = np.array([t[0] for t in table.column("Transform3D:translation").to_pylist()])
+        quaternion = np.array([q[0] for q in table.column("Transform3D:quaternion").to_pylist()])
+        for i in (0, steps.size // 2, steps.size - 1):
+            pin.framesForwardKinematics(model, data, result.q[steps[i]])
+            M = data.oMf[model.getFrameId(parent)].inverse() * data.oMf[model.getFrameId(child)]
             R = pin.Quaternion(*quaternion[i][[3, 0, 1, 2]]).normalized().toRotationMatrix()
-            assert_f32(translation[i], M.translation, err_msg=b)
-            np.testing.assert_allclose(R, M.rotation, atol=2e-6, err_msg=b)
+            assert_f32(translation[i], M.translation, err_msg=child)
+            np.testing.assert_allclose(R, M.rotation, atol=2e-6, err_msg=child)
 
 
 def test_panda_locked_fingers_stay_at_their_value(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
@@ -339,8 +383,8 @@ def test_a_failing_sink_leaves_a_readable_rrd(planar5: Robot, tmp_path: Path, re
     rrd = Rrd(path)
     for name in SERIES:
         np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(k), err_msg=name)
-    norm = rrd.values(f"{PREFIX}/error/norm", "Scalars:scalars")[:, 0]
-    np.testing.assert_array_equal(norm, result.error_norm[:k])
+    eps = rrd.values(f"{PREFIX}/error/eps", "Scalars:scalars")
+    np.testing.assert_array_equal(eps, result.eps[:k])
     last = rrd.texts(f"{PREFIX}/events")[-1]
     assert last[:2] == (k - 1, "ERROR") and "run failed" in last[2] and "stop at step 150" in last[2]
 
@@ -363,7 +407,7 @@ def test_divergence_is_logged_and_the_steps_before_kept(planar5: Robot, tmp_path
     k = result.steps_done
     assert 0 < k < 100  # diverged inside the first block: the partial block was handed over
     rrd = Rrd(path)
-    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/error/norm"), np.arange(k))
+    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/error/eps"), np.arange(k))
     texts = rrd.texts(f"{PREFIX}/events")
     divergence = [t for t in texts if t[2].startswith("divergence:")]
     assert len(divergence) == 1 and divergence[0][1] == "ERROR"
@@ -387,10 +431,13 @@ def test_several_runs_share_one_recording(planar5: Robot, tmp_path: Path) -> Non
     rrd = Rrd(path)
     assert len(rrd.recordings) == 1
     for prefix, result in results.items():
-        norm = rrd.values(f"{prefix}/error/norm", "Scalars:scalars")[:, 0]
-        np.testing.assert_array_equal(norm, result.error_norm)
-        joints = rrd.entity(f"{prefix}/robot/joints")
-        frames = {c[0] for c in joints.column("Transform3D:child_frame").to_pylist()}
+        eps = rrd.values(f"{prefix}/error/eps", "Scalars:scalars")
+        np.testing.assert_array_equal(eps, result.eps)
+        frames = {
+            c[0]
+            for joint in JOINTS
+            for c in rrd.entity(f"{prefix}/{joint}").column("Transform3D:child_frame").to_pylist()
+        }
         assert frames == {f"{prefix}/link{i}" for i in range(1, 6)}  # each run its own robot
         assert any(e.startswith(f"/{prefix}/robot/planar5/visual_geometries") for e in rrd.static)
     assert runs_in(path) == ["cmp/zd", "cmp/pinv"]
@@ -458,7 +505,7 @@ def test_open_recording_from_the_standard_cli_flags(planar5: Robot, tmp_path: Pa
     args = parser.parse_args(["--save", str(tmp_path / "cli.rrd")])
     rec = open_recording_from_args(args)
     _run(planar5, _square(planar5), [Recorder(rec, close=True)], duration=0.01)
-    assert Rrd(tmp_path / "cli.rrd").steps(f"{PREFIX}/error/norm").tolist() == list(range(11))
+    assert Rrd(tmp_path / "cli.rrd").steps(f"{PREFIX}/error/eps").tolist() == list(range(11))
 
 
 def test_default_blueprint_needs_a_run() -> None:

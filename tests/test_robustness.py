@@ -214,7 +214,7 @@ def test_divergence_in_the_cli_keeps_json_and_recording(tmp_path: Path, capsys: 
     assert record["status"] == "diverged" and record["steps"] > 0
     from zdpin.recording import read_scalar_rows
 
-    assert read_scalar_rows(out_rrd, "run/error/norm") == record["steps"] + 1
+    assert read_scalar_rows(out_rrd, "run/error/eps") == record["steps"] + 1
 
 
 # -- outputs --------------------------------------------------------------------------------------------
@@ -276,7 +276,7 @@ def test_ctrl_c_saves_partial_outputs(tmp_path: Path) -> None:
     assert record["status"] == "interrupted" and 0 < record["steps"] < 2_000_000
     from zdpin.recording import read_scalar_rows
 
-    assert read_scalar_rows(out_rrd, "run/error/norm") == record["steps"] + 1  # the partial recording
+    assert read_scalar_rows(out_rrd, "run/error/eps") == record["steps"] + 1  # the partial recording
     assert not list(tmp_path.glob(".*partial*"))  # moved to its name
 
 
@@ -333,7 +333,7 @@ def test_every_signal_at_every_phase_leaves_agreeing_outputs(tmp_path: Path, pha
     record = json.loads((tmp_path / "r.json").read_text())
     from zdpin.recording import read_scalar_rows
 
-    rows = read_scalar_rows(tmp_path / "r.rrd", "run/error/norm")
+    rows = read_scalar_rows(tmp_path / "r.rrd", "run/error/eps")
     assert rows == record["steps_done"]  # the JSON and the recording hold the same steps
     assert np.load(tmp_path / "r.npz")["t"].size == record["steps_done"]
     if phase == "end":  # the run had finished: it is complete, the command was interrupted after
@@ -404,7 +404,7 @@ def test_a_failing_recorder_send_loses_no_step(planar3: Robot, tmp_path: Path) -
         run(planar3, path, "pinv", options=RunOptions(duration=1.0, block=100, progress=False), sinks=[rec])
     result = info.value.result  # type: ignore[attr-defined]
     assert result.status == "interrupted"
-    for entity in ("error/norm", "error/eps", "joints/q"):  # before, at and after the interrupted send
+    for entity in ("error/log10_norm", "error/eps", "joints/q"):  # before, at and after the interrupted send
         assert read_scalar_rows(tmp_path / "r.rrd", f"runs/pinv/{entity}") == result.steps_done == 200
 
 
@@ -592,4 +592,4 @@ def test_a_saved_recording_behind_a_symlink_replaces_the_target(tmp_path: Path) 
     assert link.is_symlink() and target.stat().st_size > 3
     from zdpin.recording import read_scalar_rows
 
-    assert read_scalar_rows(link, "run/error/norm") == 101
+    assert read_scalar_rows(link, "run/error/eps") == 101

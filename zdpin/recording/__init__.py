@@ -3,17 +3,19 @@
 The only module of zdpin that imports rerun. A :class:`Recorder` is a sink of the MVN loop
 (:func:`zdpin.control.run`): it logs the robot's URDF, the desired path and the settings once
 (static), then sends each block of steps with ``send_columns`` (a few calls per block, not one
-``log`` per step) on a ``time`` timeline [s] and a ``step`` timeline, so a connected viewer fills
-in while the run goes.
+``log`` per step, columns made without per-step Python) on the ``time`` timeline [s] (step k at
+t = k τ), so a connected viewer fills in while the run goes.
 
 Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
 
     P/robot/...               URDF visuals, fixed and locked joints (static)
-    P/robot/joints            each moving joint's Transform3D (URDF frames) at every step
+    P/robot/joints/<joint>    each moving joint's Transform3D: URDF frame names and fixed part
+                              static, per step only what moves (quaternion, or translation)
     P/path                    desired path (static line strip)
-    P/trace, P/ee, P/target   end-effector trace (shown up to the time cursor), current tip, target
-    P/error/norm, P/error/eps ‖ε‖ [m] and ε per axis
-    P/error/log10_norm        log10 ‖ε‖ (Rerun 0.41 plots have no log axis)
+    P/ee, P/target            current tip and target, every step
+    P/trace                   the tip's trace, shown up to the time cursor (a point per mm of path)
+    P/error/log10_norm        log10 ‖ε‖ (Rerun plots have no log axis; ‖ε‖ itself is the norm of ε)
+    P/error/eps               ε per axis [m]
     P/joints/q, P/joints/qdot one series per moving joint [rad, rad/s]
     P/diagnostics/residuals   the solver residuals of zdpin.diagnostics
     P/diagnostics/conditioning σ_min(J), manipulability
@@ -35,7 +37,7 @@ import os
 # log lines about the same failure (its file sink and stream flush) are off unless RUST_LOG is set.
 os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
-from zdpin.recording._common import APPLICATION_ID, STEP, TIME, View, run_label
+from zdpin.recording._common import APPLICATION_ID, TIME, View, run_label
 from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
 from zdpin.recording._recorder import Recorder
 from zdpin.recording._runs import close as close_recording
@@ -49,7 +51,6 @@ from zdpin.recording._streams import wait_for_viewers as wait_for_viewers
 
 __all__ = [
     "APPLICATION_ID",
-    "STEP",
     "TIME",
     "Recorder",
     "View",

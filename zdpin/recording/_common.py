@@ -10,9 +10,9 @@ from zdpin.errors import ConfigError
 
 Array = np.ndarray
 
-#: Timelines every step is logged on.
-TIME = "time"  # duration [s]
-STEP = "step"  # sequence k = 0 … N
+#: The timeline every step is logged on: t_k = k τ, a duration [s]. (There is no step timeline: the
+#: step k is t/τ, and a second index column would cost more per row than most series' values.)
+TIME = "time"
 
 APPLICATION_ID = "zdpin"
 #: Also recorded when the arm has joints with position limits: distance to the nearest limit [rad or m].

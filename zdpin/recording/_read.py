@@ -8,10 +8,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from zdpin.errors import ConfigError
-from zdpin.recording._common import STEP, Array, View
+from zdpin.recording._common import TIME, Array, View
 from zdpin.recording._streams import default_blueprint
 
 if TYPE_CHECKING:
@@ -26,25 +27,44 @@ def runs_in(rrd_path: str | os.PathLike[str]) -> list[str]:
 def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, Array]:
     """A scalar series of a saved recording: the steps k (n,) and the values (n, series), by step.
 
+    The steps are t / τ, with τ the time step recorded in the settings of the run the entity
+    belongs to.
+
     Args:
         rrd_path: An ``.rrd`` file.
-        entity: Entity path, e.g. ``runs/tdtzd-u/error/norm``.
+        entity: Entity path, e.g. ``runs/tdtzd-u/error/eps``.
+
+    Raises:
+        ConfigError: the series has rows but no run of the file holds it (no τ to count steps with).
     """
     target = "/" + entity.strip("/")
-    steps: list[int] = []
+    times: list[int] = []
     values: list[list[float]] = []
+    taus: dict[str, float] = {}  # run prefix → τ [s]
     for chunk in rr.chunk.RrdReader(Path(rrd_path)).stream():
-        if chunk.entity_path != target or chunk.is_static:
+        path = chunk.entity_path
+        if path.startswith("/__properties/") and path.endswith(".settings"):
+            with contextlib.suppress(KeyError, TypeError, ValueError, IndexError):
+                row = chunk.to_record_batch().to_pylist()[-1]
+                taus[str(row["prefix"][0])] = float(row["tau"][0])
+            continue
+        if path != target or chunk.is_static:
             continue
         batch = chunk.to_record_batch()
-        if "Scalars:scalars" not in batch.schema.names or STEP not in batch.schema.names:
+        if "Scalars:scalars" not in batch.schema.names or TIME not in batch.schema.names:
             continue
-        steps.extend(batch.column(STEP).to_pylist())
+        times.extend(batch.column(TIME).cast(pa.int64()).to_pylist())
         values.extend(batch.column("Scalars:scalars").to_pylist())
-    if not steps:
+    if not times:
         return np.zeros(0, dtype=np.int64), np.zeros((0, 0))
+    runs = [p for p in taus if target.startswith(f"/{p}/")]
+    if not runs:
+        recorded = ", ".join(taus) or "none"
+        raise ConfigError(f"{entity!r} belongs to none of the runs recorded in {rrd_path} (runs: {recorded})")
+    tau_ns = 1e9 * taus[max(runs, key=len)]
+    steps = np.rint(np.asarray(times, dtype=float) / tau_ns).astype(np.int64)
     order = np.argsort(steps, kind="stable")
-    return np.asarray(steps, dtype=np.int64)[order], np.array(values, dtype=float)[order]
+    return steps[order], np.array(values, dtype=float)[order]
 
 
 def read_scalar_rows(rrd_path: str | os.PathLike[str], entity: str) -> int:

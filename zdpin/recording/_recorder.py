@@ -13,13 +13,13 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.nullspace import limit_margins, limited_joints
-from zdpin.recording._common import APPLICATION_ID, MARGINS, STEP, TIME, Array, check_prefix, run_label
+from zdpin.recording import _columns as columns
+from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, Array, check_prefix, run_label
 from zdpin.recording._runs import close, is_closed, recorded_runs
 from zdpin.recording._streams import default_blueprint, flush_recording, open_recording
 from zdpin.recording._urdf import JointSet, log_robot
@@ -48,6 +48,7 @@ _EVENT_LEVEL = {
     "damped-start": rr.TextLogLevel.WARN,
     "reanchor": rr.TextLogLevel.WARN,
 }
+_RESIDUAL_LABEL = {"zd": "zd = penrose2"}
 #: The run's series this recorder draws in its own entities (below); any other series of
 #: :data:`zdpin.control.SERIES` is recorded as it is under ``P/signals/<name>`` (a new signal needs no edit here).
 _DRAWN = frozenset(
@@ -55,7 +56,6 @@ _DRAWN = frozenset(
     | {"nullspace_norm", "rdot_d"}
 )
 _SCALAR_SERIES = (
-    "error/norm",
     "error/log10_norm",
     "error/eps",
     "joints/q",
@@ -64,6 +64,52 @@ _SCALAR_SERIES = (
     "diagnostics/conditioning",
     "diagnostics/command",
 )
+
+
+def _times(t: Array) -> rr.TimeColumn:
+    """The ``time`` index of steps at times ``t`` [s], to the nearest ns (Rerun's own cast truncates)."""
+    return rr.TimeColumn(TIME, duration=np.round(np.asarray(t, dtype=float) * 1e9).astype("timedelta64[ns]"))
+
+
+class _Thinning:
+    """Which steps a 3-D drawing is logged at, so that it never lags the run by more than ``spacing``.
+
+    The first step, then each one at which it has moved a further ``spacing`` (the running sum of
+    its motion per step, carried from one send to the next), and, with ``keep_last``, the last step
+    of every send. Between two logged steps the drawing is never more than ``spacing`` from where
+    the run was; 0 keeps every step.
+
+    Args:
+        spacing: How far the drawing may lag [m, or rad for joints].
+        euclidean: Motion per step as the Euclidean norm of the change of a row (a point), else as
+            its largest absolute entry (joint values: every joint within ``spacing``).
+        keep_last: Also keep the last step of every send (the pose shown when a run stops is exact).
+    """
+
+    def __init__(self, spacing: float, euclidean: bool, keep_last: bool) -> None:
+        self.spacing, self.euclidean, self.keep_last = spacing, euclidean, keep_last
+        self.prev: Array | None = None  # the row of the last step sent
+        self.along = 0.0  # motion since the last logged step
+
+    def rows(self, values: Array) -> Array:
+        """Indices of the rows of ``values`` (n, d) to log."""
+        n = values.shape[0]
+        if n == 0:
+            return np.zeros(0, dtype=np.int64)
+        if self.spacing <= 0:
+            return np.arange(n)
+        first = self.prev is None
+        change = np.diff(values, axis=0, prepend=values[:1] if self.prev is None else self.prev[None])
+        moved = np.linalg.norm(change, axis=1) if self.euclidean else np.abs(change).max(axis=1, initial=0.0)
+        total = self.along + np.cumsum(moved)
+        level = np.floor(total / self.spacing)
+        keep = np.diff(level, prepend=0.0) > 0
+        keep[0] |= first
+        self.along = float(total[-1] - level[-1] * self.spacing)
+        if self.keep_last:
+            keep[-1], self.along = True, 0.0
+        self.prev = np.array(values[-1], dtype=float)
+        return np.flatnonzero(keep)
 
 
 def _is_integer(value: object) -> bool:
@@ -92,6 +138,13 @@ class Recorder(Sink):
             or this long [s] after the last send, whichever first (fewer, larger ``send_columns``
             calls; a connected viewer still fills in several times a second). The end of the
             run, also a failed one, sends the rest.
+        trace_spacing: The end-effector trace and the target marker (drawings: ``P/ee`` has the tip at
+            every step, ``P/path`` the desired path) keep a point each time they have gone this far
+            [m], the target also at the end of every send; 0 keeps every step.
+        robot_tolerance: The drawn robot's joint transforms are logged once the joints have moved
+            this much [rad or m] since the last logged pose, and at the end of every send, so the
+            drawing is never further than this from any step (``P/joints/q`` has every step); 0
+            logs every step.
 
     Example:
         >>> rec = Recorder.to_file("run.rrd")  # doctest: +SKIP
@@ -109,6 +162,8 @@ class Recorder(Sink):
         path_samples: int = 100_000,
         flush_steps: int = 5000,
         flush_seconds: float = 0.2,
+        trace_spacing: float = 1e-3,
+        robot_tolerance: float = 1e-3,
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
             raise ConfigError(f"recording must be a rerun.RecordingStream, got {type(recording).__name__}")
@@ -122,6 +177,10 @@ class Recorder(Sink):
             raise ConfigError(f"flush_steps must be an integer >= 1, got {flush_steps!r}")
         if not (_is_real(flush_seconds) and math.isfinite(flush_seconds) and flush_seconds >= 0):
             raise ConfigError(f"flush_seconds must be a finite value >= 0, got {flush_seconds!r}")
+        if not (_is_real(trace_spacing) and math.isfinite(trace_spacing) and trace_spacing >= 0):
+            raise ConfigError(f"trace_spacing must be a finite length >= 0 [m], got {trace_spacing!r}")
+        if not (_is_real(robot_tolerance) and math.isfinite(robot_tolerance) and robot_tolerance >= 0):
+            raise ConfigError(f"robot_tolerance must be a finite value >= 0 [rad or m], got {robot_tolerance!r}")
         self.recording = recording
         self.prefix = check_prefix(prefix) if prefix is not None else None
         self.log_robot = robot
@@ -130,6 +189,8 @@ class Recorder(Sink):
         self.path_samples = int(path_samples)
         self.flush_steps = int(flush_steps)
         self.flush_seconds = float(flush_seconds)
+        self.trace_spacing = float(trace_spacing)
+        self.robot_tolerance = float(robot_tolerance)
         self.steps_logged = 0  #: steps sent to the recording so far
         self._pending: list[dict[str, Array]] = []
         self._pending_k0 = 0
@@ -139,7 +200,11 @@ class Recorder(Sink):
         self._started = False
         self._closed = False
         self._events_logged = 0
-        self._frames: dict[int, tuple[pa.Array, pa.Array]] = {}
+        self._thin = {  # the 3-D drawings logged at a spatial resolution, not every step
+            "trace": _Thinning(self.trace_spacing, euclidean=True, keep_last=False),
+            "target": _Thinning(self.trace_spacing, euclidean=True, keep_last=True),
+            "robot": _Thinning(self.robot_tolerance, euclidean=False, keep_last=True),
+        }
         self._batch: tuple[dict[str, Array], set[str]] | None = None  # the send under way
 
     @classmethod
@@ -192,8 +257,10 @@ class Recorder(Sink):
         ]
         self._signal_entities = tuple(f"signals/{name}" for name in self._other_series)
         self._label = run_label(self._P)
-        # pinv_error is only computed on request (an SVD per step)
-        self._residual_names = [r for r in RESIDUAL_NAMES if r != "pinv_error" or info.options.pinv_error]
+        # pinv_error is only computed on request (an SVD per step); penrose2 is zd, ‖X J X − X‖, recorded once
+        self._residual_names = [
+            r for r in RESIDUAL_NAMES if r != "penrose2" and (r != "pinv_error" or info.options.pinv_error)
+        ]
         self._log_settings(info)
         self._joints = JointSet([])
         self._joint_columns: list[int] = []  # column of each animated joint in joint_angles(q)
@@ -226,19 +293,17 @@ class Recorder(Sink):
         if self._closed:
             return
         n = len(block)
-        err = np.array(block.error_norm, dtype=float)
         part = {  # copies: the loop reuses its block buffers
             "t": np.array(block.t, dtype=float),
             "ee": self._coords(block.f),
             "target": self._coords(block.r_d),
-            "error/norm": err,
-            "error/log10_norm": np.log10(np.maximum(err, _LOG10_FLOOR)),
+            "error/log10_norm": np.log10(np.maximum(block.error_norm, _LOG10_FLOOR)),
             "error/eps": np.array(block.eps, dtype=float),
             "joints/q": self._robot.joint_angles(block.q),  # one angle per joint
             "joints/qdot": np.array(block.qdot, dtype=float),
             "diagnostics/residuals": self._residuals(block),
             "diagnostics/conditioning": np.column_stack([block.sigma_min, block.manipulability]),
-            "diagnostics/command": np.column_stack([block.scale, block.damped.astype(float), nullspace_norm(block)]),
+            "diagnostics/command": np.column_stack([block.scale, block.damped, nullspace_norm(block)]),
         }
         if self._limited:
             part[MARGINS] = self._margins(block.q)
@@ -255,7 +320,7 @@ class Recorder(Sink):
             self._send()
 
     def _send(self) -> None:
-        """Send the gathered steps: one ``send_columns`` call per entity.
+        """Send the gathered steps: one ``send_columns`` call per entity, columns made without a copy.
 
         The gathered block is cleared only once every entity has it: a send that fails or is
         interrupted part-way resumes at the first entity that has not got it, so the recording never
@@ -266,36 +331,45 @@ class Recorder(Sink):
         parts, k0, n = self._pending, self._pending_k0, self._pending_steps
         if self._batch is None:
             data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+            # which steps the drawings are logged at
+            data["trace"] = self._thin["trace"].rows(data["ee"])
+            data["target rows"] = self._thin["target"].rows(data["target"])
+            if self._joint_columns:
+                data["robot"] = self._thin["robot"].rows(data["joints/q"][:, self._joint_columns])
             self._batch = (data, set())
         data, sent = self._batch
         P, rec = self._P, self.recording
-        steps = np.arange(k0, k0 + n)
-        idx = [rr.TimeColumn(STEP, sequence=steps), rr.TimeColumn(TIME, duration=data["t"])]
-        if self._joint_columns and "robot/joints" not in sent:  # all moving joints in one entity
-            J = len(self._joint_columns)  # row k·J + j is joint j at step k
-            t, q = self._joints.transforms(data["joints/q"][:, self._joint_columns])
-            parent, child = self._frame_columns(n)
-            cols = rr.Transform3D.columns(
-                translation=t.reshape(-1, 3).astype(np.float32),
-                quaternion=q.reshape(-1, 4).astype(np.float32),
-                parent_frame=parent,
-                child_frame=child,
-            )
-            rep = [
-                rr.TimeColumn(STEP, sequence=np.repeat(steps, J)),
-                rr.TimeColumn(TIME, duration=np.repeat(data["t"], J)),
-            ]
-            rec.send_columns(f"{P}/robot/joints", indexes=rep, columns=cols)
+        idx = [_times(data["t"])]
+        if self._joint_columns and "robot/joints" not in sent:
+            rows = data["robot"]
+            t, q = self._joints.transforms(data["joints/q"][rows][:, self._joint_columns])
+            robot_idx = [_times(data["t"][rows])]
+            for j, joint in enumerate(self._joints.joints):  # one entity per joint: its frames on every row
+                if joint.entity in sent:
+                    continue
+                cols = [columns.translations(t[:, j]), columns.quaternions(q[:, j])]
+                cols += columns.frames(joint.parent, joint.child, rows.size)
+                rec.send_columns(joint.entity, indexes=robot_idx, columns=cols)
+                sent.add(joint.entity)
             sent.add("robot/joints")
-        for name in ("ee", "trace", "target"):
-            if name not in sent:
-                positions = data["target" if name == "target" else "ee"]
-                rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Points3D.columns(positions=positions))
-                sent.add(name)
+        if "trace" not in sent:
+            keep = data["trace"]
+            if keep.size:
+                trace_idx = [_times(data["t"][keep])]
+                rec.send_columns(f"{P}/trace", indexes=trace_idx, columns=[columns.positions(data["ee"][keep])])
+            sent.add("trace")
+        if "ee" not in sent:
+            rec.send_columns(f"{P}/ee", indexes=idx, columns=[columns.positions(data["ee"])])
+            sent.add("ee")
+        if "target" not in sent:
+            keep = data["target rows"]
+            positions = columns.positions(data["target"][keep])
+            rec.send_columns(f"{P}/target", indexes=[_times(data["t"][keep])], columns=[positions])
+            sent.add("target")
         scalars = (*_SCALAR_SERIES, *((MARGINS,) if self._limited else ()), *self._signal_entities)
         for name in scalars:
             if name not in sent:
-                rec.send_columns(f"{P}/{name}", indexes=idx, columns=rr.Scalars.columns(scalars=data[name]))
+                rec.send_columns(f"{P}/{name}", indexes=idx, columns=[columns.scalars(data[name])])
                 sent.add(name)
         if "events" not in sent:
             self._log_events(self._pending_events)
@@ -378,12 +452,11 @@ class Recorder(Sink):
         axes = ["x", "y", "z", "rx", "ry", "rz"][: robot.m] if robot.task != "planar" else ["x", "y"]
         joints = robot.joint_names
         styles = {
-            "error/norm": [f"‖ε‖ {lab}"],
             "error/log10_norm": [f"log10 ‖ε‖ {lab}"],
             "error/eps": [f"ε_{a} {lab}" for a in axes],
             "joints/q": joints,
             "joints/qdot": [f"{j} (rate)" for j in joints],
-            "diagnostics/residuals": [f"{r} {lab}" for r in self._residual_names],
+            "diagnostics/residuals": [f"{_RESIDUAL_LABEL.get(r, r)} {lab}" for r in self._residual_names],
             "diagnostics/conditioning": [f"σ_min(J) {lab}", f"manipulability {lab}"],
             "diagnostics/command": [f"velocity scale {lab}", f"damped {lab}", f"‖(I − XJ) z‖ {lab}"],
         }
@@ -399,20 +472,6 @@ class Recorder(Sink):
 
     # -- per block --------------------------------------------------------------------------------
 
-    def _frame_columns(self, n: int) -> tuple[pa.Array, pa.Array]:
-        """Parent and child frame names of the animated joints' rows, cached per block length."""
-        cached = self._frames.get(n)
-        if cached is None:  # blocks have one length, the last one another
-            joints = self._joints.joints
-            cached = (
-                pa.array([j.parent for j in joints] * n),
-                pa.array([j.child for j in joints] * n),
-            )
-            if len(self._frames) > 2:
-                self._frames.clear()
-            self._frames[n] = cached
-        return cached
-
     def _residuals(self, block: StepBlock) -> Array:
         out = np.full((len(block), len(self._residual_names)), np.nan)
         for i, name in enumerate(self._residual_names):
@@ -427,10 +486,7 @@ class Recorder(Sink):
         steps = np.array([e.step for e in events])
         self.recording.send_columns(
             f"{self._P}/events",
-            indexes=[
-                rr.TimeColumn(STEP, sequence=steps),
-                rr.TimeColumn(TIME, duration=self._tau * steps),
-            ],
+            indexes=[_times(self._tau * steps)],
             columns=rr.TextLog.columns(
                 text=[f"{e.kind}: {e.message}" for e in events],
                 level=[_EVENT_LEVEL.get(e.kind, rr.TextLogLevel.INFO) for e in events],
@@ -453,10 +509,7 @@ class Recorder(Sink):
         )
         self.recording.send_columns(
             f"{self._P}/events",
-            indexes=[
-                rr.TimeColumn(STEP, sequence=[last]),
-                rr.TimeColumn(TIME, duration=[self._tau * last]),
-            ],
+            indexes=[_times(self._tau * np.array([last]))],
             columns=rr.TextLog.columns(text=[text], level=[level]),
         )
         body = json.dumps(summary, indent=2)

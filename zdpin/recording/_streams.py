@@ -27,7 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.recording._common import _MARGINS, APPLICATION_ID, STEP, TIME, View, _check_prefix, run_label
+from zdpin.recording._common import _MARGINS, APPLICATION_ID, TIME, View, _check_prefix, run_label
 
 _DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
 # runs recorded into each recording (by recording id) and their cameras, for the default blueprint
@@ -392,11 +392,10 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
     trace_range = rrb.VisibleTimeRanges(
         [
             rrb.VisibleTimeRange(
-                tl,
+                TIME,
                 start=rrb.TimeRangeBoundary.infinite(),
                 end=rrb.TimeRangeBoundary.cursor_relative(),
             )
-            for tl in (TIME, STEP)
         ]
     )
     views3d = [
@@ -433,10 +432,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
         *(rrb.TextDocumentView(name=f"settings · {run_label(p)}", origin=f"/{p}/settings") for p in runs),
         *(rrb.TextDocumentView(name=f"summary · {run_label(p)}", origin=f"/{p}/summary") for p in runs),
     )
-    errors = rrb.Vertical(
-        plot("log10 ‖ε‖ [m]", "error/log10_norm"),
-        rrb.Tabs(plot("ε per axis [m]", "error/eps"), plot("‖ε‖ [m]", "error/norm")),
-    )
+    errors = rrb.Vertical(plot("log10 ‖ε‖ [m]", "error/log10_norm"), plot("ε per axis [m]", "error/eps"))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(space, text, row_shares=[3, 1]),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
@@ -86,6 +87,7 @@ class _Joint:
     axis: Array
     scale: float = 1.0  # a mimic follower's value is scale · (its column) + offset
     offset: float = 0.0
+    entity: str = ""  # the entity of an animated joint's transform
 
     @property
     def moves(self) -> bool:
@@ -160,6 +162,24 @@ def _urdf_joints(tree: rr.urdf.UrdfTree, frame_prefix: str) -> list[_Joint]:
     return joints
 
 
+#: Files already checked by is_mesh_file, by (path, size, modification time): a verdict holds while
+#: the file is unchanged (parsing the Panda's COLLADA meshes costs tens of ms, every run otherwise).
+_MESH_CHECKED: dict[tuple[str, int, int], bool] = {}
+
+
+def _is_mesh_file(path: Path) -> bool:
+    """:func:`~zdpin.robot.meshes.is_mesh_file`, remembered while the file is unchanged."""
+    try:
+        st = path.stat()
+    except OSError:
+        return False
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    verdict = _MESH_CHECKED.get(key)
+    if verdict is None:
+        verdict = _MESH_CHECKED[key] = is_mesh_file(path)
+    return verdict
+
+
 @contextlib.contextmanager
 def _recordable_urdf(robot: Robot) -> Iterator[Path]:
     """A copy of the robot's URDF for Rerun to read (module docstring): each visual mesh replaced by the
@@ -175,7 +195,7 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
             for mesh in visual.iter("mesh"):
                 uri = mesh.get("filename", "")
                 found = robot.resolve_uri(uri)
-                if found is not None and is_mesh_file(found):
+                if found is not None and _is_mesh_file(found):
                     mesh.set("filename", str(found))
                 else:
                     if found is not None and uri not in skipped:
@@ -200,6 +220,9 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
 def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, list[int]]:
     """Log the robot's visual meshes and static joint transforms under the run prefix ``P``.
 
+    Each animated joint gets its own entity ``P/robot/joints/<joint>`` (the recorder sends its
+    transforms).
+
     Returns the animated joints (moving joints of the robot and their mimic followers) and, for each,
     its column in :meth:`Robot.angles` (a follower uses its leader's, scaled and offset).
     """
@@ -221,14 +244,12 @@ def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, 
     columns: list[int] = []
     for j in _urdf_joints(tree, f"{P}/"):
         follows = mimic.get(j.name)
-        if j.moves and j.name in column:
+        leader = j.name if j.name in column else follows[0] if follows is not None else None
+        if j.moves and leader is not None and leader in column:
+            if follows is not None and leader != j.name:
+                j.scale, j.offset = follows[1], follows[2]
             animated.append(j)
-            columns.append(column[j.name])
-            continue
-        if j.moves and follows is not None and follows[0] in column:
-            j.scale, j.offset = follows[1], follows[2]
-            animated.append(j)
-            columns.append(column[follows[0]])
+            columns.append(column[leader])
             continue
         # fixed joints ignore the value; locked ones (and followers of locked leaders) stay at theirs
         value = float(robot.locked.get(j.name, 0.0))
@@ -238,4 +259,10 @@ def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, 
             rr.Transform3D(translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child),
             static=True,
         )
+    names: set[str] = set()
+    for i, j in enumerate(animated):  # one entity each: a joint's rows repeat its frame names
+        name = re.sub(r"[^A-Za-z0-9_.\-]", "_", j.name) or f"joint{i}"
+        name = name if name not in names else f"{name}_{i}"
+        names.add(name)
+        j.entity = f"{P}/robot/joints/{name}"
     return JointSet(animated), columns
