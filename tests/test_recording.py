@@ -333,6 +333,28 @@ def test_panda_locked_fingers_stay_at_their_value(panda: Robot, panda_run: tuple
     assert "panda_finger_joint1" not in panda.joint_names
 
 
+def test_a_robot_read_once_is_sent_again_the_same(planar5: Robot, tmp_path: Path) -> None:
+    from zdpin.recording import _urdf, clear_caches
+
+    clear_caches()
+    visuals = []
+    for i in range(3):  # read, then from the cache, then (caches cleared) read again
+        if i == 2:
+            clear_caches()
+        path = tmp_path / f"again{i}.rrd"
+        _run(planar5, _square(planar5), [Recorder.to_file(path)], duration=0.01)
+        static = Rrd(path).static
+        visuals.append(
+            {
+                e: [b.drop_columns(["rerun.controls.RowId"]) for b in static[e]]
+                for e in static
+                if "/visual_geometries/" in e
+            }
+        )
+        assert len(_urdf._LOADED) == 1
+    assert visuals[0] and visuals[0] == visuals[1] == visuals[2]
+
+
 def test_joint_set_matches_rerun_urdf_transforms(panda: Robot, rng: np.random.Generator) -> None:
     tree = rr.urdf.UrdfTree.from_file_path(panda.urdf_path)
     joints = _urdf_joints(tree, "")

@@ -48,12 +48,14 @@ from zdpin.recording._streams import (
     open_recording_from_args,
 )
 from zdpin.recording._streams import wait_for_viewers as wait_for_viewers
+from zdpin.recording._urdf import clear_caches
 
 __all__ = [
     "APPLICATION_ID",
     "TIME",
     "Recorder",
     "View",
+    "clear_caches",
     "close_recording",
     "default_blueprint",
     "is_closed",

@@ -10,13 +10,13 @@ recorded.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import re
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Sequence
+from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -180,14 +180,17 @@ def _is_mesh_file(path: Path) -> bool:
     return verdict
 
 
-@contextlib.contextmanager
-def _recordable_urdf(robot: Robot) -> Iterator[Path]:
+def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...]]:
     """A copy of the robot's URDF for Rerun to read (module docstring): each visual mesh replaced by the
     absolute path of the verified mesh file it resolves to, every other file reference removed.
-    Warns once, naming the files left out because they are not meshes."""
+
+    Returns its text and the (path, size, modification time) of each mesh it names. Warns once,
+    naming the files left out because they are not meshes.
+    """
     assert robot.urdf is not None
     root = ET.fromstring(robot.urdf.text)
     skipped: list[str] = []
+    meshes: list[tuple[str, int, int]] = []
     for link in root.findall("link"):
         for collision in link.findall("collision"):
             link.remove(collision)
@@ -197,6 +200,8 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
                 found = robot.resolve_uri(uri)
                 if found is not None and _is_mesh_file(found):
                     mesh.set("filename", str(found))
+                    st = found.stat()
+                    meshes.append((str(found), st.st_size, st.st_mtime_ns))
                 else:
                     if found is not None and uri not in skipped:
                         skipped.append(uri if str(found) in uri else f"{uri} ({found})")
@@ -209,12 +214,51 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
         warnings.warn(
             f"the recording leaves out {len(skipped)} file(s) the URDF names that are not meshes: {', '.join(skipped)}",
             ZdpinWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
+    return ET.tostring(root, encoding="unicode"), tuple(meshes)
+
+
+@dataclass
+class _Loaded:
+    """A recordable URDF as Rerun read it: the tree and the chunks of its visuals (frames under a prefix)."""
+
+    tree: rr.urdf.UrdfTree
+    visuals: list[rr.chunk.Chunk]
+
+
+#: The last robots read, by (URDF copy, its meshes' files, frame prefix): the next run of the same arm
+#: under the same prefix sends the same chunks again (relocated, so with new chunk ids) instead of
+#: reading and parsing every mesh file again. A few entries: a chunk list holds the meshes' bytes.
+_LOADED: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], str], _Loaded] = OrderedDict()
+_LOADED_MAX = 2
+
+
+def clear_caches() -> None:
+    """Forget the robots read and the mesh files checked: the next run reads and checks them again,
+    as the first run of a new process does."""
+    _LOADED.clear()
+    _MESH_CHECKED.clear()
+
+
+def _load(robot: Robot, frame_prefix: str) -> _Loaded:
+    text, meshes = _recordable_urdf(robot)
+    key = (text, meshes, frame_prefix)
+    loaded = _LOADED.get(key)
+    if loaded is not None:
+        _LOADED.move_to_end(key)
+        return loaded
     with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
         path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
-        path.write_text(ET.tostring(root, encoding="unicode"), encoding="utf-8")
-        yield path  # Rerun reads the meshes lazily: keep the copy while streaming
+        path.write_text(text, encoding="utf-8")
+        tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
+        visuals = [  # collision geometry is left out; Rerun reads the meshes while streaming
+            c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
+        ]
+    loaded = _LOADED[key] = _Loaded(tree, visuals)
+    while len(_LOADED) > _LOADED_MAX:
+        _LOADED.popitem(last=False)
+    return loaded
 
 
 def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, list[int]]:
@@ -226,14 +270,9 @@ def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, 
     Returns the animated joints (moving joints of the robot and their mimic followers) and, for each,
     its column in :meth:`Robot.angles` (a follower uses its leader's, scaled and offset).
     """
-    with _recordable_urdf(robot) as urdf_file:
-        tree = rr.urdf.UrdfTree.from_file_path(urdf_file, frame_prefix=f"{P}/")
-        visuals = (  # under the run's prefix; collision geometry is left out
-            c.with_entity_path(f"/{P}/robot{c.entity_path}")
-            for c in tree.stream(include_joint_transforms=False)
-            if "/collision_geometries" not in c.entity_path
-        )
-        rr.send_chunks(visuals, recording=rec)
+    loaded = _load(robot, f"{P}/")
+    tree = loaded.tree
+    rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in loaded.visuals), recording=rec)
     root = f"{P}/{tree.root_link().name}"
     # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
     rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)

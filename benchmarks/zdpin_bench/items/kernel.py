@@ -10,7 +10,7 @@ import numpy as np
 
 from zdpin_bench import cases
 from zdpin_bench.cases import Loop
-from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread
+from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread, spread
 from zdpin_bench.table import Row
 
 NUMBER = 13
@@ -268,9 +268,14 @@ def update_alone(bench: Bench, quick: bool) -> list[Row]:
 
 
 def recording(bench: Bench, quick: bool) -> list[Row]:
-    """A recorded numba run vs the same run unrecorded (CPU); the recorder's fixed cost; bytes per step."""
+    """A recorded numba run vs the same run unrecorded (CPU); the recorder's fixed cost; bytes per step.
+
+    The fixed cost is a 2-step run recorded minus unrecorded, in this process (the recorder keeps
+    the robot it read and the meshes it checked) and with those caches cleared before each run (what
+    a new process's first run pays); the cost per step is what remains of the 10 s run's difference.
+    """
     from zdpin.control import run
-    from zdpin.recording import Recorder, close_recording, open_recording
+    from zdpin.recording import Recorder, clear_caches, close_recording, open_recording
 
     tmp = Path(tempfile.mkdtemp(prefix="zdpin-bench-"))
     robot, path = cases.panda_circle()
@@ -281,11 +286,13 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     sizes: list[int] = []
 
     def recorded_run(duration: float, engine: str = "numba", robot: Any = robot, path: Any = path,
-                     q0: Any = q0, kappa: float = 10.0) -> Loop:  # fmt: skip
+                     q0: Any = q0, kappa: float = 10.0, cold: bool = False) -> Loop:  # fmt: skip
         opts = cases.options(duration, kappa, engine=engine)
 
         def go() -> float:
             file = tmp / f"r{len(sizes)}.rrd"
+            if cold:
+                clear_caches()
             with no_gc():
                 t0 = now()
                 rec = open_recording(recording_name="bench", save=str(file))
@@ -318,11 +325,15 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
             "recorded short": recorded_run(0.002),
+            "recorded short, cold": recorded_run(0.002, cold=True),
             "plain short": plain_run(0.002),
         },
         repeats,
     )
     fixed = [a - b for a, b in zip(t["recorded short"], t["plain short"], strict=True)]
+    cold = [a - b for a, b in zip(t["recorded short, cold"], t["plain short"], strict=True)]
+    per_step = [(a - b - median(fixed)) / steps for a, b in zip(t["recorded"], t["plain"], strict=True)]
+    plain_step = [b / steps for b in t["plain"]]
     r5, p5, q05 = cases.s1()
     s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
     s1()
@@ -350,6 +361,29 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             None,
             "≤ 50 ms",
             median(fixed) <= 0.05,
+            spread(fixed),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the same, caches cleared before each run (a new process's first run)",
+            1e3 * median(cold),
+            None,
+            "ms",
+            None,
+            "—",
+            None,
+            spread(cold),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the recorder's cost per step (recorded − unrecorded − fixed) vs an unrecorded step",
+            1e6 * median(per_step),
+            1e6 * median(plain_step),
+            "µs",
+            median_ratio(per_step, plain_step),
+            "—",
+            None,
+            ratio_spread(per_step, plain_step),
         ),
         Row(
             "13 recording",
