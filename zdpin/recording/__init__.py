@@ -9,19 +9,24 @@ t = k τ), so a connected viewer fills in while the run goes.
 Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
 
     P/robot/...               URDF visuals, fixed and locked joints (static)
-    P/robot/joints/<joint>    each moving joint's Transform3D: URDF frame names and fixed part
-                              static, per step only what moves (quaternion, or translation)
-    P/path                    desired path (static line strip)
-    P/ee, P/target            current tip and target, every step
-    P/trace                   the tip's trace, shown up to the time cursor (a point per mm of path)
+    P/robot/joints/<joint>    each moving joint's Transform3D (its URDF frame names on every row)
+    P/path                    desired path (static line strip, r_d at every step up to 100 000)
+    P/ee                      the tip at every step
+    P/trace, P/target         the tip's trace (shown up to the time cursor) and the target marker
     P/error/log10_norm        log10 ‖ε‖ (Rerun plots have no log axis; ‖ε‖ itself is the norm of ε)
     P/error/eps               ε per axis [m]
     P/joints/q, P/joints/qdot one series per moving joint [rad, rad/s]
-    P/diagnostics/residuals   the solver residuals of zdpin.diagnostics
+    P/joints/limit_margin     distance of each limited joint to its nearest limit
+    P/diagnostics/residuals   the solver residuals of zdpin.diagnostics (zd once: it is penrose2)
     P/diagnostics/conditioning σ_min(J), manipulability
-    P/diagnostics/command     velocity-limit scale, damped-fallback flag
+    P/diagnostics/command     velocity-limit scale, damped-fallback flag, null-space velocity
     P/events                  text log: near-singularity entered/left, joint limits, divergence, end
     P/settings, P/summary     text documents (also sent as recording properties)
+
+Every plotted series has every step. The 3-D drawings (robot, trace, target) are logged once
+they have moved a visible amount (``robot_tolerance`` 1 mrad, ``trace_spacing`` 1 mm; the robot and
+the target also at the end of every send), so no drawing is ever further than that from the run;
+0 logs every step.
 
 Several recorders can share one recording (different prefixes) to compare runs side by side.
 :func:`open_recording` makes a stream with its own recording id that saves, spawns the native
