@@ -319,9 +319,32 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
         return go
 
+    def meshes_alone() -> float:
+        """A recording holding only the robot's visual mesh files, static (their bytes read before)."""
+        import xml.etree.ElementTree as ET
+
+        import rerun as rr
+
+        media = {".dae": "model/vnd.collada+xml", ".stl": "model/stl", ".obj": "model/obj", ".glb": "model/gltf-binary"}
+        root = ET.fromstring(robot.urdf.text)
+        found = [robot.resolve_uri(m.get("filename", "")) for v in root.iter("visual") for m in v.iter("mesh")]
+        blobs = [(f.read_bytes(), media[f.suffix.lower()]) for f in found if f is not None]
+        file = tmp / "meshes.rrd"
+        with no_gc():
+            t0 = now()
+            rec = open_recording(recording_name="meshes", save=str(file))
+            for i, (blob, kind) in enumerate(blobs):
+                rec.log(f"mesh{i}", rr.Asset3D(contents=blob, media_type=kind), static=True)
+            close_recording(rec)
+            elapsed = now() - t0
+        meshes_alone.bytes = sum(len(b) for b, _ in blobs)  # type: ignore[attr-defined]
+        file.unlink()
+        return elapsed
+
     numba_run(bench, robot, path, q0, 0.01, 10.0)  # compile or load
     t = bench.interleaved(
         {
+            "meshes alone": meshes_alone,
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
             "recorded short": recorded_run(0.002),
@@ -340,6 +363,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
     tmp.rmdir()
     ratio = median_ratio(t["recorded"], t["plain"])
+    mb = meshes_alone.bytes / 1e6  # type: ignore[attr-defined]
     return [
         Row(
             "13 recording",
@@ -373,6 +397,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "—",
             None,
             spread(cold),
+        ),
+        Row(
+            "13 recording",
+            f"Panda: a recording of its visual meshes alone ({mb:.1f} MB), the floor of the fixed cost",
+            1e3 * median(t["meshes alone"]),
+            None,
+            "ms",
+            None,
+            "—",
+            None,
+            spread(t["meshes alone"]),
         ),
         Row(
             "13 recording",
