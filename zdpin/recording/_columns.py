@@ -80,7 +80,7 @@ def quaternions(values: Array) -> rr.ComponentColumn:
 def _repeated(text: str, rows: int) -> pa.Array:
     """``rows`` copies of ``text`` as an Arrow string array, made from its buffers."""
     raw = text.encode("utf-8")
-    offsets = np.arange(0, (rows + 1) * len(raw), len(raw), dtype=np.int32)[: rows + 1]
+    offsets = np.arange(rows + 1, dtype=np.int32) * np.int32(len(raw))
     return pa.StringArray.from_buffers(rows, pa.py_buffer(offsets), pa.py_buffer(raw * rows))
 
 

@@ -331,17 +331,17 @@ class Recorder(Sink):
         parts, k0, n = self._pending, self._pending_k0, self._pending_steps
         if self._batch is None:
             data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
-            # which steps the drawings are logged at
-            data["trace"] = self._thin["trace"].rows(data["ee"])
+            # the steps each drawing is logged at
+            data["trace rows"] = self._thin["trace"].rows(data["ee"])
             data["target rows"] = self._thin["target"].rows(data["target"])
             if self._joint_columns:
-                data["robot"] = self._thin["robot"].rows(data["joints/q"][:, self._joint_columns])
+                data["robot rows"] = self._thin["robot"].rows(data["joints/q"][:, self._joint_columns])
             self._batch = (data, set())
         data, sent = self._batch
         P, rec = self._P, self.recording
         idx = [_times(data["t"])]
         if self._joint_columns and "robot/joints" not in sent:
-            rows = data["robot"]
+            rows = data["robot rows"]
             t, q = self._joints.transforms(data["joints/q"][rows][:, self._joint_columns])
             robot_idx = [_times(data["t"][rows])]
             for j, joint in enumerate(self._joints.joints):  # one entity per joint: its frames on every row
@@ -353,7 +353,7 @@ class Recorder(Sink):
                 sent.add(joint.entity)
             sent.add("robot/joints")
         if "trace" not in sent:
-            keep = data["trace"]
+            keep = data["trace rows"]
             if keep.size:
                 trace_idx = [_times(data["t"][keep])]
                 rec.send_columns(f"{P}/trace", indexes=trace_idx, columns=[columns.positions(data["ee"][keep])])
