@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, _floats, _UsageError
+from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, UsageError, parse_floats
 
 # -- helpers -------------------------------------------------------------------------------------------
 
@@ -23,15 +23,16 @@ def _load_robot(args: argparse.Namespace) -> Any:
         lock = {}
         for item in args.lock:
             name, _, value = item.partition("=")
-            lock[name] = float(_floats(value, f"--lock {name}")[0]) if value else None
-    q0 = _floats(args.q0, "--q0") if args.q0 else None
+            lock[name] = float(parse_floats(value, f"--lock {name}")[0]) if value else None
+    q0 = parse_floats(args.q0, "--q0") if args.q0 else None
     from zdpin.cli.inspect import robot_file_kwargs
 
     kw = robot_file_kwargs(args)  # --package-dir, --xacro-arg
     return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None, **kw), q0
 
 
-def _make_path(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
+def path_from_args(args: argparse.Namespace, robot: Any, q0: Any) -> Any:
+    """The desired path the options describe, started at the tool's pose at ``q0``; returns (path, q0)."""
     import numpy as np
 
     from zdpin.paths import PosePath, make_path
@@ -56,8 +57,7 @@ def _options(args: argparse.Namespace, robot: Any, default_kappa: float = 10.0) 
         from zdpin.nullspace import velocity_limits
 
         vlim = velocity_limits(robot, True)
-    return RunOptions(
-        tau=args.tau,
+    return RunOptions(  # τ is the solvers' (made with --tau)
         duration=args.duration,
         kappa=default_kappa if args.kappa is None else args.kappa,
         on_singular=args.on_singular,
@@ -115,10 +115,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
         if value:
             final = Path(value).resolve()  # through a symlink: its target is what gets written
             if final.exists() and not final.is_file():
-                raise _UsageError(f"--{flag} {value}: not a regular file (a device, a pipe?); give a file path")
+                raise UsageError(f"--{flag} {value}: not a regular file (a device, a pipe?); give a file path")
             check_writable(final, f"--{flag}")
     if getattr(args, "export", None) and Path(args.export).suffix.lower() not in EXPORT_FORMATS:
-        raise _UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
+        raise UsageError(f"--export {args.export}: unknown format; use one of {', '.join(EXPORT_FORMATS)}")
 
 
 def _partial_name(save: str) -> Path:
@@ -136,10 +136,14 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     A saved recording is written under a temporary name (:func:`_partial_name`) and moved over
     ``--save`` when the command ends, so an older recording stays whole until then.
     """
-    if not (args.save or args.spawn or args.connect or args.serve):
+    if not (args.save or args.spawn or args.connect or args.serve or args.stdout):
         return None
     from zdpin.recording import open_recording
 
+    if args.stdout:  # the only output (check_args): the .rrd stream on file descriptor 1
+        rec = open_recording(application_id="zdpin", recording_name=name)
+        rec.stdout()
+        return rec
     return open_recording(
         application_id="zdpin",
         recording_name=name,
@@ -185,7 +189,7 @@ def _summary_lines(result: Any) -> list[str]:
 # -- commands ------------------------------------------------------------------------------------------
 
 
-def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
+def cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     """``zdpin run`` / ``zdpin compare``.
 
     Signals (SIGINT, SIGTERM, SIGHUP) stop the runs between two blocks; the outputs are written
@@ -193,13 +197,20 @@ def _cmd_run(args: argparse.Namespace, solvers: Sequence[str]) -> int:
     """
     from zdpin.control.interrupts import TERMINATING, deferred_signals
 
-    with deferred_signals(TERMINATING) as pending:
+    with deferred_signals(TERMINATING) as pending, _text_to_stderr(args.stdout):
         status, serving = _run_all(args, solvers, pending)
     if serving is not None:  # outside the deferral: Ctrl-C stops the served viewer at once
         from zdpin.recording import wait_for_viewers
 
         wait_for_viewers(serving)
     return status
+
+
+def _text_to_stderr(on: bool) -> Any:
+    """With ``--stdout`` the recording owns standard output: zdpin's own text goes to stderr."""
+    import contextlib
+
+    return contextlib.redirect_stdout(sys.stderr) if on else contextlib.nullcontext()
 
 
 def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> tuple[int, Any]:
@@ -210,18 +221,18 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
 
     _check_outputs(args)
     robot, q0 = _load_robot(args)
-    path, q = _make_path(args, robot, q0)
+    path, q = path_from_args(args, robot, q0)
     opts = _options(args, robot)
     # -- robust branch: options that do not apply to this robot, and the task checked before any run
     from zdpin.cli.parser import check_task_options
     from zdpin.preflight import check_task
 
     check_task_options(args, robot)
-    check_task(robot, path, opts.tau, opts.duration, q, allow_singular=True)  # the policy handles a singular q0
+    check_task(robot, path, args.tau, opts.duration, q, allow_singular=True)  # the policy handles a singular q0
     # --
     kw = _solver_kw(args)
     made = [
-        make_solver(name, tau=opts.tau, **(kw if solver_class(name).traits.has_gain else {}), **_zd_kw(args, name))
+        make_solver(name, tau=args.tau, **(kw if solver_class(name).traits.has_gain else {}), **_zd_kw(args, name))
         for name in solvers
     ]
     nullspace = _nullspace(args, robot)
