@@ -582,6 +582,19 @@ def test_read_scalars_gives_a_series_by_step(planar5: Robot, tmp_path: Path) -> 
     assert read_scalar_rows(path, "run/nothing") == 0
 
 
+def test_read_scalars_needs_the_run_that_holds_the_series(tmp_path: Path) -> None:
+    path = tmp_path / "foreign.rrd"  # a series no zdpin run recorded: no tau to count its steps with
+    rec = open_recording(save=path)
+    rec.send_columns(
+        "other/series",
+        indexes=[rr.TimeColumn(TIME, duration=np.array([0.0, 0.5]))],
+        columns=rr.Scalars.columns(scalars=[1.0, 2.0]),
+    )
+    close_recording(rec)
+    with pytest.raises(ConfigError, match="'other/series' belongs to none of the runs"):
+        read_scalars(path, "other/series")
+
+
 def test_log10_floor_keeps_the_plot_finite(planar_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = planar_run
     log10 = rrd.values(f"{PREFIX}/error/log10_norm", "Scalars:scalars")[:, 0]
