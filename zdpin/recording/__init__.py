@@ -3,23 +3,30 @@
 The only module of zdpin that imports rerun. A :class:`Recorder` is a sink of the MVN loop
 (:func:`zdpin.control.run`): it logs the robot's URDF, the desired path and the settings once
 (static), then sends each block of steps with ``send_columns`` (a few calls per block, not one
-``log`` per step) on a ``time`` timeline [s] and a ``step`` timeline, so a connected viewer fills
-in while the run goes.
+``log`` per step, columns made without per-step Python) on the ``time`` timeline [s] (step k at
+t = k τ), so a connected viewer fills in while the run goes.
 
 Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
 
     P/robot/...               URDF visuals, fixed and locked joints (static)
-    P/robot/joints            each moving joint's Transform3D (URDF frames) at every step
-    P/path                    desired path (static line strip)
-    P/trace, P/ee, P/target   end-effector trace (shown up to the time cursor), current tip, target
-    P/error/norm, P/error/eps ‖ε‖ [m] and ε per axis
-    P/error/log10_norm        log10 ‖ε‖ (Rerun 0.41 plots have no log axis)
+    P/robot/joints/<joint>    each moving joint's Transform3D (its URDF frame names on every row)
+    P/path                    desired path (static line strip, r_d at every step up to 100 000)
+    P/ee                      the tip at every step
+    P/trace, P/target         the tip's trace (shown up to the time cursor) and the target marker
+    P/error/log10_norm        log10 ‖ε‖ (Rerun plots have no log axis; ‖ε‖ itself is the norm of ε)
+    P/error/eps               ε per axis [m]
     P/joints/q, P/joints/qdot one series per moving joint [rad, rad/s]
-    P/diagnostics/residuals   the solver residuals of zdpin.diagnostics
+    P/joints/limit_margin     distance of each limited joint to its nearest limit
+    P/diagnostics/residuals   the solver residuals of zdpin.diagnostics (zd once: it is penrose2)
     P/diagnostics/conditioning σ_min(J), manipulability
-    P/diagnostics/command     velocity-limit scale, damped-fallback flag
+    P/diagnostics/command     velocity-limit scale, damped-fallback flag, null-space velocity
     P/events                  text log: near-singularity entered/left, joint limits, divergence, end
     P/settings, P/summary     text documents (also sent as recording properties)
+
+Every plotted series has every step. The 3-D drawings (robot, trace, target) are logged once
+they have moved a visible amount (``robot_tolerance`` 1 mrad, ``trace_spacing`` 1 mm; the robot and
+the target also at the end of every send), so no drawing is ever further than that from the run;
+0 logs every step.
 
 Several recorders can share one recording (different prefixes) to compare runs side by side.
 :func:`open_recording` makes a stream with its own recording id that saves, spawns the native
@@ -35,7 +42,7 @@ import os
 # log lines about the same failure (its file sink and stream flush) are off unless RUST_LOG is set.
 os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
-from zdpin.recording._common import APPLICATION_ID, STEP, TIME, View, run_label
+from zdpin.recording._common import APPLICATION_ID, TIME, View, run_label
 from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
 from zdpin.recording._recorder import Recorder
 from zdpin.recording._runs import close as close_recording
@@ -46,13 +53,14 @@ from zdpin.recording._streams import (
     open_recording_from_args,
 )
 from zdpin.recording._streams import wait_for_viewers as wait_for_viewers
+from zdpin.recording._urdf import clear_caches
 
 __all__ = [
     "APPLICATION_ID",
-    "STEP",
     "TIME",
     "Recorder",
     "View",
+    "clear_caches",
     "close_recording",
     "default_blueprint",
     "is_closed",

@@ -10,12 +10,13 @@ recorded.
 
 from __future__ import annotations
 
-import contextlib
 import math
+import re
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Sequence
+from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -86,6 +87,7 @@ class _Joint:
     axis: Array
     scale: float = 1.0  # a mimic follower's value is scale · (its column) + offset
     offset: float = 0.0
+    entity: str = ""  # the entity of an animated joint's transform
 
     @property
     def moves(self) -> bool:
@@ -160,14 +162,35 @@ def _urdf_joints(tree: rr.urdf.UrdfTree, frame_prefix: str) -> list[_Joint]:
     return joints
 
 
-@contextlib.contextmanager
-def _recordable_urdf(robot: Robot) -> Iterator[Path]:
+#: Files already checked by is_mesh_file, by (path, size, modification time): a verdict holds while
+#: the file is unchanged (parsing the Panda's COLLADA meshes costs tens of ms, every run otherwise).
+_MESH_CHECKED: dict[tuple[str, int, int], bool] = {}
+
+
+def _is_mesh_file(path: Path) -> bool:
+    """:func:`~zdpin.robot.meshes.is_mesh_file`, remembered while the file is unchanged."""
+    try:
+        st = path.stat()
+    except OSError:
+        return False
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    verdict = _MESH_CHECKED.get(key)
+    if verdict is None:
+        verdict = _MESH_CHECKED[key] = is_mesh_file(path)
+    return verdict
+
+
+def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...]]:
     """A copy of the robot's URDF for Rerun to read (module docstring): each visual mesh replaced by the
     absolute path of the verified mesh file it resolves to, every other file reference removed.
-    Warns once, naming the files left out because they are not meshes."""
+
+    Returns its text and the (path, size, modification time) of each mesh it names. Warns once,
+    naming the files left out because they are not meshes.
+    """
     assert robot.urdf is not None
     root = ET.fromstring(robot.urdf.text)
     skipped: list[str] = []
+    meshes: list[tuple[str, int, int]] = []
     for link in root.findall("link"):
         for collision in link.findall("collision"):
             link.remove(collision)
@@ -175,8 +198,10 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
             for mesh in visual.iter("mesh"):
                 uri = mesh.get("filename", "")
                 found = robot.resolve_uri(uri)
-                if found is not None and is_mesh_file(found):
+                if found is not None and _is_mesh_file(found):
                     mesh.set("filename", str(found))
+                    st = found.stat()
+                    meshes.append((str(found), st.st_size, st.st_mtime_ns))
                 else:
                     if found is not None and uri not in skipped:
                         skipped.append(uri if str(found) in uri else f"{uri} ({found})")
@@ -189,28 +214,65 @@ def _recordable_urdf(robot: Robot) -> Iterator[Path]:
         warnings.warn(
             f"the recording leaves out {len(skipped)} file(s) the URDF names that are not meshes: {', '.join(skipped)}",
             ZdpinWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
+    return ET.tostring(root, encoding="unicode"), tuple(meshes)
+
+
+@dataclass
+class _Loaded:
+    """A recordable URDF as Rerun read it: the tree and the chunks of its visuals (frames under a prefix)."""
+
+    tree: rr.urdf.UrdfTree
+    visuals: list[rr.chunk.Chunk]
+
+
+#: The last robots read, by (URDF copy, its meshes' files, frame prefix): the next run of the same arm
+#: under the same prefix sends the same chunks again (relocated, so with new chunk ids) instead of
+#: reading and parsing every mesh file again. A few entries: a chunk list holds the meshes' bytes.
+_LOADED: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], str], _Loaded] = OrderedDict()
+_LOADED_MAX = 2
+
+
+def clear_caches() -> None:
+    """Forget the robots read and the mesh files checked: the next run reads and checks them again,
+    as the first run of a new process does."""
+    _LOADED.clear()
+    _MESH_CHECKED.clear()
+
+
+def _load(robot: Robot, frame_prefix: str) -> _Loaded:
+    text, meshes = _recordable_urdf(robot)
+    key = (text, meshes, frame_prefix)
+    loaded = _LOADED.get(key)
+    if loaded is not None:
+        _LOADED.move_to_end(key)
+        return loaded
     with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
         path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
-        path.write_text(ET.tostring(root, encoding="unicode"), encoding="utf-8")
-        yield path  # Rerun reads the meshes lazily: keep the copy while streaming
+        path.write_text(text, encoding="utf-8")
+        tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
+        visuals = [  # collision geometry is left out; Rerun reads the meshes while streaming
+            c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
+        ]
+    loaded = _LOADED[key] = _Loaded(tree, visuals)
+    while len(_LOADED) > _LOADED_MAX:
+        _LOADED.popitem(last=False)
+    return loaded
 
 
 def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, list[int]]:
     """Log the robot's visual meshes and static joint transforms under the run prefix ``P``.
 
+    Each animated joint gets its own entity ``P/robot/joints/<joint>`` (the recorder sends its
+    transforms).
+
     Returns the animated joints (moving joints of the robot and their mimic followers) and, for each,
     its column in :meth:`Robot.angles` (a follower uses its leader's, scaled and offset).
     """
-    with _recordable_urdf(robot) as urdf_file:
-        tree = rr.urdf.UrdfTree.from_file_path(urdf_file, frame_prefix=f"{P}/")
-        visuals = (  # under the run's prefix; collision geometry is left out
-            c.with_entity_path(f"/{P}/robot{c.entity_path}")
-            for c in tree.stream(include_joint_transforms=False)
-            if "/collision_geometries" not in c.entity_path
-        )
-        rr.send_chunks(visuals, recording=rec)
+    loaded = _load(robot, f"{P}/")
+    tree = loaded.tree
+    rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in loaded.visuals), recording=rec)
     root = f"{P}/{tree.root_link().name}"
     # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
     rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)
@@ -221,14 +283,12 @@ def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, 
     columns: list[int] = []
     for j in _urdf_joints(tree, f"{P}/"):
         follows = mimic.get(j.name)
-        if j.moves and j.name in column:
+        leader = j.name if j.name in column else follows[0] if follows is not None else None
+        if j.moves and leader is not None and leader in column:
+            if follows is not None and leader != j.name:
+                j.scale, j.offset = follows[1], follows[2]
             animated.append(j)
-            columns.append(column[j.name])
-            continue
-        if j.moves and follows is not None and follows[0] in column:
-            j.scale, j.offset = follows[1], follows[2]
-            animated.append(j)
-            columns.append(column[follows[0]])
+            columns.append(column[leader])
             continue
         # fixed joints ignore the value; locked ones (and followers of locked leaders) stay at theirs
         value = float(robot.locked.get(j.name, 0.0))
@@ -238,4 +298,10 @@ def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, 
             rr.Transform3D(translation=t[0], quaternion=q[0], parent_frame=j.parent, child_frame=j.child),
             static=True,
         )
+    names: set[str] = set()
+    for i, j in enumerate(animated):  # one entity each: a joint's rows repeat its frame names
+        name = re.sub(r"[^A-Za-z0-9_.\-]", "_", j.name) or f"joint{i}"
+        name = name if name not in names else f"{name}_{i}"
+        names.add(name)
+        j.entity = f"{P}/robot/joints/{name}"
     return JointSet(animated), columns

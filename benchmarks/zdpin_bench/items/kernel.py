@@ -10,7 +10,7 @@ import numpy as np
 
 from zdpin_bench import cases
 from zdpin_bench.cases import Loop
-from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread
+from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread, spread
 from zdpin_bench.table import Row
 
 NUMBER = 13
@@ -240,9 +240,14 @@ def update_alone(bench: Bench, quick: bool) -> list[Row]:
 
 
 def recording(bench: Bench, quick: bool) -> list[Row]:
-    """A recorded numba run vs the same run unrecorded (CPU); the recorder's fixed cost; bytes per step."""
+    """A recorded numba run vs the same run unrecorded (CPU); the recorder's fixed cost; bytes per step.
+
+    The fixed cost is a 2-step run recorded minus unrecorded, in this process (the recorder keeps
+    the robot it read and the meshes it checked) and with those caches cleared before each run (what
+    a new process's first run pays); the cost per step is what remains of the 10 s run's difference.
+    """
     from zdpin.control import run
-    from zdpin.recording import Recorder, close_recording, open_recording
+    from zdpin.recording import Recorder, clear_caches, close_recording, open_recording
 
     tmp = Path(tempfile.mkdtemp(prefix="zdpin-bench-"))
     robot, path = cases.panda_circle()
@@ -253,11 +258,13 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     sizes: list[int] = []
 
     def recorded_run(duration: float, engine: str = "numba", robot: Any = robot, path: Any = path,
-                     q0: Any = q0, kappa: float = 10.0) -> Loop:  # fmt: skip
+                     q0: Any = q0, kappa: float = 10.0, cold: bool = False) -> Loop:  # fmt: skip
         opts = cases.options(duration, kappa, engine=engine)
 
         def go() -> float:
             file = tmp / f"r{len(sizes)}.rrd"
+            if cold:
+                clear_caches()
             with no_gc():
                 t0 = now()
                 rec = open_recording(recording_name="bench", save=str(file))
@@ -284,23 +291,51 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
         return go
 
+    def meshes_alone() -> float:
+        """A recording holding only the robot's visual mesh files, static (their bytes read before)."""
+        import xml.etree.ElementTree as ET
+
+        import rerun as rr
+
+        media = {".dae": "model/vnd.collada+xml", ".stl": "model/stl", ".obj": "model/obj", ".glb": "model/gltf-binary"}
+        root = ET.fromstring(robot.urdf.text)
+        found = [robot.resolve_uri(m.get("filename", "")) for v in root.iter("visual") for m in v.iter("mesh")]
+        blobs = [(f.read_bytes(), media[f.suffix.lower()]) for f in found if f is not None]
+        file = tmp / "meshes.rrd"
+        with no_gc():
+            t0 = now()
+            rec = open_recording(recording_name="meshes", save=str(file))
+            for i, (blob, kind) in enumerate(blobs):
+                rec.log(f"mesh{i}", rr.Asset3D(contents=blob, media_type=kind), static=True)
+            close_recording(rec)
+            elapsed = now() - t0
+        meshes_alone.bytes = sum(len(b) for b, _ in blobs)  # type: ignore[attr-defined]
+        file.unlink()
+        return elapsed
+
     numba_run(bench, robot, path, q0, 0.01, 10.0)  # compile or load
     t = bench.interleaved(
         {
+            "meshes alone": meshes_alone,
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
             "recorded short": recorded_run(0.002),
+            "recorded short, cold": recorded_run(0.002, cold=True),
             "plain short": plain_run(0.002),
         },
         repeats,
     )
     fixed = [a - b for a, b in zip(t["recorded short"], t["plain short"], strict=True)]
+    cold = [a - b for a, b in zip(t["recorded short, cold"], t["plain short"], strict=True)]
+    per_step = [(a - b - median(fixed)) / steps for a, b in zip(t["recorded"], t["plain"], strict=True)]
+    plain_step = [b / steps for b in t["plain"]]
     r5, p5, q05 = cases.s1()
     s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
     s1()
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
     tmp.rmdir()
     ratio = median_ratio(t["recorded"], t["plain"])
+    mb = meshes_alone.bytes / 1e6  # type: ignore[attr-defined]
     return [
         Row(
             "13 recording",
@@ -322,6 +357,40 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             None,
             "≤ 50 ms",
             median(fixed) <= 0.05,
+            spread(fixed),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the same, caches cleared before each run (a new process's first run)",
+            1e3 * median(cold),
+            None,
+            "ms",
+            None,
+            "—",
+            None,
+            spread(cold),
+        ),
+        Row(
+            "13 recording",
+            f"Panda: a recording of its visual meshes alone ({mb:.1f} MB), the floor of the fixed cost",
+            1e3 * median(t["meshes alone"]),
+            None,
+            "ms",
+            None,
+            "—",
+            None,
+            spread(t["meshes alone"]),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the recorder's cost per step (recorded − unrecorded − fixed) vs an unrecorded step",
+            1e6 * median(per_step),
+            1e6 * median(plain_step),
+            "µs",
+            median_ratio(per_step, plain_step),
+            "—",
+            None,
+            ratio_spread(per_step, plain_step),
         ),
         Row(
             "13 recording",
