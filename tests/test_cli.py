@@ -574,5 +574,5 @@ def test_stdout_is_a_readable_recording_and_the_text_goes_to_stderr(tmp_path: Pa
         )
     assert proc.returncode == 0, proc.stderr
     assert "status ok, 50 steps" in proc.stderr
-    steps, _ = read_scalars(out, "run/error/norm")
+    steps, _ = read_scalars(out, "run/error/eps")
     assert steps.tolist() == list(range(51))

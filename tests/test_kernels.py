@@ -112,8 +112,8 @@ def test_zead_rejects_bad_coefficients() -> None:
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
-        ("tau", 0.0, "tau must be a finite value > 0, got 0.0"),
-        ("kappa", -1.0, "kappa must be a finite value >= 0, got -1.0"),
+        ("tau", 0.0, r"tau must be a finite number > 0 \[s\], got 0.0"),
+        ("kappa", -1.0, "kappa must be a finite number >= 0, got -1.0"),
         ("steps", 1.5, "steps must be an integer >= 0, got 1.5"),
         ("on_singular", "pray", "on_singular must be one of damp, continue, stop, got 'pray'"),
         ("velocity_limit", (1.0, 0.0), r"velocity_limit must be values > 0, got \(1.0, 0.0\)"),

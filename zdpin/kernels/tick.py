@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zdpin.checks import check_choice, check_nonneg, check_positive
 from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import inner, njit
@@ -83,26 +84,15 @@ class TickSettings:
     reanchor_limit: float = 1.3
 
     def __post_init__(self) -> None:
-        for name in ("tau", "damping", "divergence_limit"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
+        for name in ("tau", "damping", "divergence_limit", "residual_limit", "reanchor_limit"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name), " [s]" if name == "tau" else ""))
         for name in ("kappa", "singular_threshold"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{name} must be a finite value >= 0, got {value!r}")
-        if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 0:
-            raise ConfigError(f"steps must be an integer >= 0, got {self.steps!r}")
-        for name in ("residual_every", "reanchor_every"):
+            object.__setattr__(self, name, check_nonneg(name, getattr(self, name)))
+        for name in ("steps", "residual_every", "reanchor_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
                 raise ConfigError(f"{name} must be an integer >= 0, got {value!r}")
-        for name in ("residual_limit", "reanchor_limit"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name} must be a finite value > 0, got {value!r}")
-        if self.on_singular not in _POLICIES:
-            raise ConfigError(f"on_singular must be one of {', '.join(_POLICIES)}, got {self.on_singular!r}")
+        check_choice("on_singular", self.on_singular, tuple(_POLICIES))
         if self.velocity_limit is not None and not all(v > 0 for v in self.velocity_limit):
             raise ConfigError(f"velocity_limit must be values > 0, got {self.velocity_limit!r}")
 

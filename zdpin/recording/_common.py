@@ -17,7 +17,6 @@ TIME = "time"
 APPLICATION_ID = "zdpin"
 #: Also recorded when the arm has joints with position limits: distance to the nearest limit [rad or m].
 MARGINS = "joints/limit_margin"
-_MARGINS = MARGINS  # the name _streams.py imports
 _PREFIX_PART = re.compile(r"^[A-Za-z0-9_.\-]+$")
 #: A 3-D view's camera: eye position and look target [m].
 View = tuple[tuple[float, float, float], tuple[float, float, float]]
@@ -32,9 +31,6 @@ def check_prefix(prefix: str) -> str:
             f"entity prefix {prefix!r} must be one or more '/'-separated names made of letters, digits, '_', '-', '.'"
         )
     return "/".join(parts)
-
-
-_check_prefix = check_prefix  # the name _streams.py imports
 
 
 def run_label(prefix: str) -> str:

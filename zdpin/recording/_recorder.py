@@ -15,10 +15,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import rerun as rr
 
+import zdpin.recording._columns as columns
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
-from zdpin.nullspace import limit_margins, limited_joints
-from zdpin.recording import _columns as columns
 from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, Array, check_prefix, run_label
 from zdpin.recording._runs import close, is_closed, recorded_runs
 from zdpin.recording._streams import default_blueprint, flush_recording, open_recording
@@ -248,8 +247,8 @@ class Recorder(Sink):
         self._robot = info.robot
         self._tau = info.options.period
         self._coords = task_positions(info.robot, info.q0)
-        self._limited = limited_joints(info.robot)
-        self._margins = getattr(info.robot, "limit_margins", None) or (lambda Q: limit_margins(info.robot, Q))
+        self._limited = info.robot.limited.names
+        self._margins = info.robot.limit_margins
         self._other_series = [
             s.name
             for s in records.SERIES

@@ -27,7 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.recording._common import _MARGINS, APPLICATION_ID, TIME, View, _check_prefix, run_label
+from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, View, check_prefix, run_label
 
 _DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
 # runs recorded into each recording (by recording id) and their cameras, for the default blueprint
@@ -382,7 +382,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
         views: Camera (eye position, look target) of a run's 3-D view, by prefix (else automatic).
     """
     views = views or {}
-    runs = [_check_prefix(p) for p in prefixes]
+    runs = [check_prefix(p) for p in prefixes]
     if not runs:
         raise ConfigError("default_blueprint needs at least one run prefix")
 
@@ -416,7 +416,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
             for view in (
                 rrb.TimeSeriesView(name=f"q · {run_label(p)}", origin=f"/{p}/joints/q"),
                 rrb.TimeSeriesView(name=f"q̇ · {run_label(p)}", origin=f"/{p}/joints/qdot"),
-                rrb.TimeSeriesView(name=f"limit margins · {run_label(p)}", origin=f"/{p}/{_MARGINS}"),
+                rrb.TimeSeriesView(name=f"limit margins · {run_label(p)}", origin=f"/{p}/{MARGINS}"),
             )
         ),
         name="joints",
