@@ -15,6 +15,9 @@ from zdpin.robot import Robot, load_robot
 settings.register_profile("ci", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+# an engine="auto" run with numba's cache empty (a fresh CI) would start the background compilation:
+# no test leaves a process behind (the tests of that process switch it on for themselves)
+os.environ["ZDPIN_BACKGROUND_COMPILE"] = "0"
 
 
 @pytest.fixture(scope="session")
