@@ -295,7 +295,12 @@ def test_is_mesh_file_checks_extension_and_content(tmp_path: Path) -> None:
     glb = b"glTF" + (2).to_bytes(4, "little") + (20).to_bytes(4, "little") + b"\0" * 8
     (tmp_path / "s.glb").write_bytes(glb)
     assert is_mesh_file(tmp_path / "s.glb")
-    bad = {"passwd.stl": b"root:x:0:0:root:/root:/bin/bash\n", "x.dae": b"<html/>", "x.obj": b"hello world\n"}
+    bad = {
+        "passwd.stl": b"root:x:0:0:root:/root:/bin/bash\n",
+        "x.dae": b"<html/>",
+        "cut.dae": b'<?xml version="1.0"?><COLLADA><asset></COLLADA>',  # the root is right, the XML is not
+        "x.obj": b"hello world\n",
+    }
     for name, data in bad.items():
         (tmp_path / name).write_bytes(data)
         assert not is_mesh_file(tmp_path / name), name
