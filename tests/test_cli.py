@@ -256,6 +256,19 @@ def test_subprocess_entry_points(tmp_path: Path) -> None:
     assert proc.returncode == 0 and "paper" in proc.stdout
 
 
+def test_help_builds_the_parser_without_numpy_or_pinocchio() -> None:
+    """``zdpin --help`` (and every subcommand's parser) stays fast: no numerical import at all."""
+    code = (
+        "import sys\nfrom zdpin.cli import main\n"
+        "for argv in (['--help'], ['noise', '--help'], ['run', '--help']):\n"
+        "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
+        "heavy = sorted(m for m in ('numpy', 'pinocchio', 'rerun', 'numba') if m in sys.modules)\n"
+        "assert not heavy, heavy\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
 # -- issue 18: options that do not apply (item 17), the class: CLI option combinations ---------------------
 
 _PLANES = {"xy": ((1, 0, 0), (0, 1, 0)), "xz": ((1, 0, 0), (0, 0, 1)), "yz": ((0, 1, 0), (0, 0, 1))}

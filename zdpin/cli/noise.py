@@ -17,7 +17,7 @@ TABLE_MD, TABLE_JSON, RECORDING = "table.md", "table.json", "noise.rrd"
 def add_noise_parser(sub: Any) -> None:
     """The ``noise`` subcommand's arguments."""
     from zdpin.cli.parser import folder_arg
-    from zdpin.experiments.noise import CASES, NOISES
+    from zdpin.experiments.kinds import CASE_NAMES, NOISES
 
     p = sub.add_parser(
         "noise",
@@ -31,7 +31,7 @@ def add_noise_parser(sub: Any) -> None:
     p.add_argument(
         "--out", metavar="DIR", type=folder_arg, default="noise-out", help="output folder (default %(default)s)"
     )
-    p.add_argument("--cases", default=",".join(CASES), metavar="A,B", help="arms to run (default %(default)s)")
+    p.add_argument("--cases", default=",".join(CASE_NAMES), metavar="A,B", help="arms to run (default %(default)s)")
     p.add_argument("--noises", default=",".join(NOISES), metavar="A,B", help="noise kinds to run (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="1 s runs instead of one lap (a smoke test)")
     p.add_argument("--no-record", action="store_true", help="no Rerun recording")

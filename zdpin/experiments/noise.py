@@ -24,6 +24,7 @@ import numpy as np
 
 from zdpin.control import RunOptions, RunResult, Sink, run
 from zdpin.errors import DivergenceError, SingularityError, UnknownNameError
+from zdpin.experiments.kinds import CASE_NAMES, NOISES
 from zdpin.paths import Circle, DesiredPath, Square
 from zdpin.plots import pyplot
 from zdpin.robot import Robot, load_robot
@@ -42,15 +43,6 @@ __all__ = [
     "run_noise_experiment",
     "tracking_figure",
 ]
-
-#: The noise kinds of the experiment (a baseline without noise first), as noise specs.
-NOISES: dict[str, str | None] = {
-    "none": None,
-    "constant": "constant:0.5",
-    "linear": "linear:0,0.2",
-    "uniform": "uniform:0.5,1",
-    "harmonic": "harmonic:0.5,3",
-}
 
 #: Duration [s] of every run in quick mode (tests, notebooks in CI).
 QUICK_DURATION = 1.0
@@ -127,6 +119,8 @@ CASES: dict[str, NoiseCase] = {
     ),
 }
 # fmt: on
+if tuple(CASES) != CASE_NAMES:  # the parser lists CASE_NAMES without importing this module
+    raise RuntimeError(f"CASES {tuple(CASES)} and kinds.CASE_NAMES {CASE_NAMES} must name the same arms")
 
 
 @dataclass
