@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import resource
 import statistics
 import subprocess
@@ -26,6 +25,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from zdpin_bench.machine import cpu_model
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -42,17 +43,6 @@ if __name__ == "__main__":
     from zdpin.cli import main
     sys.exit(main(["paper", "--no-progress"]))
 """
-
-
-def cpu_model() -> str:
-    """The CPU model from /proc/cpuinfo (or platform's guess)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def paper(script: Path, engine: str, cache: str) -> tuple[float, float]:
