@@ -448,7 +448,9 @@ def test_serve_refuses_ports_in_use() -> None:
 
 
 _SERVE_SCRIPT = """
-import sys, time
+import signal, sys, time
+# Ctrl-C as in a terminal: a test session started as a background job hands its children SIGINT ignored
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from zdpin.recording import open_recording, wait_for_viewers
 rec = open_recording(serve=True, web_port=int(sys.argv[1]), grpc_port=int(sys.argv[2]))
 print("ready", flush=True)

@@ -670,7 +670,9 @@ def test_background_fill_is_one_at_a_time_and_can_be_switched_off(tmp_path, monk
     assert held is not None
     try:
         assert warmup.filling() and warmup.fill_in_background() is None
-        # the child itself: with the lock taken it exits at once, having compiled nothing
+        # the child itself: with the lock taken it exits at once, having compiled nothing (this process
+        # may have touched the cache folder itself: numba rereads NUMBA_CACHE_DIR at every compile)
+        before = sorted(tmp_path.rglob("*"))
         proc = subprocess.run(
             [sys.executable, "-m", "zdpin.kernels", "--background"],
             env=_child_env(NUMBA_CACHE_DIR=str(tmp_path)),
@@ -679,7 +681,7 @@ def test_background_fill_is_one_at_a_time_and_can_be_switched_off(tmp_path, monk
             timeout=120,
         )
         assert proc.returncode == 0 and proc.stdout == "", proc.stderr
-        assert not any(tmp_path.iterdir())
+        assert sorted(tmp_path.rglob("*")) == before, "the background child wrote into the cache"
     finally:
         held.close()
     assert not warmup.filling()
