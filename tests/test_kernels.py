@@ -676,6 +676,7 @@ def test_background_fill_is_one_at_a_time_and_can_be_switched_off(tmp_path, monk
         proc = subprocess.run(
             [sys.executable, "-m", "zdpin.kernels", "--background"],
             env=_child_env(NUMBA_CACHE_DIR=str(tmp_path)),
+            cwd=Path(warmup.__file__).resolve().parents[2],  # `-m` imports the zdpin of its working folder
             capture_output=True,
             text=True,
             timeout=120,
@@ -702,3 +703,29 @@ def test_the_background_fill_waits_for_its_parent_to_close_the_pipe() -> None:
     with os.fdopen(read, "rb") as stream:
         warmup.wait_for_eof(stream, timeout=600.0)  # returns at the end of the stream, not at the timeout
         assert stream.read() == b""
+
+
+@pytest.mark.skipif(os.name != "posix", reason="the background compilation needs POSIX file locks")
+def test_the_background_child_imports_this_zdpin_whatever_the_working_folder(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The background child starts in the folder that holds this zdpin.
+
+    `python -m` imports from its working folder first: a zdpin source tree there (a clone beside an
+    installed copy) must not be what the child compiles, nor hold a lock of its own.
+    """
+    from zdpin.kernels import warmup
+
+    started: list[dict[str, object]] = []
+
+    class _Child:
+        def __init__(self, args: list[str], **kwargs: object) -> None:
+            started.append({"args": args, **kwargs})
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv(warmup.BACKGROUND_VARIABLE)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(warmup.subprocess, "Popen", _Child)
+    monkeypatch.setattr(warmup, "_STARTED", [])
+    assert warmup.fill_in_background() is not None
+    (call,) = started
+    package_parent = Path(warmup.__file__).resolve().parents[2]
+    assert call["cwd"] == str(package_parent) and (package_parent / "zdpin" / "kernels" / "warmup.py").exists()

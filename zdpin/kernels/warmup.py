@@ -177,7 +177,8 @@ def fill_in_background() -> subprocess.Popen[bytes] | None:
         return None
     if filling() or last_failure() is not None:
         return None
-    # the child must import this zdpin (an installed copy, or a source tree on sys.path)
+    # the child must import this zdpin (an installed copy, or a source tree on sys.path): `-m` puts
+    # its working directory first on sys.path, so it starts in the folder that holds this package
     here = str(Path(__file__).resolve().parents[2])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)}
     try:
@@ -187,6 +188,7 @@ def fill_in_background() -> subprocess.Popen[bytes] | None:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             env=env,
+            cwd=here,
             close_fds=True,
             start_new_session=True,  # not in the caller's process group: Ctrl-C there does not stop it
         )
