@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import numbers
 import os
 import re
@@ -16,6 +15,7 @@ import numpy as np
 import rerun as rr
 
 import zdpin.recording._columns as columns
+from zdpin.checks import check_nonneg
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, Array, check_prefix, run_label
@@ -174,12 +174,9 @@ class Recorder(Sink):
             raise ConfigError(f"path_samples must be an integer >= 2, got {path_samples!r}")
         if not (_is_integer(flush_steps) and flush_steps >= 1):
             raise ConfigError(f"flush_steps must be an integer >= 1, got {flush_steps!r}")
-        if not (_is_real(flush_seconds) and math.isfinite(flush_seconds) and flush_seconds >= 0):
-            raise ConfigError(f"flush_seconds must be a finite value >= 0, got {flush_seconds!r}")
-        if not (_is_real(trace_spacing) and math.isfinite(trace_spacing) and trace_spacing >= 0):
-            raise ConfigError(f"trace_spacing must be a finite length >= 0 [m], got {trace_spacing!r}")
-        if not (_is_real(robot_tolerance) and math.isfinite(robot_tolerance) and robot_tolerance >= 0):
-            raise ConfigError(f"robot_tolerance must be a finite value >= 0 [rad or m], got {robot_tolerance!r}")
+        check_nonneg("flush_seconds", flush_seconds, " [s]")
+        check_nonneg("trace_spacing", trace_spacing, " [m]")
+        check_nonneg("robot_tolerance", robot_tolerance, " [rad or m]")
         self.recording = recording
         self.prefix = check_prefix(prefix) if prefix is not None else None
         self.log_robot = robot

@@ -24,6 +24,7 @@ import warnings
 from dataclasses import dataclass
 
 from zdpin.activations import LINEAR, Activation, parse_activation
+from zdpin.checks import check_nonneg
 from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.noise import Noise, parse_noise
 from zdpin.solvers.formulas import ZeaDFormula
@@ -62,16 +63,7 @@ def zd_options(
         ConfigError: A value outside its range (h₂ must be finite and ≥ 0).
         UnknownNameError: An unknown activation or noise kind.
     """
-    h2 = 0.0
-    if integral is not None:
-        try:
-            if isinstance(integral, bool):
-                raise TypeError
-            h2 = float(integral)
-        except (TypeError, ValueError):
-            raise ConfigError(f"integral (h2) must be a finite number >= 0, got {integral!r}") from None
-        if not (math.isfinite(h2) and h2 >= 0.0):
-            raise ConfigError(f"integral (h2) must be a finite number >= 0, got {integral!r}")
+    h2 = 0.0 if integral is None else check_nonneg("integral (h2)", integral)
     return ZDOptions(parse_activation(activation), h2, parse_noise(noise))
 
 
