@@ -116,11 +116,6 @@ def _is_integer(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
-def _is_real(value: object) -> bool:
-    """A Python or numpy number, not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
 class Recorder(Sink):
     """A sink that streams one run into a Rerun recording, block by block.
 
