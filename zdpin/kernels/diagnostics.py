@@ -14,7 +14,7 @@ import numpy as np
 
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import njit
-from zdpin.kernels.linalg import jacobi
+from zdpin.kernels.linalg import sigma_range
 
 #: Columns of the array :func:`block_diagnostics` fills, in order.
 COLUMNS = (
@@ -123,15 +123,7 @@ def block_diagnostics(S: np.ndarray, n: int, pinv_error: bool, out: np.ndarray) 
                     for p in range(m):
                         acc += W[oQ + i * m + p] * J[p, j]
                     W[i * nv + j] = acc
-        jacobi(W, 0, oQ, osig, m, nv, r > 0)
-        lo = math.inf
-        hi = 0.0
-        prod = 1.0
-        for i in range(m):
-            s = W[osig + i]
-            lo = min(lo, s)
-            hi = max(hi, s)
-            prod *= s
+        lo, hi, prod = sigma_range(W, 0, oQ, osig, m, nv, r > 0)
         en = 0.0
         for i in range(m):
             e = S[ob + oE0 + i]

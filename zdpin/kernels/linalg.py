@@ -98,9 +98,11 @@ def jacobi(S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int, warm: boo
 
 
 @inner
-def sigma_range(S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int) -> tuple[float, float, float]:
-    """(σ_min, σ_max, Π σ_i) by :func:`jacobi` of the matrix at ``oB`` (overwritten)."""
-    jacobi(S, oB, oQ, osig, m, n)
+def sigma_range(
+    S: np.ndarray, oB: int, oQ: int, osig: int, m: int, n: int, warm: bool = False
+) -> tuple[float, float, float]:
+    """(σ_min, σ_max, Π σ_i) by :func:`jacobi` of the matrix at ``oB`` (overwritten; ``warm`` as there)."""
+    jacobi(S, oB, oQ, osig, m, n, warm)
     lo = math.inf
     hi = 0.0
     prod = 1.0
