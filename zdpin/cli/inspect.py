@@ -18,10 +18,15 @@ def add_inspect_parser(sub: Any) -> None:
         "of moving joints, candidate tool frames with the default marked and why, the reference configuration "
         "with sigma_min(J) there, and the mesh files found or missing.",
     )
+    add_robot_args(p, frame_help="task frame (default: the tool frame zdpin picks)")
+
+
+def add_robot_args(p: argparse.ArgumentParser, frame_help: str) -> None:
+    """The robot options of run, compare, sweep and inspect: which arm, its task, its locks and files."""
     src = p.add_mutually_exclusive_group()
     src.add_argument("--robot", default="planar5", help="a named arm (see `zdpin robots`; default %(default)s)")
     src.add_argument("--urdf", metavar="PATH", help="any URDF (or .xacro) file")
-    p.add_argument("--frame", help="task frame (default: the tool frame zdpin picks)")
+    p.add_argument("--frame", help=frame_help)
     p.add_argument("--task", choices=["planar", "position", "pose"], help="task kind (default per robot)")
     p.add_argument("--lock", action="append", default=[], metavar="JOINT[=VALUE]", help="lock a joint (repeatable)")
     add_robot_file_args(p)

@@ -140,19 +140,13 @@ def add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun
 
 def add_task_args(p: argparse.ArgumentParser) -> None:
     """Add the robot, path and loop options shared by ``run``, ``compare`` and ``sweep`` to ``p``."""
+    from zdpin.cli.inspect import add_robot_args
+
     g = p.add_argument_group("robot and task")
-    src = g.add_mutually_exclusive_group()
-    src.add_argument("--robot", default="planar5", help="a named arm (see `zdpin robots`; default %(default)s)")
-    src.add_argument("--urdf", metavar="PATH", help="any URDF (or .xacro) file")
-    g.add_argument("--frame", help="task frame (default: the robot's tool frame)")
-    g.add_argument("--task", choices=["planar", "position", "pose"], help="task kind (default per robot)")
-    g.add_argument("--lock", action="append", default=[], metavar="JOINT[=VALUE]", help="lock a joint (repeatable)")
+    add_robot_args(g, frame_help="task frame (default: the robot's tool frame)")  # type: ignore[arg-type]
     g.add_argument(
         "--q0", metavar="V1,V2,...", help="start configuration, one value per joint (default: the robot's reference)"
     )
-    from zdpin.cli.inspect import add_robot_file_args
-
-    add_robot_file_args(g)  # type: ignore[arg-type]
     g = p.add_argument_group("path")
     g.add_argument(
         "--path",
