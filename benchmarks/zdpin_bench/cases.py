@@ -54,6 +54,13 @@ def s1() -> tuple[Any, Any, np.ndarray]:
     return robot, sc.path(robot), np.array(sc.q0)
 
 
+def two_arms(s1_label: str = "planar5 S1 square") -> list[tuple[str, Any, Any, np.ndarray, float]]:
+    """The two arms the per-step items compare on: (label, robot, path, q0, κ) for S1 (κ = 0) and the Panda (κ = 10)."""
+    robot5, path5, q05 = s1()
+    pr, pp = panda_circle()
+    return [(s1_label, robot5, path5, q05, 0.0), ("Panda circle κ=10", pr, pp, pr.q_reference, 10.0)]
+
+
 def planar_chain(n: int, folder: Path) -> Any:
     """A planar chain of n links of 2/n m, at a quarter-circle arc (away from the straight singularity)."""
     from zdpin.planar import planar_urdf

@@ -58,13 +58,8 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
     """Whole default steps of both engines vs the floor, planar5 S1 and Panda circle."""
     duration, repeats = (2.0, 3) if quick else (10.0, 9)
     steps = round(duration / cases.TAU)
-    robot5, path5, q05 = cases.s1()
-    pr, pp = cases.panda_circle()
     rows = []
-    for label, robot, path, q0, kappa in (
-        ("planar5 S1 square", robot5, path5, q05, 0.0),
-        ("Panda circle κ=10", pr, pp, pr.q_reference, 10.0),
-    ):
+    for label, robot, path, q0, kappa in cases.two_arms():
         t = bench.interleaved(
             {
                 "numba": numba_run(bench, robot, path, q0, duration, kappa),

@@ -22,13 +22,8 @@ def available() -> str | None:
 def run(bench: Bench, quick: bool) -> list[Row]:
     """tdtzd-u at the chapter's S1 settings (κ = 0) and on the Panda circle (κ = 10), both updates."""
     duration, repeats = (2.0, 3) if quick else (10.0, 5)
-    robot5, path5, q05 = cases.s1()
-    pr, pp = cases.panda_circle()
     rows = []
-    for label, robot, path, q0, kappa in (
-        ("planar5 S1 square κ=0", robot5, path5, q05, 0.0),
-        ("Panda circle κ=10", pr, pp, pr.q_reference, 10.0),
-    ):
+    for label, robot, path, q0, kappa in cases.two_arms("planar5 S1 square κ=0"):
         fns = {
             update: cases.zdpin_run(bench, robot, path, q0, duration, kappa, joint_update=update)
             for update in ("euler", "second-order")
