@@ -7,6 +7,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from zdpin_bench.harness import median, median_ratio, ratio_spread
+
 HEAD = ["item", "case", "measured", "reference", "ratio", "target", "met?"]
 
 
@@ -28,6 +30,34 @@ class Row:
     met: bool | None = None
     spread: float | None = None
     raw: dict[str, Any] = field(default_factory=dict)
+
+
+def ratio_row(
+    item: str,
+    case: str,
+    a: Sequence[float],
+    b: Sequence[float],
+    target: str = "—",
+    limit: float | None = None,
+    unit: str = "µs",
+    scale: float = 1e6,
+) -> Row:
+    """A row of ``a`` against ``b``, times per repeat [s] shown in ``unit`` (``scale`` × s).
+
+    Their medians, the median of the per-repeat ratios, its spread, and whether it is ≤ ``limit``.
+    """
+    ratio = median_ratio(a, b)
+    return Row(
+        item,
+        case,
+        scale * median(a),
+        scale * median(b),
+        unit,
+        ratio,
+        target,
+        None if limit is None else ratio <= limit,
+        ratio_spread(a, b),
+    )
 
 
 def _fmt_value(v: float | str | None, unit: str) -> str:

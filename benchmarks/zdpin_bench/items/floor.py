@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from zdpin_bench import cases
-from zdpin_bench.harness import Bench, median, median_ratio, ratio_spread
-from zdpin_bench.table import Row
+from zdpin_bench.harness import Bench
+from zdpin_bench.table import Row, ratio_row
 
 NUMBER = 2
 TITLE = "The whole zdpin step vs the Pinocchio floor on planar5 (S1) and the Panda (circle)."
@@ -29,30 +29,8 @@ def run(bench: Bench, quick: bool) -> list[Row]:
             },
             repeats,
         )
-        ratio = median_ratio(times["zdpin"], times["floor"])
-        floor = 1e6 * median(times["floor"])
-        rows.append(
-            Row(
-                "2 floor",
-                f"{label}: zdpin step (tdtzd-u) vs FK + J + integrate",
-                1e6 * median(times["zdpin"]),
-                floor,
-                "µs",
-                ratio,
-                "≤ 8× floor",
-                ratio <= 8.0,
-                ratio_spread(times["zdpin"], times["floor"]),
-            )
-        )
-        rows.append(
-            Row(
-                "2 floor",
-                f"{label}: bare Python MVN loop (no checks, buffers, diagnostics)",
-                1e6 * median(times["bare"]),
-                floor,
-                "µs",
-                median_ratio(times["bare"], times["floor"]),
-                spread=ratio_spread(times["bare"], times["floor"]),
-            )
-        )
+        case = f"{label}: zdpin step (tdtzd-u) vs FK + J + integrate"
+        rows.append(ratio_row("2 floor", case, times["zdpin"], times["floor"], "≤ 8× floor", 8.0))
+        case = f"{label}: bare Python MVN loop (no checks, buffers, diagnostics)"
+        rows.append(ratio_row("2 floor", case, times["bare"], times["floor"]))
     return rows

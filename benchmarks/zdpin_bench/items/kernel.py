@@ -11,7 +11,7 @@ import numpy as np
 from zdpin_bench import cases
 from zdpin_bench.cases import Loop
 from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread, spread
-from zdpin_bench.table import Row
+from zdpin_bench.table import Row, ratio_row
 
 NUMBER = 13
 TITLE = (
@@ -37,23 +37,6 @@ def numba_run(bench: Bench, robot: Any, path: Any, q0: np.ndarray | None, durati
     return cases.zdpin_run(bench, robot, path, q0, duration, kappa, engine="numba")
 
 
-def _ratio_row(
-    item: str, case: str, a: list[float], b: list[float], target: str = "—", limit: float | None = None
-) -> Row:
-    ratio = median_ratio(a, b)
-    return Row(
-        item,
-        case,
-        1e6 * median(a),
-        1e6 * median(b),
-        "µs",
-        ratio,
-        target,
-        None if limit is None else ratio <= limit,
-        ratio_spread(a, b),
-    )
-
-
 def per_step(bench: Bench, quick: bool) -> list[Row]:
     """Whole default steps of both engines vs the floor, planar5 S1 and Panda circle."""
     duration, repeats = (2.0, 3) if quick else (10.0, 9)
@@ -69,7 +52,7 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
             repeats,
         )
         rows += [
-            _ratio_row(
+            ratio_row(
                 "13 engines",
                 f"{label}: run engine=numba vs FK + J + integrate",
                 t["numba"],
@@ -77,7 +60,7 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
                 "≤ 4× floor",
                 4.0,
             ),
-            _ratio_row(
+            ratio_row(
                 "13 engines",
                 f"{label}: run engine=numpy vs FK + J + integrate",
                 t["numpy"],
@@ -85,7 +68,7 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
                 "≤ 4× floor",
                 4.0,
             ),
-            _ratio_row("13 engines", f"{label}: run engine=numba vs engine=numpy", t["numba"], t["numpy"]),
+            ratio_row("13 engines", f"{label}: run engine=numba vs engine=numpy", t["numba"], t["numpy"]),
         ]
     return rows
 
@@ -125,10 +108,10 @@ def controller(bench: Bench, quick: bool) -> list[Row]:
         repeats,
     )
     return [
-        _ratio_row(
+        ratio_row(
             "13 engines", "Panda: Controller.step + integrate, engine=numba vs the floor", t["numba"], t["floor"]
         ),
-        _ratio_row("13 engines", "Panda: Controller.step + integrate, engine=numba vs numpy", t["numba"], t["numpy"]),
+        ratio_row("13 engines", "Panda: Controller.step + integrate, engine=numba vs numpy", t["numba"], t["numpy"]),
     ]
 
 
@@ -152,7 +135,7 @@ def versus_pink(bench: Bench, quick: bool) -> list[Row]:
     for engine in ("numba", "numpy"):
         err = fns[engine].last.max_error  # type: ignore[attr-defined]
         rows += [
-            _ratio_row(
+            ratio_row(
                 "13 engines",
                 f"Panda circle {steps} steps: engine={engine} vs Pink (daqp)",
                 t[engine],
@@ -215,7 +198,7 @@ def update_alone(bench: Bench, quick: bool) -> list[Row]:
         5 if quick else 11,
     )
     return [
-        _ratio_row(
+        ratio_row(
             "13 engines",
             "ZD update alone 3×7 (tdtzd-u): kernel call vs numpy SVD pinv",
             t["kernel"],
@@ -223,7 +206,7 @@ def update_alone(bench: Bench, quick: bool) -> list[Row]:
             "≤ 0.05× pinv",
             0.05,
         ),
-        _ratio_row(
+        ratio_row(
             "13 engines",
             "ZD update alone 3×7 (tdtzd-u): numpy solver .step vs numpy SVD pinv",
             t["solver"],
@@ -329,19 +312,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     s1()
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
     tmp.rmdir()
-    ratio = median_ratio(t["recorded"], t["plain"])
     mb = meshes_alone.bytes / 1e6  # type: ignore[attr-defined]
     return [
-        Row(
+        ratio_row(
             "13 recording",
             f"Panda circle {steps} steps, engine=numba: recorded vs unrecorded (CPU)",
-            median(t["recorded"]),
-            median(t["plain"]),
-            "s",
-            ratio,
+            t["recorded"],
+            t["plain"],
             "≤ 2×",
-            ratio <= 2.0,
-            ratio_spread(t["recorded"], t["plain"]),
+            2.0,
+            unit="s",
+            scale=1.0,
         ),
         Row(
             "13 recording",

@@ -7,8 +7,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread
-from zdpin_bench.table import Row
+from zdpin_bench.harness import Bench, median, no_gc
+from zdpin_bench.table import Row, ratio_row
 
 NUMBER = 3
 TITLE = "S1 (every model) with a Rerun .rrd recording vs without (CPU: Rerun's threads too)."
@@ -77,29 +77,17 @@ def run(bench: Bench, quick: bool) -> list[Row]:
     case = "S1 " + ("tdtzd-u, 20k steps" if quick else "4 models, 80k steps")
     mb = median(sizes) / 1e6
     clock = "CPU" if bench.is_cpu else "wall"
-    r_clock = median_ratio(times["recorded"], times["plain"])
-    r_wall = median_ratio(wall["recorded"], wall["plain"])
+    with_rrd = f"{case} with .rrd ({mb:.1f} MB) vs without, {clock} time"
     return [
-        Row(
-            "3 recording",
-            f"{case} with .rrd ({mb:.1f} MB) vs without, {clock} time",
-            median(times["recorded"]),
-            median(times["plain"]),
-            "s",
-            r_clock,
-            "≤ 1.3×",
-            r_clock <= 1.3,
-            ratio_spread(times["recorded"], times["plain"]),
-        ),
-        Row(
+        ratio_row("3 recording", with_rrd, times["recorded"], times["plain"], "≤ 1.3×", 1.3, unit="s", scale=1.0),
+        ratio_row(
             "3 recording",
             f"{case} with .rrd vs without, wall time",
-            median(wall["recorded"]),
-            median(wall["plain"]),
-            "s",
-            r_wall,
+            wall["recorded"],
+            wall["plain"],
             "≤ 1.3×",
-            r_wall <= 1.3,
-            ratio_spread(wall["recorded"], wall["plain"]),
+            1.3,
+            unit="s",
+            scale=1.0,
         ),
     ]
