@@ -13,8 +13,8 @@ from typing import Any
 
 from zdpin_bench import cases
 from zdpin_bench.cases import Loop
-from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread
-from zdpin_bench.table import Row
+from zdpin_bench.harness import Bench, no_gc
+from zdpin_bench.table import Row, ratio_row
 
 NUMBER = 14
 TITLE = "Panda circle κ=10, second-order + displacement: every model vs Pink given r_d(t_k+1); why Taylor lags."
@@ -201,19 +201,7 @@ def run(bench: Bench, quick: bool) -> list[Row]:
     ]
     engines = {best: "zdpin.run", "compiled": "zdpin.run engine=numba"}
     for key in [k for k in (best, "compiled") if k in times]:
-        ratio = median_ratio(times[key], times["pink+1"])
         err = fns[key].last.max_error  # type: ignore[attr-defined]
-        rows.append(
-            Row(
-                "14 models",
-                f"{case}: time per step, best ZD model ({best}, {engines[key]}, max error {err:.2e} m) vs Pink",
-                1e6 * median(times[key]),
-                1e6 * median(times["pink+1"]),
-                "µs",
-                ratio,
-                "≤ 0.15× Pink",
-                ratio <= 0.15,
-                ratio_spread(times[key], times["pink+1"]),
-            )
-        )
+        label = f"{case}: time per step, best ZD model ({best}, {engines[key]}, max error {err:.2e} m) vs Pink"
+        rows.append(ratio_row("14 models", label, times[key], times["pink+1"], "≤ 0.15× Pink", 0.15))
     return rows

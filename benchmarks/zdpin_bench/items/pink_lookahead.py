@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from zdpin_bench import cases
 from zdpin_bench.cases import Loop
-from zdpin_bench.harness import Bench, median, median_ratio, ratio_spread
-from zdpin_bench.table import Row
+from zdpin_bench.harness import Bench
+from zdpin_bench.table import Row, ratio_row
 
 NUMBER = 12
 TITLE = "Panda circle κ=10, second-order update + displacement feed-forward, every model vs Pink given r_d(t_k+1)."
@@ -69,18 +69,6 @@ def run(bench: Bench, quick: bool) -> list[Row]:
     ]
     zd = [k for k in errors if not k.startswith("pinv")]
     best = min(zd, key=errors.__getitem__)
-    ratio = median_ratio(times[best], times["pink+1"])
-    rows.append(
-        Row(
-            "12 look-ahead",
-            f"{case}: time per step, best ZD model ({best}) vs Pink r_d(t_k+1)",
-            1e6 * median(times[best]),
-            1e6 * median(times["pink+1"]),
-            "µs",
-            ratio,
-            "≤ 0.15× Pink",
-            ratio <= 0.15,
-            ratio_spread(times[best], times["pink+1"]),
-        )
-    )
+    label = f"{case}: time per step, best ZD model ({best}) vs Pink r_d(t_k+1)"
+    rows.append(ratio_row("12 look-ahead", label, times[best], times["pink+1"], "≤ 0.15× Pink", 0.15))
     return rows
