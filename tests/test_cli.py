@@ -574,6 +574,31 @@ def test_contradicting_rerun_flags_are_usage_errors(
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGPIPE"), reason="POSIX pipes")
+def test_stdout_reader_going_away_ends_zdpin_as_a_pipeline_writer() -> None:
+    """`zdpin run --stdout | head -c 100`: zdpin ends (SIGPIPE), it does not wait on the closed pipe.
+
+    The recording (about 1 MB) is far larger than a pipe's buffer, so zdpin is still writing when
+    the reader closes its end: no timing is involved (the timeout only bounds a hang).
+    """
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "zdpin", "run", "--duration", "2", "--stdout", "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    head = proc.stdout.read(100)
+    proc.stdout.close()  # what `head` does once it has its bytes
+    try:
+        assert proc.wait(timeout=120) == -signal.SIGPIPE, proc.stderr.read().decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+        proc.stderr.close()
+    assert head.startswith(b"RRF")  # it was an .rrd stream
+
+
 def test_stdout_is_a_readable_recording_and_the_text_goes_to_stderr(tmp_path: Path) -> None:
     from zdpin.recording import read_scalars
 

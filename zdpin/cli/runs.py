@@ -141,6 +141,11 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     from zdpin.recording import open_recording
 
     if args.stdout:  # the only output (check_args): the .rrd stream on file descriptor 1
+        import signal
+
+        # a reader that goes away (`| head`) ends zdpin as it ends any pipeline's writer: Rerun's
+        # stdout sink would otherwise wait forever on the closed pipe
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
         rec = open_recording(application_id="zdpin", recording_name=name)
         rec.stdout()
         return rec
