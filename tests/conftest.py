@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 # an engine="auto" run with numba's cache empty (a fresh CI) would start the background compilation:
 # no test leaves a process behind (the tests of that process switch it on for themselves)
 os.environ["ZDPIN_BACKGROUND_COMPILE"] = "0"
+# the recorder's converted meshes go to a folder of the session's, not the user's cache
+os.environ.setdefault("ZDPIN_CACHE_DIR", tempfile.mkdtemp(prefix="zdpin-test-cache-"))
 
 
 @pytest.fixture(scope="session")

@@ -292,13 +292,18 @@ def test_events_and_end_of_run_are_text_log_entries(planar5: Robot, tmp_path: Pa
 
 def test_panda_meshes_resolved_and_collision_left_out(panda_run: tuple[RunResult, Rrd]) -> None:
     _, rrd = panda_run
-    meshes = {
-        e.split("/visual_geometries/")[1].split("/")[0]
-        for e, batches in rrd.static.items()
-        if "/visual_geometries/" in e and any("Asset3D:blob" in b.schema.names for b in batches)
-    }
-    links = {f"panda_link{i}" for i in range(8)} | {"panda_hand", "panda_leftfinger"}
-    assert links <= meshes  # every package:// mesh resolved and embedded
+
+    def links(component: str) -> set[str]:
+        return {
+            e.split("/visual_geometries/")[1].split("/")[0]
+            for e, batches in rrd.static.items()
+            if "/visual_geometries/" in e and any(component in b.schema.names for b in batches)
+        }
+
+    expected = {f"panda_link{i}" for i in range(8)} | {"panda_hand", "panda_leftfinger"}
+    # every package:// mesh resolved and embedded, the COLLADA files as their triangles (test_meshes.py)
+    assert expected <= links("Mesh3D:vertex_positions")
+    assert not links("Asset3D:blob")
     assert not any("collision" in e for e in rrd.static)
 
 

@@ -8,7 +8,8 @@ t = k τ), so a connected viewer fills in while the run goes.
 
 Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
 
-    P/robot/...               URDF visuals, fixed and locked joints (static)
+    P/robot/...               URDF visuals (COLLADA as triangles, see collada_triangles), fixed and
+                              locked joints (static)
     P/robot/joints/<joint>    each moving joint's Transform3D (its URDF frame names on every row)
     P/path                    desired path (static line strip, r_d at every step up to 100 000)
     P/ee                      the tip at every step
@@ -43,6 +44,7 @@ import os
 os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
 from zdpin.recording._common import APPLICATION_ID, TIME, View, run_label
+from zdpin.recording._meshes import Triangles, collada_triangles, mesh3d, mesh_cache_dir
 from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
 from zdpin.recording._recorder import Recorder
 from zdpin.recording._runs import close as close_recording
@@ -59,11 +61,15 @@ __all__ = [
     "APPLICATION_ID",
     "TIME",
     "Recorder",
+    "Triangles",
     "View",
     "clear_caches",
     "close_recording",
+    "collada_triangles",
     "default_blueprint",
     "is_closed",
+    "mesh3d",
+    "mesh_cache_dir",
     "open_recording",
     "open_recording_from_args",
     "read_scalar_rows",

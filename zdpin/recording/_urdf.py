@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
@@ -26,6 +27,7 @@ import rerun as rr
 
 from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
+from zdpin.recording._meshes import Triangles, collada_triangles, mesh3d
 from zdpin.robot.meshes import is_mesh_file
 
 if TYPE_CHECKING:
@@ -221,10 +223,12 @@ def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...
 
 @dataclass
 class _Loaded:
-    """A recordable URDF as Rerun read it: the tree and the chunks of its visuals (frames under a prefix)."""
+    """A recordable URDF as Rerun read it: the tree, the chunks of its visuals (frames under a prefix)
+    and the COLLADA visuals converted to triangles (their entity paths, see :mod:`._meshes`)."""
 
     tree: rr.urdf.UrdfTree
     visuals: list[rr.chunk.Chunk]
+    meshes: list[tuple[str, rr.Mesh3D]]
 
 
 #: The last robots read, by (URDF copy, its meshes' files, frame prefix): the next run of the same arm
@@ -249,16 +253,53 @@ def _load(robot: Robot, frame_prefix: str) -> _Loaded:
         _LOADED.move_to_end(key)
         return loaded
     with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
+        text, stand_ins = _stand_ins(text, Path(tmp))
         path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
         path.write_text(text, encoding="utf-8")
         tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
         visuals = [  # collision geometry is left out; Rerun reads the meshes while streaming
             c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
         ]
-    loaded = _LOADED[key] = _Loaded(tree, visuals)
+    kept: list[rr.chunk.Chunk] = []
+    converted: list[tuple[str, rr.Mesh3D]] = []
+    for chunk in visuals:
+        tri = stand_ins.get(_blob(chunk) or b"") if stand_ins else None
+        if tri is None:
+            kept.append(chunk)
+        else:
+            converted.append((chunk.entity_path, mesh3d(tri)))
+    loaded = _LOADED[key] = _Loaded(tree, kept, converted)
     while len(_LOADED) > _LOADED_MAX:
         _LOADED.popitem(last=False)
     return loaded
+
+
+def _stand_ins(text: str, folder: Path) -> tuple[str, dict[bytes, Triangles]]:
+    """The URDF copy with each COLLADA visual that converts (:func:`collada_triangles`) pointing at a
+    stand-in in ``folder``: a one-triangle STL whose bytes say which, so that Rerun places the visual
+    (its link, origin and scale) without reading the COLLADA, and the chunk it makes of the stand-in's
+    bytes is swapped for the triangles."""
+    root = ET.fromstring(text)
+    stand_ins: dict[bytes, Triangles] = {}
+    for i, mesh in enumerate(root.iter("mesh")):  # the copy holds visuals only
+        source = Path(mesh.get("filename", ""))
+        tri = collada_triangles(source) if source.suffix.lower() == ".dae" else None
+        if tri is None:
+            continue
+        blob = f"zdpin stand-in {i} for {source.name}".encode()[:80].ljust(80) + struct.pack("<I", 1) + bytes(50)
+        stand_in = folder / f"stand-in-{i}.stl"
+        stand_in.write_bytes(blob)
+        mesh.set("filename", str(stand_in))
+        stand_ins[blob] = tri
+    return (ET.tostring(root, encoding="unicode") if stand_ins else text), stand_ins
+
+
+def _blob(chunk: rr.chunk.Chunk) -> bytes | None:
+    """The bytes of a one-row ``Asset3D`` chunk (``None`` for any other chunk)."""
+    batch = chunk.to_record_batch()
+    if "Asset3D:blob" not in batch.schema.names or batch.num_rows != 1:
+        return None
+    return bytes(np.asarray(batch.column("Asset3D:blob").flatten().flatten()))
 
 
 def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, list[int]]:
@@ -273,6 +314,8 @@ def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, 
     loaded = _load(robot, f"{P}/")
     tree = loaded.tree
     rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in loaded.visuals), recording=rec)
+    for entity, mesh in loaded.meshes:
+        rec.log(f"/{P}/robot{entity}", mesh, static=True)
     root = f"{P}/{tree.root_link().name}"
     # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
     rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)

@@ -269,32 +269,54 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
         return go
 
-    def meshes_alone() -> float:
-        """A recording holding only the robot's visual mesh files, static (their bytes read before)."""
+    def meshes_alone(converted: bool) -> Loop:
+        """A recording holding only the robot's visual meshes, static.
+
+        The files as ``Asset3D``, or with ``converted`` as the recorder writes them (COLLADA as
+        triangles, read from the mesh cache before).
+        """
         import xml.etree.ElementTree as ET
 
         import rerun as rr
 
+        from zdpin.recording import collada_triangles, mesh3d
+
         media = {".dae": "model/vnd.collada+xml", ".stl": "model/stl", ".obj": "model/obj", ".glb": "model/gltf-binary"}
         root = ET.fromstring(robot.urdf.text)
         found = [robot.resolve_uri(m.get("filename", "")) for v in root.iter("visual") for m in v.iter("mesh")]
-        blobs = [(f.read_bytes(), media[f.suffix.lower()]) for f in found if f is not None]
-        file = tmp / "meshes.rrd"
-        with no_gc():
-            t0 = now()
-            rec = open_recording(recording_name="meshes", save=str(file))
-            for i, (blob, kind) in enumerate(blobs):
-                rec.log(f"mesh{i}", rr.Asset3D(contents=blob, media_type=kind), static=True)
-            close_recording(rec)
-            elapsed = now() - t0
-        meshes_alone.bytes = sum(len(b) for b, _ in blobs)  # type: ignore[attr-defined]
-        file.unlink()
-        return elapsed
+        files = [f for f in found if f is not None]
+        archetypes: list[Any] = []
+        payload = 0
+        for f in files:
+            tri = collada_triangles(f) if converted else None
+            if tri is None:
+                archetypes.append(rr.Asset3D(contents=f.read_bytes(), media_type=media[f.suffix.lower()]))
+                payload += f.stat().st_size
+            else:
+                archetypes.append(mesh3d(tri))
+                payload += tri.nbytes
 
+        def go() -> float:
+            file = tmp / "meshes.rrd"
+            with no_gc():
+                t0 = now()
+                rec = open_recording(recording_name="meshes", save=str(file))
+                for i, archetype in enumerate(archetypes):
+                    rec.log(f"mesh{i}", archetype, static=True)
+                close_recording(rec)
+                elapsed = now() - t0
+            file.unlink()
+            return elapsed
+
+        go.bytes = payload  # type: ignore[attr-defined]
+        return go
+
+    files_alone, triangles_alone = meshes_alone(False), meshes_alone(True)
     numba_run(bench, robot, path, q0, 0.01, 10.0)  # compile or load
     t = bench.interleaved(
         {
-            "meshes alone": meshes_alone,
+            "meshes alone": files_alone,
+            "triangles alone": triangles_alone,
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
             "recorded short": recorded_run(0.002),
@@ -312,7 +334,8 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     s1()
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
     tmp.rmdir()
-    mb = meshes_alone.bytes / 1e6  # type: ignore[attr-defined]
+    mb = files_alone.bytes / 1e6  # type: ignore[attr-defined]
+    mb_tri = triangles_alone.bytes / 1e6  # type: ignore[attr-defined]
     return [
         ratio_row(
             "13 recording",
@@ -348,7 +371,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
         ),
         Row(
             "13 recording",
-            f"Panda: a recording of its visual meshes alone ({mb:.1f} MB), the floor of the fixed cost",
+            f"Panda: a recording of its visual mesh files alone ({mb:.1f} MB of COLLADA, as Asset3D)",
             1e3 * median(t["meshes alone"]),
             None,
             "ms",
@@ -356,6 +379,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "—",
             None,
             spread(t["meshes alone"]),
+        ),
+        Row(
+            "13 recording",
+            f"Panda: the same as the recorder writes them ({mb_tri:.1f} MB of triangles), the fixed cost's floor",
+            1e3 * median(t["triangles alone"]),
+            None,
+            "ms",
+            None,
+            "—",
+            None,
+            spread(t["triangles alone"]),
         ),
         Row(
             "13 recording",

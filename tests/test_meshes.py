@@ -1,0 +1,140 @@
+"""COLLADA visuals recorded as triangles (zdpin.recording.collada_triangles), and the mesh cache."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zdpin.recording import Triangles, collada_triangles, mesh_cache_dir
+from zdpin.robot import Robot
+
+QUAD = Path(__file__).parent / "data" / "meshes" / "quad.dae"
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A mesh cache of this test's own."""
+    monkeypatch.setenv("ZDPIN_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "meshes"
+
+
+def _variant(tmp_path: Path, old: str, new: str) -> Path:
+    text = QUAD.read_text()
+    assert old in text
+    out = tmp_path / "variant.dae"
+    out.write_text(text.replace(old, new))
+    return out
+
+
+def test_a_quad_becomes_its_two_triangles_moved_by_its_node(cache: Path) -> None:
+    tri = collada_triangles(QUAD)
+    assert tri is not None
+    # the node's matrix moves the unit square by (0.5, 0, 2)
+    corners = {tuple(p) for p in tri.positions.tolist()}
+    assert corners == {(0.5, 0.0, 2.0), (1.5, 0.0, 2.0), (1.5, 1.0, 2.0), (0.5, 1.0, 2.0)}
+    assert tri.indices.shape == (2, 3) and set(tri.indices.ravel().tolist()) == {0, 1, 2, 3}
+    np.testing.assert_allclose(tri.normals, np.tile([0.0, 0.0, 1.0], (4, 1)))
+    # diffuse 0.25 (linear, as COLLADA gives it) is sRGB 137; drawn opaque
+    assert tri.colors.tolist() == [[137, 137, 137, 255]] * 4
+    assert list(cache.glob("*.npz")), "the triangles are kept on disk"
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "why"),
+    [
+        ("<up_axis>Z_UP</up_axis>", "<up_axis>Y_UP</up_axis>", "another up axis"),
+        ("<up_axis>Z_UP</up_axis>", "", "no up axis: COLLADA's default is Y_UP"),
+        ('meter="1"', 'meter="0.001"', "another unit"),
+        ("<library_effects>", '<library_images><image id="i"><init_from>t.png</init_from></image></library_images>'
+         "<library_effects>", "a texture"),  # fmt: skip
+        ("<p>0 0 1 0 2 0 0 0 2 0 3 0</p>", "<p>0 0 1 0 2", "a broken document"),
+    ],
+)
+def test_a_file_that_would_not_draw_the_same_is_kept_as_it_is(tmp_path: Path, old: str, new: str, why: str) -> None:
+    assert collada_triangles(_variant(tmp_path, old, new)) is None, why
+
+
+def test_the_cache_is_read_instead_of_the_file(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import trimesh
+
+    source = tmp_path / "quad.dae"
+    shutil.copy(QUAD, source)
+    first = collada_triangles(source)
+    assert first is not None
+
+    def no_reading(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the COLLADA file was read again")
+
+    monkeypatch.setattr(trimesh, "load", no_reading)
+    again = collada_triangles(source)
+    assert again is not None
+    for name in ("positions", "normals", "indices", "colors"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+
+
+def test_a_changed_file_or_a_damaged_cache_entry_is_converted_again(tmp_path: Path, cache: Path) -> None:
+    source = tmp_path / "quad.dae"
+    shutil.copy(QUAD, source)
+    assert collada_triangles(source) is not None
+    (entry,) = cache.glob("*.npz")
+    entry.write_bytes(b"not an npz")
+    tri = collada_triangles(source)
+    assert tri is not None and tri.indices.shape == (2, 3)
+    source.write_text(QUAD.read_text().replace("1 1 0 0 1 0", "2 2 0 0 2 0"))  # a new file: new size
+    moved = collada_triangles(source)
+    assert moved is not None and float(moved.positions[:, 1].max()) == 2.0
+
+
+def test_without_a_writable_cache_it_converts_every_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv("ZDPIN_CACHE_DIR", str(blocker))  # its "meshes" folder cannot be made
+    assert mesh_cache_dir() == blocker / "meshes"
+    assert collada_triangles(QUAD) is not None
+    assert collada_triangles(QUAD) is not None
+
+
+def _collada_triangle_count(path: Path) -> int:
+    text = path.read_text(encoding="utf-8")
+    return sum(int(n) for n in re.findall(r"<triangles\b[^>]*\bcount=\"(\d+)\"", text))
+
+
+def _area(tri: Triangles) -> float:
+    p = tri.positions.astype(float)[tri.indices]
+    return float(0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())
+
+
+def test_the_pandas_meshes_keep_every_triangle_and_their_area(panda: Robot) -> None:
+    import trimesh
+
+    files = sorted({f for f in (panda.resolve_uri(v) for v in _visual_uris(panda)) if f is not None})
+    assert len(files) >= 9 and all(f.suffix == ".dae" for f in files)
+    kept = 0
+    for f in files:
+        tri = collada_triangles(f)
+        assert tri is not None, f
+        assert tri.indices.shape[0] == _collada_triangle_count(f), f  # counted in the document itself
+        raw = trimesh.load(f, force="scene", process=False).to_geometry()  # the file's own vertices, unwelded
+        assert _area(tri) == pytest.approx(float(raw.area), rel=1e-5), f
+        lo, hi = raw.bounds
+        np.testing.assert_allclose(tri.positions.min(axis=0), lo, atol=1e-6)
+        np.testing.assert_allclose(tri.positions.max(axis=0), hi, atol=1e-6)
+        # unit normals wherever a triangle has an area (the files have a few degenerate ones)
+        p = tri.positions.astype(float)[tri.indices]
+        drawn = np.unique(tri.indices[np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1) > 1e-12])
+        np.testing.assert_allclose(np.linalg.norm(tri.normals[drawn], axis=1), 1.0, atol=1e-5)
+        assert (tri.colors[:, 3] == 255).all()
+        kept += tri.nbytes
+    assert kept < 0.5 * sum(f.stat().st_size for f in files)  # what the conversion is for
+
+
+def _visual_uris(robot: Robot) -> list[str]:
+    import xml.etree.ElementTree as ET
+
+    assert robot.urdf is not None
+    root = ET.fromstring(robot.urdf.text)
+    return [m.get("filename", "") for v in root.iter("visual") for m in v.iter("mesh")]
