@@ -139,6 +139,18 @@ def _write_cached(file: Path, tri: Triangles) -> None:
                 os.unlink(tmp)
 
 
+def converted(path: Path) -> bool:
+    """Whether the disk cache holds this file's triangles, for its present size and modification time.
+
+    The file was read as COLLADA then, so it is one: there is no need to parse it again.
+    """
+    try:
+        st = path.stat()
+    except OSError:
+        return False
+    return _cache_file(path, st.st_size, st.st_mtime_ns).is_file()
+
+
 def collada_triangles(path: Path) -> Triangles | None:
     """The triangles of the COLLADA file ``path``, node transforms applied.
 

@@ -27,7 +27,7 @@ import rerun as rr
 
 from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
-from zdpin.recording._meshes import Triangles, collada_triangles, mesh3d
+from zdpin.recording._meshes import Triangles, collada_triangles, converted, mesh3d
 from zdpin.robot.meshes import is_mesh_file
 
 if TYPE_CHECKING:
@@ -170,7 +170,8 @@ _MESH_CHECKED: dict[tuple[str, int, int], bool] = {}
 
 
 def _is_mesh_file(path: Path) -> bool:
-    """:func:`~zdpin.robot.meshes.is_mesh_file`, remembered while the file is unchanged."""
+    """:func:`~zdpin.robot.meshes.is_mesh_file` (or a COLLADA file converted before), remembered while
+    the file is unchanged."""
     try:
         st = path.stat()
     except OSError:
@@ -178,7 +179,7 @@ def _is_mesh_file(path: Path) -> bool:
     key = (str(path), st.st_size, st.st_mtime_ns)
     verdict = _MESH_CHECKED.get(key)
     if verdict is None:
-        verdict = _MESH_CHECKED[key] = is_mesh_file(path)
+        verdict = _MESH_CHECKED[key] = converted(path) or is_mesh_file(path)
     return verdict
 
 
