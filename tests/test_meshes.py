@@ -13,6 +13,7 @@ from zdpin.recording import Triangles, collada_triangles, mesh_cache_dir
 from zdpin.robot import Robot
 
 QUAD = Path(__file__).parent / "data" / "meshes" / "quad.dae"
+TEXTURE = '<library_images><image id="i"><init_from>t.png</init_from></image></library_images>'
 
 
 @pytest.fixture(autouse=True)
@@ -49,8 +50,7 @@ def test_a_quad_becomes_its_two_triangles_moved_by_its_node(cache: Path) -> None
         ("<up_axis>Z_UP</up_axis>", "<up_axis>Y_UP</up_axis>", "another up axis"),
         ("<up_axis>Z_UP</up_axis>", "", "no up axis: COLLADA's default is Y_UP"),
         ('meter="1"', 'meter="0.001"', "another unit"),
-        ("<library_effects>", '<library_images><image id="i"><init_from>t.png</init_from></image></library_images>'
-         "<library_effects>", "a texture"),  # fmt: skip
+        ("<library_effects>", f"{TEXTURE}<library_effects>", "a texture"),
         ("<p>0 0 1 0 2 0 0 0 2 0 3 0</p>", "<p>0 0 1 0 2", "a broken document"),
     ],
 )
