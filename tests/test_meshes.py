@@ -138,3 +138,29 @@ def _visual_uris(robot: Robot) -> list[str]:
     assert robot.urdf is not None
     root = ET.fromstring(robot.urdf.text)
     return [m.get("filename", "") for v in root.iter("visual") for m in v.iter("mesh")]
+
+
+def test_first_conversions_show_progress_once(panda: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    import rerun as rr
+
+    from zdpin.recording import _urdf
+
+    bars: list[int] = []
+
+    class Bar:
+        def __init__(self, total: int, progress: bool | None) -> None:
+            bars.append(total)
+            self.done = 0
+
+        def update(self, n: int) -> None:
+            self.done += n
+
+        def close(self) -> None:
+            assert self.done == bars[-1]  # one step per file converted
+
+    monkeypatch.setattr(_urdf, "_conversion_bar", Bar)
+    _urdf.clear_caches()
+    _urdf.log_robot(rr.RecordingStream("zdpin-test"), panda, "first", progress=True)
+    _urdf.clear_caches()
+    _urdf.log_robot(rr.RecordingStream("zdpin-test"), panda, "again", progress=True)  # all cached: no bar
+    assert bars == [10]  # the Panda's ten COLLADA files (both fingers share one)

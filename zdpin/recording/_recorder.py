@@ -257,7 +257,7 @@ class Recorder(Sink):
         self._joint_columns: list[int] = []  # column of each animated joint in joint_angles(q)
         if self.log_robot:
             try:
-                self._log_robot(info.robot)
+                self._log_robot(info.robot, info.options.progress)
             except Exception as exc:  # a URDF Rerun cannot read must not stop the run
                 warnings.warn(
                     f"the robot is not drawn: Rerun could not load {info.robot.urdf_path}: {exc}",
@@ -407,8 +407,8 @@ class Recorder(Sink):
     def _property_name(self, what: str) -> str:
         return f"{self._P.replace('/', '.')}.{what}"
 
-    def _log_robot(self, robot: Robot) -> None:
-        self._joints, self._joint_columns = log_robot(self.recording, robot, self._P)
+    def _log_robot(self, robot: Robot, progress: bool | None) -> None:
+        self._joints, self._joint_columns = log_robot(self.recording, robot, self._P, progress)
 
     def _log_path(self, info: RunInfo) -> Array:
         duration = info.steps * info.options.period

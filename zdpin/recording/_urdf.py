@@ -20,7 +20,7 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -246,7 +246,7 @@ def clear_caches() -> None:
     _MESH_CHECKED.clear()
 
 
-def _load(robot: Robot, frame_prefix: str) -> _Loaded:
+def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Loaded:
     text, meshes = _recordable_urdf(robot)
     key = (text, meshes, frame_prefix)
     loaded = _LOADED.get(key)
@@ -254,7 +254,7 @@ def _load(robot: Robot, frame_prefix: str) -> _Loaded:
         _LOADED.move_to_end(key)
         return loaded
     with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
-        text, stand_ins = _stand_ins(text, Path(tmp))
+        text, stand_ins = _stand_ins(text, Path(tmp), progress)
         path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
         path.write_text(text, encoding="utf-8")
         tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
@@ -275,16 +275,27 @@ def _load(robot: Robot, frame_prefix: str) -> _Loaded:
     return loaded
 
 
-def _stand_ins(text: str, folder: Path) -> tuple[str, dict[bytes, Triangles]]:
+def _stand_ins(text: str, folder: Path, progress: bool | None = False) -> tuple[str, dict[bytes, Triangles]]:
     """The URDF copy with each COLLADA visual that converts (:func:`collada_triangles`) pointing at a
     stand-in in ``folder``: a one-triangle STL whose bytes say which, so that Rerun places the visual
     (its link, origin and scale) without reading the COLLADA, and the chunk it makes of the stand-in's
-    bytes is swapped for the triangles."""
+    bytes is swapped for the triangles.
+
+    Files not converted before show a progress bar once converting has taken a second (``progress``:
+    as :attr:`~zdpin.control.RunOptions.progress`).
+    """
     root = ET.fromstring(text)
     stand_ins: dict[bytes, Triangles] = {}
-    for i, mesh in enumerate(root.iter("mesh")):  # the copy holds visuals only
-        source = Path(mesh.get("filename", ""))
-        tri = collada_triangles(source) if source.suffix.lower() == ".dae" else None
+    meshes = list(root.iter("mesh"))  # the copy holds visuals only
+    sources = [Path(m.get("filename", "")) for m in meshes]
+    todo = len({f for f in sources if f.suffix.lower() == ".dae" and not converted(f)})
+    bar = _conversion_bar(todo, progress) if todo else None
+    for i, (mesh, source) in enumerate(zip(meshes, sources, strict=True)):
+        dae = source.suffix.lower() == ".dae"
+        fresh = dae and bar is not None and not converted(source)
+        tri = collada_triangles(source) if dae else None
+        if fresh and bar is not None:
+            bar.update(1)
         if tri is None:
             continue
         blob = f"zdpin stand-in {i} for {source.name}".encode()[:80].ljust(80) + struct.pack("<I", 1) + bytes(50)
@@ -292,7 +303,17 @@ def _stand_ins(text: str, folder: Path) -> tuple[str, dict[bytes, Triangles]]:
         stand_in.write_bytes(blob)
         mesh.set("filename", str(stand_in))
         stand_ins[blob] = tri
+    if bar is not None:
+        bar.close()
     return (ET.tostring(root, encoding="unicode") if stand_ins else text), stand_ins
+
+
+def _conversion_bar(total: int, progress: bool | None) -> Any:
+    from tqdm.auto import tqdm
+
+    disable = None if progress is None else not progress
+    desc = "COLLADA meshes to triangles (once, kept in the mesh cache)"
+    return tqdm(total=total, delay=1.0, unit="mesh", desc=desc, leave=False, disable=disable)
 
 
 def _blob(chunk: rr.chunk.Chunk) -> bytes | None:
@@ -303,16 +324,19 @@ def _blob(chunk: rr.chunk.Chunk) -> bytes | None:
     return bytes(np.asarray(batch.column("Asset3D:blob").flatten().flatten()))
 
 
-def log_robot(rec: rr.RecordingStream, robot: Robot, P: str) -> tuple[JointSet, list[int]]:
+def log_robot(
+    rec: rr.RecordingStream, robot: Robot, P: str, progress: bool | None = False
+) -> tuple[JointSet, list[int]]:
     """Log the robot's visual meshes and static joint transforms under the run prefix ``P``.
 
     Each animated joint gets its own entity ``P/robot/joints/<joint>`` (the recorder sends its
-    transforms).
+    transforms). ``progress``: a bar while COLLADA files are converted the first time (see
+    :func:`_stand_ins`).
 
     Returns the animated joints (moving joints of the robot and their mimic followers) and, for each,
     its column in :meth:`Robot.angles` (a follower uses its leader's, scaled and offset).
     """
-    loaded = _load(robot, f"{P}/")
+    loaded = _load(robot, f"{P}/", progress)
     tree = loaded.tree
     rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in loaded.visuals), recording=rec)
     for entity, mesh in loaded.meshes:
