@@ -164,3 +164,51 @@ def test_first_conversions_show_progress_once(panda: Robot, monkeypatch: pytest.
     _urdf.clear_caches()
     _urdf.log_robot(rr.RecordingStream("zdpin-test"), panda, "again", progress=True)  # all cached: no bar
     assert bars == [10]  # the Panda's ten COLLADA files (both fingers share one)
+
+
+def _arm(folder: Path) -> Path:
+    """Two links showing the quad, one scaled and raised (the URDF's own <mesh scale> and <origin>)."""
+    shutil.copy(QUAD, folder / "quad.dae")
+    joint = '<joint name="j1" type="revolute"><parent link="base_link"/><child link="link1"/><origin xyz="0 0 0.5"/>'
+    urdf = folder / "arm.urdf"
+    urdf.write_text(
+        '<robot name="arm">'
+        '<link name="base_link"><visual><origin xyz="0 0 0.1"/><geometry><mesh filename="quad.dae" scale="2 2 2"/>'
+        "</geometry></visual></link>"
+        '<link name="link1"><visual><geometry><mesh filename="quad.dae"/></geometry></visual></link>'
+        '<link name="tool0"/>'
+        f'{joint}<axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="5"/></joint>'
+        '<joint name="tool" type="fixed"><parent link="link1"/><child link="tool0"/><origin xyz="0.5 0 0"/></joint>'
+        "</robot>"
+    )
+    return urdf
+
+
+def test_a_converted_visual_keeps_its_link_origin_and_scale(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from zdpin.recording import _urdf
+    from zdpin.robot import load_robot
+
+    robot = load_robot(_arm(tmp_path), frame="tool0")
+
+    def chunks() -> tuple[dict[str, list[str]], set[str]]:
+        _urdf.clear_caches()
+        loaded = _urdf._load(robot, "run/")
+        placed: dict[str, list[str]] = {}
+        for c in loaded.visuals:
+            batch = c.to_record_batch()
+            for name in batch.schema.names:
+                if "RowId" not in name:
+                    placed.setdefault(c.entity_path, []).append(f"{name}={batch.column(name).to_pylist()}")
+        return {e: sorted(v) for e, v in placed.items()}, {e for e, _ in loaded.meshes}
+
+    converted, meshes = chunks()
+    monkeypatch.setattr(_urdf, "collada_triangles", lambda path: None)
+    kept, none = chunks()
+    assert meshes == {"/arm/visual_geometries/base_link/visual_0", "/arm/visual_geometries/link1/visual_0"}
+    assert not none
+    blobs = {e: [v for v in vs if v.startswith("Asset3D")] for e, vs in kept.items()}
+    assert {e for e, v in blobs.items() if v} == meshes  # the files, where the triangles are otherwise
+    # everything else Rerun wrote for the visuals (frames, origins, the scale 2) is the same
+    assert converted == {e: [v for v in vs if not v.startswith("Asset3D")] for e, vs in kept.items()}
+    assert any("InstancePoses3D:scales=[[[2.0, 2.0, 2.0]]]" in v for v in converted[min(meshes)])
+    _urdf.clear_caches()
