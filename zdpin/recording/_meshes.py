@@ -1,21 +1,22 @@
-"""COLLADA visuals as binary triangle meshes: the same triangles in a third of the bytes a recording writes.
+"""COLLADA visuals as binary triangle meshes: the same triangles in a fraction of the bytes a recording writes.
 
 A COLLADA file is XML text: the Panda's ten visual meshes are 10.6 MB of it, and Rerun's file sink
 compresses every byte it writes (LZ4), which made them most of a recorded run's fixed cost. The same
-triangles as binary arrays, the vertices a triangle shares stored once (float32 positions and the
-file's normals, uint32 indices, RGBA colours per vertex from the materials), are 3.5 MB and cost half
-as much to log.
+triangles as binary arrays (float32 positions and normals, uint32 indices, RGBA colours per vertex
+from the materials; the vertices that triangles share stored once, split along edges sharper than
+30° so that they shade as the file draws them) are 4.2 MB and cost a third as much to log (13 ms
+against 42 ms).
 
 A file is converted only when the result is the file's own geometry as Rerun would draw it:
 
 - ``<up_axis>`` is ``Z_UP`` and ``<unit>`` is 1 m (COLLADA's defaults are ``Y_UP`` and 1 m);
-- it has no ``<image>`` (textured meshes keep the file);
-- trimesh and pycollada read it.
+- it has no ``<image>`` (textured meshes keep the file), and each mesh has one material colour;
+- trimesh and pycollada read it, and the triangles take fewer bytes than the file.
 
 Anything else (and any error while reading) keeps the file as it is (an ``Asset3D``). The arrays are
 kept on disk, one ``.npz`` per file by its path, size and modification time, in :func:`mesh_cache_dir`:
-the first run on a machine reads the COLLADA (about 0.5 s for the Panda), later processes load the
-arrays (a few ms). Materials become opaque colours: a robot is drawn opaque.
+the first run on a machine reads the COLLADA (about 1.4 s for the Panda's ten files), later processes
+load the arrays (about 8 ms for the ten). Materials become opaque colours: a robot is drawn opaque.
 """
 
 from __future__ import annotations

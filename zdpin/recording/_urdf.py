@@ -262,14 +262,14 @@ def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Lo
             c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
         ]
     kept: list[rr.chunk.Chunk] = []
-    converted: list[tuple[str, rr.Mesh3D]] = []
+    triangles: list[tuple[str, rr.Mesh3D]] = []
     for chunk in visuals:
         tri = stand_ins.get(_blob(chunk) or b"") if stand_ins else None
         if tri is None:
             kept.append(chunk)
         else:
-            converted.append((chunk.entity_path, mesh3d(tri)))
-    loaded = _LOADED[key] = _Loaded(tree, kept, converted)
+            triangles.append((chunk.entity_path, mesh3d(tri)))
+    loaded = _LOADED[key] = _Loaded(tree, kept, triangles)
     while len(_LOADED) > _LOADED_MAX:
         _LOADED.popitem(last=False)
     return loaded
