@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import numpy as np
@@ -19,8 +21,10 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 # an engine="auto" run with numba's cache empty (a fresh CI) would start the background compilation:
 # no test leaves a process behind (the tests of that process switch it on for themselves)
 os.environ["ZDPIN_BACKGROUND_COMPILE"] = "0"
-# the recorder's converted meshes go to a folder of the session's, not the user's cache
-os.environ.setdefault("ZDPIN_CACHE_DIR", tempfile.mkdtemp(prefix="zdpin-test-cache-"))
+# the recorder's converted meshes go to a folder of the session's (removed at its end), not the user's cache
+if "ZDPIN_CACHE_DIR" not in os.environ:
+    os.environ["ZDPIN_CACHE_DIR"] = tempfile.mkdtemp(prefix="zdpin-test-cache-")
+    atexit.register(shutil.rmtree, os.environ["ZDPIN_CACHE_DIR"], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
