@@ -81,9 +81,12 @@ def test_a_changed_file_or_a_damaged_cache_entry_is_converted_again(tmp_path: Pa
     shutil.copy(QUAD, source)
     assert collada_triangles(source) is not None
     (entry,) = cache.glob("*.npz")
-    entry.write_bytes(b"not an npz")
-    tri = collada_triangles(source)
-    assert tri is not None and tri.indices.shape == (2, 3)
+    whole = entry.read_bytes()
+    for damaged in (b"not an npz", whole[: len(whole) // 2], whole[:-30]):  # garbage, a truncated zip
+        entry.write_bytes(damaged)
+        tri = collada_triangles(source)
+        assert tri is not None and tri.indices.shape == (2, 3)
+        assert entry.read_bytes() == whole  # written again
     source.write_text(QUAD.read_text().replace("1 1 0 0 1 0", "2 2 0 0 2 0"))  # a new file: new size
     moved = collada_triangles(source)
     assert moved is not None and float(moved.positions[:, 1].max()) == 2.0

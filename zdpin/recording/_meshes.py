@@ -119,7 +119,7 @@ def _read_cached(file: Path) -> Triangles | None:
     try:
         with np.load(file, allow_pickle=False) as z:
             found = Triangles(z["positions"], z["normals"], z["indices"], z["colors"])
-    except (OSError, KeyError, ValueError):
+    except Exception:  # missing or damaged (a truncated zip is BadZipFile, EOFError, ...): convert again
         return None
     n = found.positions.shape[0]
     shapes_ok = found.normals.shape == (n, 3) and found.colors.shape == (n, 4) and found.positions.shape == (n, 3)
