@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import re
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from zdpin.errors import ZdpinWarning
 from zdpin.recording import Triangles, collada_triangles, mesh_cache_dir
 from zdpin.robot import Robot
 
@@ -92,13 +94,18 @@ def test_a_changed_file_or_a_damaged_cache_entry_is_converted_again(tmp_path: Pa
     assert moved is not None and float(moved.positions[:, 1].max()) == 2.0
 
 
-def test_without_a_writable_cache_it_converts_every_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_without_a_writable_cache_it_converts_every_time_and_says_so_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     monkeypatch.setenv("ZDPIN_CACHE_DIR", str(blocker))  # its "meshes" folder cannot be made
     assert mesh_cache_dir() == blocker / "meshes"
-    assert collada_triangles(QUAD) is not None
-    assert collada_triangles(QUAD) is not None
+    with pytest.warns(ZdpinWarning, match=r"mesh cache .*a-file.*meshes cannot be written.*ZDPIN_CACHE_DIR"):
+        assert collada_triangles(QUAD) is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the second conversion converts again, silently
+        assert collada_triangles(QUAD) is not None
 
 
 def _collada_triangle_count(path: Path) -> int:

@@ -26,6 +26,7 @@ import hashlib
 import os
 import re
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
 
 #: Set to a folder to keep the converted meshes there (default: $XDG_CACHE_HOME/zdpin or ~/.cache/zdpin).
@@ -127,17 +129,34 @@ def _read_cached(file: Path) -> Triangles | None:
     return found if shapes_ok and found.indices.ndim == 2 and in_range else None
 
 
+#: Cache folders that could not be written, each warned about once per process.
+_UNWRITABLE: set[Path] = set()
+
+
 def _write_cached(file: Path, tri: Triangles) -> None:
-    with contextlib.suppress(OSError):  # no cache where the folder cannot be written: convert every process
+    """Keep ``tri`` in ``file`` (written whole or not at all); a folder that cannot be written warns once."""
+    try:
         file.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=file.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, positions=tri.positions, normals=tri.normals, indices=tri.indices, colors=tri.colors)
-            os.replace(tmp, file)
-        finally:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
+    except OSError as exc:
+        if file.parent not in _UNWRITABLE:
+            _UNWRITABLE.add(file.parent)
+            warnings.warn(
+                f"the mesh cache {file.parent} cannot be written ({exc.strerror or exc}): COLLADA meshes are "
+                f"converted again in every process; set {CACHE_VARIABLE} to a writable folder",
+                ZdpinWarning,
+                stacklevel=2,
+            )
+        return
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, positions=tri.positions, normals=tri.normals, indices=tri.indices, colors=tri.colors)
+        os.replace(tmp, file)
+    except OSError:
+        pass  # a full disk: the next process converts again
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def converted(path: Path) -> bool:
