@@ -126,7 +126,8 @@ def _read_cached(file: Path) -> Triangles | None:
     n = found.positions.shape[0]
     shapes_ok = found.normals.shape == (n, 3) and found.colors.shape == (n, 4) and found.positions.shape == (n, 3)
     in_range = found.indices.size == 0 or int(found.indices.max()) < n
-    return found if shapes_ok and found.indices.ndim == 2 and in_range else None
+    triangles_ok = found.indices.ndim == 2 and found.indices.shape[1] == 3
+    return found if shapes_ok and triangles_ok and in_range else None
 
 
 #: Cache folders that could not be written, each warned about once per process.
