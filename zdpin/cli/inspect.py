@@ -150,7 +150,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         shown = ", ".join(f"{lk} ({excluded_reason(lk)})" for lk in skipped[:8])
         print(f"  never chosen: {shown}{' …' if len(skipped) > 8 else ''}")
     if args.frame or not args.urdf or default is not None:
-        lock = _locks(args.lock)
+        lock = parse_locks(args.lock)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ZdpinWarning)
             robot = load_robot(source, frame=args.frame, task=args.task, lock=lock, **kw)
@@ -178,7 +178,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _locks(items: list[str]) -> dict[str, float | None] | None:
+def parse_locks(items: list[str] | None) -> dict[str, float | None] | None:
+    """The ``--lock NAME[=VALUE]`` items as ``load_robot``'s ``lock`` (a joint without a value: at its reference)."""
     from zdpin.cli.parser import parse_floats
 
     if not items:

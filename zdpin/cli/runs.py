@@ -16,17 +16,11 @@ from zdpin.cli.parser import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TRACKING_LOST, 
 
 
 def _load_robot(args: argparse.Namespace) -> Any:
+    from zdpin.cli.inspect import parse_locks, robot_file_kwargs
     from zdpin.robot import load_robot
 
-    lock: dict[str, float | None] | None = None
-    if args.lock:
-        lock = {}
-        for item in args.lock:
-            name, _, value = item.partition("=")
-            lock[name] = float(parse_floats(value, f"--lock {name}")[0]) if value else None
+    lock = parse_locks(args.lock)
     q0 = parse_floats(args.q0, "--q0") if args.q0 else None
-    from zdpin.cli.inspect import robot_file_kwargs
-
     kw = robot_file_kwargs(args)  # --package-dir, --xacro-arg
     return load_robot(args.urdf or args.robot, frame=args.frame, task=args.task, lock=lock, q_reference=None, **kw), q0
 
