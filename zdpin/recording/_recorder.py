@@ -343,20 +343,15 @@ class Recorder(Sink):
                 rec.send_columns(joint.entity, indexes=robot_idx, columns=cols)
                 sent.add(joint.entity)
             sent.add("robot/joints")
-        if "trace" not in sent:
-            keep = data["trace rows"]
-            if keep.size:
-                trace_idx = [_times(data["t"][keep])]
-                rec.send_columns(f"{P}/trace", indexes=trace_idx, columns=[columns.positions(data["ee"][keep])])
-            sent.add("trace")
+        for name, points in (("trace", "ee"), ("target", "target")):  # the thinned drawings
+            keep = data[f"{name} rows"]
+            if name not in sent and keep.size:
+                positions = columns.positions(data[points][keep])
+                rec.send_columns(f"{P}/{name}", indexes=[_times(data["t"][keep])], columns=[positions])
+            sent.add(name)
         if "ee" not in sent:
             rec.send_columns(f"{P}/ee", indexes=idx, columns=[columns.positions(data["ee"])])
             sent.add("ee")
-        if "target" not in sent:
-            keep = data["target rows"]
-            positions = columns.positions(data["target"][keep])
-            rec.send_columns(f"{P}/target", indexes=[_times(data["t"][keep])], columns=[positions])
-            sent.add("target")
         scalars = (*_SCALAR_SERIES, *((MARGINS,) if self._limited else ()), *self._signal_entities)
         for name in scalars:
             if name not in sent:

@@ -288,13 +288,12 @@ def _stand_ins(text: str, folder: Path, progress: bool | None = False) -> tuple[
     stand_ins: dict[bytes, Triangles] = {}
     meshes = list(root.iter("mesh"))  # the copy holds visuals only
     sources = [Path(m.get("filename", "")) for m in meshes]
-    todo = len({f for f in sources if f.suffix.lower() == ".dae" and not converted(f)})
-    bar = _conversion_bar(todo, progress) if todo else None
+    fresh = {f for f in sources if f.suffix.lower() == ".dae" and not converted(f)}  # what the bar counts
+    bar = _conversion_bar(len(fresh), progress) if fresh else None
     for i, (mesh, source) in enumerate(zip(meshes, sources, strict=True)):
-        dae = source.suffix.lower() == ".dae"
-        fresh = dae and bar is not None and not converted(source)
-        tri = collada_triangles(source) if dae else None
-        if fresh and bar is not None:
+        tri = collada_triangles(source) if source.suffix.lower() == ".dae" else None
+        if bar is not None and source in fresh:
+            fresh.discard(source)  # a file two visuals share counts once
             bar.update(1)
         if tri is None:
             continue
