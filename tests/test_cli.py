@@ -257,11 +257,16 @@ def test_subprocess_entry_points(tmp_path: Path) -> None:
 
 
 def test_help_builds_the_parser_without_numpy_or_pinocchio() -> None:
-    """``zdpin --help`` (and every subcommand's parser) stays fast: no numerical import at all."""
+    """``zdpin --help`` (and every subcommand's parser) stays fast: no numerical import at all.
+
+    ``import zdpin.kernels`` and asking whether numba is there do not import numba either.
+    """
     code = (
-        "import sys\nfrom zdpin.cli import main\n"
+        "import sys\nimport zdpin.kernels\nfrom zdpin.cli import main\n"
+        "assert 'numba' not in sys.modules, 'import zdpin.kernels imported numba'\n"
         "for argv in (['--help'], ['noise', '--help'], ['run', '--help']):\n"
         "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
+        "assert zdpin.kernels.available()\n"
         "heavy = sorted(m for m in ('numpy', 'pinocchio', 'rerun', 'numba') if m in sys.modules)\n"
         "assert not heavy, heavy\n"
     )

@@ -639,18 +639,6 @@ def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) 
         assert proc.stdout.strip() == expected, proc.stderr
 
 
-def test_import_zdpin_and_help_do_not_load_numba() -> None:
-    code = (
-        "import sys, zdpin, zdpin.kernels\n"
-        "from zdpin.cli import main\n"
-        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
-        "assert 'numba' not in sys.modules, 'numba was imported'\n"
-        "assert zdpin.kernels.available()\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-
-
 def _child_env(**extra: str) -> dict[str, str]:
     """The environment of a child that imports the zdpin this process imported."""
     here = str(Path(diagnostics.__file__).resolve().parents[1])
