@@ -639,6 +639,64 @@ def test_ready_tells_an_empty_cache_from_a_filled_one(tmp_path, planar3: Robot) 
         assert proc.stdout.strip() == expected, proc.stderr
 
 
+def test_ready_needs_machine_code_for_this_cpu(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from zdpin.kernels import warmup
+
+    warmup.fill()
+    assert warmup.cached()
+    # a cache filled on another CPU (a wheel built elsewhere, a venv shared over NFS) would compile on
+    # first use: it is not ready
+    codegen = warmup.entry_points()["tick"].targetctx.codegen()
+    other = (*codegen.magic_tuple()[:1], "some-other-cpu", "")
+    monkeypatch.setattr(codegen, "magic_tuple", lambda: other)
+    assert not warmup.cached()
+
+
+def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_nothing(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """``pip install .`` builds the wheel with ``hatch_build.py``: numba's cache files go in it.
+
+    The wheel is unpacked elsewhere (new paths and modification times, as pip's install gives them)
+    and a child with numba's default cache locations runs :func:`fill` there: every entry point
+    must come from the shipped cache, none compiled. The wheel built with the hook off has none.
+    """
+    wheel_builder = pytest.importorskip("hatchling.builders.wheel")
+    import zipfile
+
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "hatch_build.py").exists():
+        pytest.skip("not a source tree")
+    wheels = {}
+    for prebuild in ("1", "0"):
+        os.environ["ZDPIN_PREBUILD_KERNELS"] = prebuild
+        try:
+            builder = wheel_builder.WheelBuilder(str(root))
+            wheels[prebuild] = Path(next(iter(builder.build(directory=str(tmp_path / prebuild)))))
+        finally:
+            del os.environ["ZDPIN_PREBUILD_KERNELS"]
+    names = {k: [n for n in zipfile.ZipFile(w).namelist() if n.endswith((".nbi", ".nbc"))] for k, w in wheels.items()}
+    assert names["0"] == []
+    shipped = {Path(n).name.split("-")[0] for n in names["1"] if n.startswith("zdpin/kernels/__pycache__/")}
+    assert {"tick.tick", "tick.tick_at", "tick.correct", "tick.advance", "diagnostics.block_diagnostics"} <= shipped
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheels["1"]).extractall(site)
+    code = (
+        "import zdpin, zdpin.kernels as k\n"
+        "from zdpin.kernels import warmup\n"
+        "print(zdpin.__file__, k.ready())\n"
+        "warmup.fill()\n"
+        "print(sum(sum(f.stats.cache_misses.values()) for f in warmup.entry_points().values()))\n"
+    )
+    env = {key: value for key, value in os.environ.items() if key != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(site)
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    where, ready, compiled = proc.stdout.split()
+    assert Path(where).is_relative_to(site) and ready == "True"
+    assert compiled == "0", "an entry point was compiled instead of loaded from the wheel's cache"
+
+
 def _child_env(**extra: str) -> dict[str, str]:
     """The environment of a child that imports the zdpin this process imported."""
     here = str(Path(diagnostics.__file__).resolve().parents[1])

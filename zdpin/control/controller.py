@@ -103,7 +103,7 @@ def choose_engine(engine: str, solver: Solver, uncovered: str | None = None) -> 
     ``numpy`` is numpy; ``numba`` is numba or a :class:`~zdpin.errors.ConfigError` naming what the
     kernels do not cover (``uncovered``: an option of the caller's they do not have, e.g. noise);
     ``auto`` is numba when the solver is covered and numba's on-disk cache holds the compiled
-    kernels (so no ~15 s compilation happens here), else numpy; with the cache not filled it also
+    kernels (so no ~20 s compilation happens here), else numpy; with the cache not filled it also
     starts :func:`zdpin.kernels.warmup.fill_in_background` (once per process), so that a later
     process finds it filled.
 

@@ -111,13 +111,14 @@ class RunOptions:
         keep_arrays: Keep every step's arrays in the result; ``False`` is the streaming mode for long
             runs (sinks still see every block, the result keeps the summary and the events).
         pinv_error: Also compute ‖X − J⁺‖ per step (an SVD per step).
-        engine: ``numpy`` (the reference engine), ``numba`` (the compiled kernels of
-            :mod:`zdpin.kernels` for the tick; a solver or option they do not cover is a
-            :class:`~zdpin.errors.ConfigError`; the first use with an empty numba cache compiles for
-            ~15 s) or ``auto`` (numba when its on-disk cache is filled and the solver is covered, else
-            numpy; when the cache is not filled, it also starts one detached, lowest-priority process
-            that fills it, so a later run uses the kernels; ``ZDPIN_BACKGROUND_COMPILE=0`` switches
-            that off; the settings record which engine ran and why).
+        engine: ``numpy`` (the reference engine), ``numba`` (the compiled kernels of :mod:`zdpin.kernels` for
+            the tick; a solver or option they do not cover is a :class:`~zdpin.errors.ConfigError`;
+            ``pip install .`` compiles them into the package, else the first use with an empty numba
+            cache compiles for ~20 s) or ``auto`` (numba when its on-disk cache is filled and the solver
+            is covered, else numpy; when the cache is not filled, it also starts one detached,
+            lowest-priority process that fills it, so a later run uses the kernels;
+            ``ZDPIN_BACKGROUND_COMPILE=0`` switches that off; the settings record which engine ran and
+            why).
         progress: Show a progress bar when the run takes longer than a second (``None``: only when
             the output is a terminal — tqdm's default).
         measurement_noise: Noise on the joint readings and on the Jacobian the solver sees

@@ -44,22 +44,18 @@ if TYPE_CHECKING:
 
 
 def ready() -> bool:
-    """Whether every kernel entry point has machine code in numba's cache for this source.
+    """Whether every kernel entry point has machine code in numba's cache for this source and CPU.
 
     Imports numba (~0.3 s) but compiles nothing. A caller can use the numpy engine while this is
-    False (the first compilation takes ~15 s) and fill the cache with ``python -m zdpin.kernels``.
-    It reads numba's cache index through private attributes: any surprise there gives False.
+    False (the first compilation takes ~20 s) and fill the cache with ``python -m zdpin.kernels``.
+    A wheel built by ``pip install .`` ships the cache filled for the machine that built it. It
+    reads numba's cache index through private attributes: any surprise there gives False.
     """
     if not available():
         return False
-    try:
-        from zdpin.kernels.diagnostics import block_diagnostics
-        from zdpin.kernels.tick import advance, correct, tick, tick_at
+    from zdpin.kernels.warmup import cached
 
-        entries: tuple[Any, ...] = (tick, tick_at, correct, advance, block_diagnostics)
-        return all(len(fn._cache._cache_file._load_index()) > 0 for fn in entries)
-    except Exception:
-        return False
+    return cached()
 
 
 def __getattr__(name: str) -> Any:

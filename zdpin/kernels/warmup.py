@@ -1,10 +1,11 @@
 """Filling numba's on-disk cache: :func:`fill` (here and now) and :func:`fill_in_background`.
 
-The first compilation of the kernels takes ~15 s of one core; numba keeps the machine code on
-disk (beside the sources, or in ``NUMBA_CACHE_DIR``) and later processes load it in well under a
-second. ``engine="auto"`` never waits for it: when the cache is not filled it runs the numpy
-engine and starts :func:`fill_in_background`, a detached process at the lowest CPU priority that
-compiles into the cache and exits; a later run finds the cache filled and uses the kernels.
+The first compilation of the kernels takes ~20 s of one core (``pip install .`` does it while it builds
+the wheel, see ``hatch_build.py``); numba keeps the machine code on disk (beside the sources, or in
+``NUMBA_CACHE_DIR``) and later processes load it in well under a second. ``engine="auto"`` never waits
+for it: when the cache is not filled it runs the numpy engine and starts :func:`fill_in_background`, a
+detached process at the lowest CPU priority that compiles into the cache and exits; a later run finds
+the cache filled and uses the kernels.
 """
 
 from __future__ import annotations
@@ -26,6 +27,65 @@ BACKGROUND_VARIABLE = "ZDPIN_BACKGROUND_COMPILE"
 PARENT_WAIT = 60.0
 #: The children started here: each holds the write end of its stdin pipe open until this process ends.
 _STARTED: list[subprocess.Popen[bytes]] = []
+
+
+def entry_points() -> dict[str, Any]:
+    """The kernels that Python calls, by name (numba dispatchers; each is cached with its callees in it)."""
+    from zdpin.kernels.diagnostics import block_diagnostics
+    from zdpin.kernels.tick import advance, correct, tick, tick_at
+
+    functions: tuple[Any, ...] = (tick, tick_at, correct, advance, block_diagnostics)
+    return {fn.py_func.__name__: fn for fn in functions}
+
+
+def signatures() -> dict[str, tuple[Any, ...]]:
+    """The argument types the engine calls each entry point with (C-contiguous float64 arrays).
+
+    :func:`compile_entry_points` compiles these without running anything; a test checks that a real
+    run (:func:`fill`) needs no other.
+    """
+    from numba import types
+
+    vec, mat = types.Array(types.float64, 1, "C"), types.Array(types.float64, 2, "C")
+    return {
+        "tick": (vec, mat, vec, vec),
+        "tick_at": (vec, mat, vec, vec, vec, vec),
+        "correct": (vec, mat, vec),
+        "advance": (vec, mat, vec),
+        "block_diagnostics": (vec, types.int64, types.boolean, mat),
+    }
+
+
+def compile_entry_points() -> float:
+    """Compile (or load from the cache) every entry point for :func:`signatures`; returns the seconds.
+
+    Needs numpy and numba only (no robot, no Pinocchio): what the wheel's build runs to ship the
+    kernels compiled (``hatch_build.py``).
+    """
+    t0 = time.perf_counter()
+    functions = entry_points()
+    for name, argtypes in signatures().items():
+        functions[name].compile(argtypes)
+    return time.perf_counter() - t0
+
+
+def cached() -> bool:
+    """Whether numba's cache holds machine code of every entry point for this source, numba and CPU.
+
+    It computes numba's own cache key (the signature, this machine's target and CPU features, the
+    function's bytecode) and looks it up in the index, through private attributes: any surprise
+    there gives False.
+    """
+    try:
+        functions = entry_points()
+        codegen = next(iter(functions.values())).targetctx.codegen()
+        for name, argtypes in signatures().items():
+            cache = functions[name]._cache
+            if cache._index_key(argtypes, codegen) not in cache._cache_file._load_index():
+                return False
+        return True
+    except Exception:
+        return False
 
 
 def fill() -> float:
