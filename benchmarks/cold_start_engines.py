@@ -5,9 +5,8 @@
 Each repeat gives every engine a new empty numba cache (``NUMBA_CACHE_DIR`` set to a new
 directory: a fresh install) and runs ``zdpin paper --no-progress`` (the chapter's scenarios and
 the second-order table, no outputs) twice in new processes: the *first* run (compilation
-included where the engine compiles) and the *second* (on the cache the first left). The engine is
-given to the scenarios' ``RunOptions`` in both of paper's processes (``zdpin paper`` itself uses
-the default engine, ``default`` here). With ``auto`` the first run starts the background
+included where the engine compiles) and the *second* (on the cache the first left), with
+``--engine`` (``default``: none given, i.e. numpy). With ``auto`` the first run starts the background
 compilation; the script waits for it to end before the second run and reports how long after the
 first run's end it finished. Wall times in seconds, and the CPU time (user + system) of paper's two
 processes (not of the detached background compilation): median [min-max] over the repeats; the
@@ -30,28 +29,33 @@ from zdpin_bench.machine import cpu_model
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: The child: a script file (not ``-c``), so that paper's spawned second process re-imports it as
-#: ``__mp_main__`` and gets the same engine.
+#: The child: ``zdpin paper --no-progress`` with the engine of ``ZDPIN_BENCH_ENGINE`` ("default": none given).
 CHILD = """
-import functools, os, sys
+import os, sys
+from zdpin.cli import main
 engine = os.environ["ZDPIN_BENCH_ENGINE"]
-if engine != "default":
-    import zdpin.scenarios as sc
-    from zdpin.control import RunOptions
-    sc.RunOptions = functools.partial(RunOptions, engine=engine)
 if __name__ == "__main__":
-    from zdpin.cli import main
-    sys.exit(main(["paper", "--no-progress"]))
+    sys.exit(main(["paper", "--no-progress", *(["--engine", engine] if engine != "default" else [])]))
 """
 
 
-def paper(script: Path, engine: str, cache: str) -> tuple[float, float]:
-    """Wall and CPU time [s] of one ``zdpin paper`` in a new process with numba's cache at ``cache``."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "ZDPIN_BENCH_ENGINE": engine}
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+def paper(script: Path, engine: str, cache: str | None, python: str | None = None) -> tuple[float, float]:
+    """Wall and CPU time [s] of one ``zdpin paper`` in a new process with numba's cache at ``cache``.
+
+    ``python``: another interpreter, whose installed zdpin (and numba cache) is used, with ``cache``
+    None; by default this interpreter with this source tree.
+    """
+    env = {**os.environ, "ZDPIN_BENCH_ENGINE": engine}
+    env.pop("NUMBA_CACHE_DIR", None)
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = cache
+    if python is None:
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [python or sys.executable, str(script)], env=env, cwd=script.parent, capture_output=True, text=True, check=False
+    )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)  # paper and its waited-for pool process
     if proc.returncode not in (0, 3):

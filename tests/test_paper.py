@@ -75,6 +75,19 @@ def test_paper_adds_the_second_order_rows_after_the_chapters_table(
         assert len({line.replace("\\|", "").count("|") for line in rows}) == 1 and len(rows) == len(chapter) + 2
 
 
+def test_paper_on_the_compiled_engine_gives_the_same_figures(tmp_path: Path) -> None:
+    files = {engine: tmp_path / f"{engine}.json" for engine in ("numpy", "numba")}
+    for engine, file in files.items():
+        assert main(["paper", "--engine", engine, "--json", str(file), "--no-progress"]) == 0
+    numpy_records, numba_records = (json.loads(file.read_text()) for file in files.values())
+    assert {r["engine"] for r in numpy_records} == {"numpy"} and {r["engine"] for r in numba_records} == {"numba"}
+    assert len(numba_records) == len(numpy_records) == 2 * sum(len(sc.runs) for sc in SCENARIOS.values())
+    for a, b in zip(numpy_records, numba_records, strict=True):  # both tables, both processes
+        same = ("scenario", "solver", "joint_update", "steps", "status")
+        assert [a[k] for k in same] == [b[k] for k in same]
+        assert abs(b["max_error"] - a["max_error"]) < 1e-12 and abs(b["final_error"] - a["final_error"]) < 1e-12
+
+
 def test_on_one_core_the_second_table_runs_in_this_process(monkeypatch: pytest.MonkeyPatch) -> None:
     from zdpin.cli import paper
 

@@ -23,6 +23,7 @@ from typing import Any, Literal
 import numpy as np
 
 from zdpin.control import RunOptions, RunResult, Sink, run
+from zdpin.control.options import Engine
 from zdpin.errors import UnknownNameError
 from zdpin.paths import Square
 from zdpin.robot import Robot, load_robot
@@ -131,7 +132,7 @@ class ScenarioResult:
     joint_update: JointUpdate = "euler"
 
     def record(self) -> dict[str, Any]:
-        """The JSON record: scenario, solver, τ, h, κ, joint update, duration, steps, errors, the chapter's figure.
+        """The JSON record: scenario, solver, τ, h, κ, joint update, duration, steps, errors, chapter's figure, engine.
 
         ``joint_update`` is ``euler`` (the chapter's) or ``second-order`` (beyond the chapter; the
         chapter's figure is kept for comparison).
@@ -153,6 +154,7 @@ class ScenarioResult:
             "chapter_note": self.spec.chapter_note,
             "wall_time_s": r.wall_time_s,
             "status": r.status,
+            "engine": r.settings.get("engine", "numpy"),
             "max_right_inverse_residual": float(np.nanmax(r.residuals["right_inverse"]))
             if r.residuals["right_inverse"].size
             else None,
@@ -166,6 +168,7 @@ def run_scenario(
     sinks: Callable[[ScenarioRun], Sequence[Sink]] | None = None,
     progress: bool | None = False,
     joint_update: JointUpdate = "euler",
+    engine: Engine = "numpy",
     **overrides: Any,
 ) -> list[ScenarioResult]:
     """Run every model of a scenario as the chapter sets it.
@@ -178,6 +181,7 @@ def run_scenario(
         progress: Progress bar per run.
         joint_update: ``euler`` (the chapter's) or ``second-order`` (beyond the chapter: every other
             setting as the chapter's; the chapter's figure stays in the records for comparison).
+        engine: The tick's engine (:class:`~zdpin.control.RunOptions`); the same results to 1e-12.
         **overrides: Change a setting of every run (``tau``, ``kappa``, ``h``) — for the studies that
             explain a difference (docs/theory.md#s1), never to make a figure match.
 
@@ -201,7 +205,12 @@ def run_scenario(
             )
             spec_run = replace(spec_run, chapter_max_error=None, chapter_relation="", chapter_note=f"study: {changed}")
         opts = RunOptions(
-            tau=spec_run.tau, duration=sc.duration, kappa=kappa, joint_update=joint_update, progress=progress
+            tau=spec_run.tau,
+            duration=sc.duration,
+            kappa=kappa,
+            joint_update=joint_update,
+            progress=progress,
+            engine=engine,
         )
         kw: dict[str, Any] = {"h": spec_run.h} if solver_class(spec_run.solver).traits.has_gain else {}
         res = run(robot, path, spec_run.solver, q0=sc.q0, options=opts, sinks=sinks(spec_run) if sinks else (), **kw)
@@ -214,12 +223,13 @@ def paper(
     sinks: Callable[[Scenario, ScenarioRun], Sequence[Sink]] | None = None,
     progress: bool | None = False,
     joint_update: JointUpdate = "euler",
+    engine: Engine = "numpy",
 ) -> list[ScenarioResult]:
     """Run S1 and S2 with every model, as the chapter sets them (or under the second-order joint update)."""
     results: list[ScenarioResult] = []
     for name, sc in SCENARIOS.items():
         per_run = (lambda spec, sc=sc: sinks(sc, spec)) if sinks else None
-        results.extend(run_scenario(name, sinks=per_run, progress=progress, joint_update=joint_update))
+        results.extend(run_scenario(name, sinks=per_run, progress=progress, joint_update=joint_update, engine=engine))
     return results
 
 

@@ -8,6 +8,7 @@ update's max ‖ε‖ beside for comparison. Recordings and figures are of the c
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -43,15 +44,16 @@ def cmd_paper(args: argparse.Namespace) -> int:
         if folder is not None:
             for file in names:
                 output_target(folder / file, option, notice=True)
-    with _beside(second_order_records) as beyond_records:
+    with _beside(functools.partial(second_order_records, args.engine)) as beyond_records:
         return _paper_tables(args, save_dir, plot_dir, beyond_records)
 
 
-def second_order_records() -> list[dict[str, Any]]:
+def second_order_records(engine: str = "numpy") -> list[dict[str, Any]]:
     """The records of S1 and S2 under the second-order joint update (every model, the chapter's settings)."""
     from zdpin.scenarios import SCENARIOS, run_scenario
 
-    return [r.record() for name in SCENARIOS for r in run_scenario(name, joint_update=SECOND_ORDER)]
+    runs = (run_scenario(name, joint_update=SECOND_ORDER, engine=engine) for name in SCENARIOS)  # type: ignore[arg-type]
+    return [r.record() for results in runs for r in results]
 
 
 @contextmanager
@@ -100,7 +102,9 @@ def _paper_tables(
                 return [Recorder(rec, prefix=f"{spec.solver}_tau{spec.tau:g}")]
 
         try:
-            results = run_scenario(name, sinks=sinks if rec is not None else None, progress=not args.no_progress)
+            results = run_scenario(
+                name, sinks=sinks if rec is not None else None, progress=not args.no_progress, engine=args.engine
+            )
         finally:
             if rec is not None:
                 from zdpin.recording import close_recording

@@ -138,6 +138,19 @@ def add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun
     )
 
 
+def add_engine_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--engine numpy|numba|auto``."""
+    p.add_argument(
+        "--engine",
+        choices=["numpy", "numba", "auto"],
+        default="numpy",
+        help="the tick's engine: numpy (the reference), numba (compiled kernels, the same results to 1e-12; "
+        "`pip install .` compiles them into the package, else the first use compiles for ~20 s, cached on "
+        "disk), auto (numba once compiled, else numpy while a background process at the lowest priority "
+        "compiles; default %(default)s)",
+    )
+
+
 def add_task_args(p: argparse.ArgumentParser) -> None:
     """Add the robot, path and loop options shared by ``run``, ``compare`` and ``sweep`` to ``p``."""
     from zdpin.cli.inspect import add_robot_args
@@ -203,14 +216,7 @@ def add_task_args(p: argparse.ArgumentParser) -> None:
         help="joint update: the chapter's forward Euler, or the second-order one (per-step error O(tau^3); "
         "default %(default)s)",
     )
-    g.add_argument(
-        "--engine",
-        choices=["numpy", "numba", "auto"],
-        default="numpy",
-        help="the tick's engine: numpy (the reference), numba (compiled kernels; the first use compiles "
-        "for ~15 s, cached on disk), auto (numba once its cache is filled, else numpy while a background "
-        "process at the lowest priority fills the cache; default %(default)s)",
-    )
+    add_engine_arg(g)
     g.add_argument(
         "--feedforward",
         choices=["rate", "displacement"],
@@ -365,6 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also run the studies that show where the errors come from (pinv, tau/10, kappa > 0)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_engine_arg(p)
 
     from zdpin.cli.inspect import add_inspect_parser
 
