@@ -329,6 +329,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     cold = [a - b for a, b in zip(t["recorded short, cold"], t["plain short"], strict=True)]
     per_step = [(a - b - median(fixed)) / steps for a, b in zip(t["recorded"], t["plain"], strict=True)]
     plain_step = [b / steps for b in t["plain"]]
+    recorded_step = [a + b for a, b in zip(per_step, plain_step, strict=True)]
     r5, p5, q05 = cases.s1()
     s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
     s1()
@@ -401,6 +402,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "—",
             None,
             ratio_spread(per_step, plain_step),
+        ),
+        Row(
+            "13 recording",
+            "Panda: a recorded step vs an unrecorded one (the fixed cost left out: the ratio of a long run)",
+            1e6 * median(recorded_step),
+            1e6 * median(plain_step),
+            "µs",
+            median_ratio(recorded_step, plain_step),
+            "—",
+            None,
+            ratio_spread(recorded_step, plain_step),
         ),
         Row(
             "13 recording",
