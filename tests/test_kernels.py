@@ -697,6 +697,28 @@ def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_noth
     assert compiled == "0", "an entry point was compiled instead of loaded from the wheel's cache"
 
 
+def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("hatchling")
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "hatch_build.py").exists():
+        pytest.skip("not a source tree")
+    sys.path.insert(0, str(root))
+    try:
+        import hatch_build
+    finally:
+        sys.path.remove(str(root))
+    said: list[str] = []
+    broken = tmp_path / "tree" / "zdpin" / "kernels"  # a source tree whose kernels fail to compile
+    broken.mkdir(parents=True)
+    (broken.parent / "__init__.py").write_text("", encoding="utf-8")
+    (broken / "__init__.py").write_text("", encoding="utf-8")
+    (broken / "warmup.py").write_text("raise RuntimeError('broken kernels')\n", encoding="utf-8")
+    files = hatch_build.compile_kernels(broken.parents[1], tmp_path / "cache", said.append)
+    assert files == []  # the wheel is built without the cache, the build goes on
+    assert len(said) == 1 and "not compiled into the wheel" in said[0], said
+    assert "RuntimeError: broken kernels" in said[0]  # the tree it was given, not an installed zdpin
+
+
 def _child_env(**extra: str) -> dict[str, str]:
     """The environment of a child that imports the zdpin this process imported."""
     here = str(Path(diagnostics.__file__).resolve().parents[1])
