@@ -13,7 +13,10 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
+
+if TYPE_CHECKING:
+    from zdpin.control.options import Engine
 
 SECOND_ORDER: Final = "second-order"
 #: The heading of the second table.
@@ -48,11 +51,11 @@ def cmd_paper(args: argparse.Namespace) -> int:
         return _paper_tables(args, save_dir, plot_dir, beyond_records)
 
 
-def second_order_records(engine: str = "numpy") -> list[dict[str, Any]]:
+def second_order_records(engine: Engine = "numpy") -> list[dict[str, Any]]:
     """The records of S1 and S2 under the second-order joint update (every model, the chapter's settings)."""
     from zdpin.scenarios import SCENARIOS, run_scenario
 
-    runs = (run_scenario(name, joint_update=SECOND_ORDER, engine=engine) for name in SCENARIOS)  # type: ignore[arg-type]
+    runs = (run_scenario(name, joint_update=SECOND_ORDER, engine=engine) for name in SCENARIOS)
     return [r.record() for results in runs for r in results]
 
 
