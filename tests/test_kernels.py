@@ -465,6 +465,22 @@ def _drive(robot: Robot, path, solver: str, settings: TickSettings, steps: int, 
     return np.concatenate(rows), stops, ct.integrates
 
 
+def test_entry_point_skips_numbas_dispatch_only_for_c_contiguous_arguments() -> None:
+    import numba
+
+    from zdpin.kernels.engine import entry_point
+
+    @numba.njit
+    def weighted(a, b):  # type: ignore[no-untyped-def]
+        return a.sum() + 2.0 * b.sum()
+
+    a, b = np.arange(3.0), np.ones((2, 2))
+    direct = entry_point(weighted, a, b)
+    assert direct is not weighted and direct(a, b) == weighted(a, b) == 11.0
+    assert entry_point(weighted, np.arange(6.0)[::2], b) is weighted  # a strided view: numba dispatches
+    assert entry_point(weighted, a, np.ones((2, 2), order="F")) is weighted
+
+
 @pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
 def test_integrate_in_the_tick_is_pinocchios_bit_for_bit(solver: str, planar5: Robot, panda: Robot) -> None:
     # a 0.25 m circle on the Panda re-anchors: run_ticks stops after an integrated tick and undoes it

@@ -10,6 +10,7 @@ buffer holds the rest (``row()``); :meth:`diagnostics` gives the block's residua
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -34,6 +35,20 @@ _ADDITIVE = {
     "JointModelPZ",
     "JointModelPrismaticUnaligned",
 }
+
+
+def entry_point(kernel: Any, *args: np.ndarray) -> Callable[..., Any]:
+    """The machine code of a kernel for these arguments' types, callable without numba's type dispatch.
+
+    A numba dispatcher types every argument on every call (``typeof``, ~0.04 µs an array) to pick the
+    compiled version; the version for the types of ``args`` (compiled, or loaded from the cache, now)
+    skips that. It must only be called with arguments of exactly these types (dtype, dimensions,
+    layout): it does not check them. ``kernel`` itself where any argument is not C-contiguous.
+    """
+    if not all(a.flags.c_contiguous for a in args):
+        return kernel
+    entry: Callable[..., Any] = kernel.compile(tuple(kernel.typeof_pyval(a) for a in args))
+    return entry
 
 
 def additive_chain(robot: Robot) -> bool:
@@ -94,6 +109,7 @@ class CompiledTick:
         self._pose = robot.task == "pose"
         self._position = self._data.oMf[self._fid].translation  # live views, refreshed by every Jacobian
         self._rotation = self._data.oMf[self._fid].rotation
+        self._tick: Callable[..., int] | None = None  # tick's entry point for run_ticks' argument types
 
     @property
     def rows(self) -> int:
@@ -225,12 +241,19 @@ class CompiledTick:
             _LWA,
         )
         position, rotation, pose, dq, zview = self._position, self._rotation, self._pose, self._dq, self._z
-        tick_, finish, last = tick, self._finish, count - 1
+        finish, last = self._finish, count - 1
+        # the compiled tick called past numba's per-call type dispatch (~0.17 µs a step) where q has the
+        # type it was resolved for: a writable C-contiguous float64 vector, as Pinocchio's integrate returns
+        direct = q.dtype == np.float64 and q.ndim == 1 and q.flags.c_contiguous and q.flags.writeable
+        tick_ = self._tick if direct else tick
         plain = z is None and not pose
         in_kernel = S[L.INTEG] != 0.0
-        damping = S[dmp]
+        flags = S.data  # a memoryview: its items are Python floats, half the cost of S[i] in the loop
+        damping = flags[dmp]
         for k in range(i, count):
             J6 = jac(model, data, q, fid, lwa)
+            if tick_ is None:
+                tick_ = self._tick = entry_point(tick, S, J6, position, q)
             if plain:  # position task, no null space: the common case
                 code = tick_(S, J6, position, q)
             else:
@@ -239,7 +262,7 @@ class CompiledTick:
                 code = tick_(S, J6, np.concatenate((position, pin.log3(rotation))) if pose else position, q)
             if code:
                 code = finish(code, q)
-            if code or S[dmp] != damping or S[rea]:
+            if code or flags[dmp] != damping or flags[rea]:
                 return q, k, int(code), float(damping)
             if not in_kernel and (k < last or integrate_last):
                 q = integ(model, q, dq)
