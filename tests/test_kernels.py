@@ -668,7 +668,7 @@ def test_ready_needs_machine_code_for_this_cpu(monkeypatch) -> None:  # type: ig
     assert not warmup.cached()
 
 
-def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_nothing(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_nothing(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """``pip install .`` builds the wheel with ``hatch_build.py``: numba's cache files go in it.
 
     The wheel is unpacked elsewhere (new paths and modification times, as pip's install gives them)
@@ -681,20 +681,17 @@ def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_noth
     root = Path(__file__).resolve().parents[1]
     if not (root / "hatch_build.py").exists():
         pytest.skip("not a source tree")
-    wheels = {}
+    names, site = {}, tmp_path / "site"
     for prebuild in ("1", "0"):
-        os.environ["ZDPIN_PREBUILD_KERNELS"] = prebuild
-        try:
-            builder = wheel_builder.WheelBuilder(str(root))
-            wheels[prebuild] = Path(next(iter(builder.build(directory=str(tmp_path / prebuild)))))
-        finally:
-            del os.environ["ZDPIN_PREBUILD_KERNELS"]
-    names = {k: [n for n in zipfile.ZipFile(w).namelist() if n.endswith((".nbi", ".nbc"))] for k, w in wheels.items()}
+        monkeypatch.setenv("ZDPIN_PREBUILD_KERNELS", prebuild)
+        wheel = next(iter(wheel_builder.WheelBuilder(str(root)).build(directory=str(tmp_path / prebuild))))
+        with zipfile.ZipFile(wheel) as archive:
+            names[prebuild] = [n for n in archive.namelist() if n.endswith((".nbi", ".nbc"))]
+            if prebuild == "1":
+                archive.extractall(site)
     assert names["0"] == []
     shipped = {Path(n).name.split("-")[0] for n in names["1"] if n.startswith("zdpin/kernels/__pycache__/")}
     assert {"tick.tick", "tick.tick_at", "tick.correct", "tick.advance", "diagnostics.block_diagnostics"} <= shipped
-    site = tmp_path / "site"
-    zipfile.ZipFile(wheels["1"]).extractall(site)
     code = (
         "import zdpin, zdpin.kernels as k\n"
         "from zdpin.kernels import warmup\n"
@@ -718,11 +715,12 @@ def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore
     root = Path(__file__).resolve().parents[1]
     if not (root / "hatch_build.py").exists():
         pytest.skip("not a source tree")
-    sys.path.insert(0, str(root))
-    try:
-        import hatch_build
-    finally:
-        sys.path.remove(str(root))
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("hatch_build", root / "hatch_build.py")
+    assert spec is not None and spec.loader is not None
+    hatch_build = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hatch_build)
     said: list[str] = []
     broken = tmp_path / "tree" / "zdpin" / "kernels"  # a source tree whose kernels fail to compile
     broken.mkdir(parents=True)
