@@ -708,6 +708,22 @@ def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_noth
     where, ready, compiled = proc.stdout.split()
     assert Path(where).is_relative_to(site) and ready == "True"
     assert compiled == "0", "an entry point was compiled instead of loaded from the wheel's cache"
+    # a package folder the user cannot write (numba refuses it and caches in the user's folder, here
+    # XDG_CACHE_HOME): the shipped files are copied there, and still nothing compiles
+    refuse = (
+        "import numba.core.caching as c\n"
+        "def refuse(self):\n"
+        "    raise OSError('read-only')\n"
+        "c.InTreeCacheLocator.ensure_cache_path = refuse\n"
+    )
+    env["XDG_CACHE_HOME"] = str(tmp_path / "user-cache")
+    proc = subprocess.run(
+        [sys.executable, "-c", refuse + code], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[1:] == ["True", "0"], proc.stdout
+    copied = {f.name for f in (tmp_path / "user-cache" / "numba").rglob("*.nb[ic]")}
+    assert {Path(n).name for n in names["1"]} <= copied
 
 
 def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore[no-untyped-def]

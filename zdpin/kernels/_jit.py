@@ -9,7 +9,10 @@ screen then sees, instead of raising inside the kernel).
 from __future__ import annotations
 
 import importlib.util
+import os
+import shutil
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 from zdpin.errors import ConfigError
@@ -38,7 +41,41 @@ def njit(fn: F) -> F:
     import numba
 
     compiled: F = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)  # type: ignore[assignment]
+    if not _seeded:
+        seed_user_cache(compiled)
     return compiled
+
+
+_seeded = False  # whether seed_user_cache has run in this process
+
+
+def seed_user_cache(dispatcher: Any) -> None:
+    """Copy the cache files the wheel ships into numba's user-wide cache, once, where numba uses that.
+
+    ``pip install .`` puts the compiled kernels in the package's ``__pycache__`` (``hatch_build.py``).
+    Where the user cannot write that folder (a system or shared install), numba caches in the
+    user's folder instead and would not see them: the shipped files missing there are copied there
+    (data files first, then the index), before any kernel is loaded. Nothing is copied with
+    ``NUMBA_CACHE_DIR`` set (a cache of the user's own) nor where numba caches beside the sources.
+    Numba's key still decides what is used (this CPU, numba and Python); any error leaves the
+    kernels to compile on first use. It reads the cache folder through a private attribute.
+    """
+    global _seeded
+    _seeded = True
+    try:
+        shipped = Path(dispatcher.py_func.__code__.co_filename).parent / "__pycache__"
+        target = Path(dispatcher._cache._cache_path)
+        if os.environ.get("NUMBA_CACHE_DIR") or target == shipped or not shipped.is_dir():
+            return
+        for index in shipped.glob("*.nbi"):
+            if (target / index.name).exists():
+                continue
+            for source in [*shipped.glob(f"{index.name[: -len('.nbi')]}.*.nbc"), index]:
+                partial = target / f"{source.name}.zdpin-{os.getpid()}"
+                shutil.copyfile(source, partial)
+                os.replace(partial, target / source.name)
+    except Exception:  # numba compiles as it would without the shipped files
+        return
 
 
 def inner(fn: F) -> F:
