@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 from zdpin.errors import ConfigError
 
-__all__ = ["check_choice", "check_nonneg", "check_positive"]
+__all__ = ["check_choice", "check_count", "check_nonneg", "check_positive"]
 
 
 def _real(name: str, value: object, rule: str, unit: str) -> float:
@@ -36,6 +36,13 @@ def check_nonneg(name: str, value: object, unit: str = "") -> float:
     if not (math.isfinite(x) and x >= 0):
         raise ConfigError(f"{name} must be a finite number >= 0{unit}, got {value!r}")
     return x
+
+
+def check_count(name: str, value: object, minimum: int) -> int:
+    """``value`` as an int if it is an integer (Python or numpy, not a bool) >= ``minimum``, else ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:  # np.bool_: not Integral
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def check_choice(name: str, value: object, choices: Sequence[str]) -> None:

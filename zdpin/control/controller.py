@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
-from zdpin.checks import check_choice, check_nonneg, check_positive
+from zdpin.checks import check_choice, check_count, check_nonneg, check_positive
 from zdpin.control.options import DEFAULT_TAU, ENGINES, SingularPolicy
 from zdpin.control.records import Array, Event, Step
 from zdpin.errors import ConfigError, DivergenceError, SingularityError
@@ -186,8 +186,7 @@ class SafetyPolicy:
         check_choice("on_singular", self.on_singular, ("damp", "continue", "stop"))
         for name in ("damping", "divergence_limit", "residual_limit", "reanchor_limit"):
             check_positive(name, getattr(self, name))
-        if not (isinstance(self.reanchor_every, (int, np.integer)) and self.reanchor_every >= 0):
-            raise ConfigError(f"reanchor_every must be an integer >= 0, got {self.reanchor_every!r}")
+        check_count("reanchor_every", self.reanchor_every, 0)
 
 
 @dataclass(frozen=True)

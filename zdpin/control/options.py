@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import dataclass, fields, is_dataclass, replace
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from zdpin.checks import check_choice, check_nonneg, check_positive
+from zdpin.checks import check_choice, check_count, check_nonneg, check_positive
 from zdpin.errors import ConfigError
 from zdpin.noise import Noise, parse_noise
 
@@ -166,9 +165,7 @@ class RunOptions:
         check_choice("joint_update", self.joint_update, ("euler", "second-order"))
         check_choice("feedforward", self.feedforward, FEEDFORWARDS)
         check_choice("engine", self.engine, ENGINES)
-        if isinstance(self.block, (bool, np.bool_)) or not isinstance(self.block, numbers.Integral) or self.block < 1:
-            raise ConfigError(f"block must be an integer >= 1, got {self.block!r}")
-        store("block", int(self.block))
+        store("block", check_count("block", self.block, 1))
         ratio = self.duration / self.period
         if not ratio <= MAX_STEPS:
             raise ConfigError(

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zdpin.checks import check_choice, check_nonneg, check_positive
+from zdpin.checks import check_choice, check_count, check_nonneg, check_positive
 from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import inner, njit
@@ -89,9 +89,7 @@ class TickSettings:
         for name in ("kappa", "singular_threshold"):
             object.__setattr__(self, name, check_nonneg(name, getattr(self, name)))
         for name in ("steps", "residual_every", "reanchor_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ConfigError(f"{name} must be an integer >= 0, got {value!r}")
+            check_count(name, getattr(self, name), 0)
         check_choice("on_singular", self.on_singular, tuple(_POLICIES))
         if self.velocity_limit is not None and not all(v > 0 for v in self.velocity_limit):
             raise ConfigError(f"velocity_limit must be values > 0, got {self.velocity_limit!r}")
@@ -103,8 +101,7 @@ def allocate(model: KernelModel, layout: L.BufferLayout, s: TickSettings, block:
     Raises:
         ConfigError: ``block`` < 1, or velocity limits of the wrong length.
     """
-    if isinstance(block, bool) or not isinstance(block, (int, np.integer)) or block < 1:
-        raise ConfigError(f"block must be an integer >= 1, got {block!r}")
+    check_count("block", block, 1)
     nq, nv, m = layout.nq, layout.nv, layout.m
     tab = model.table()
     sizes = [

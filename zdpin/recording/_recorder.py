@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import numbers
 import os
 import re
 import time
@@ -15,7 +14,7 @@ import numpy as np
 import rerun as rr
 
 import zdpin.recording._columns as columns
-from zdpin.checks import check_nonneg
+from zdpin.checks import check_count, check_nonneg
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, Array, check_prefix, run_label
@@ -111,11 +110,6 @@ class _Thinning:
         return np.flatnonzero(keep)
 
 
-def _is_integer(value: object) -> bool:
-    """A Python or numpy integer, not a bool."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
-
-
 class Recorder(Sink):
     """A sink that streams one run into a Rerun recording, block by block.
 
@@ -165,10 +159,8 @@ class Recorder(Sink):
             raise StateError(
                 "the recording was closed (close_recording): nothing more can be written to it; open a new one"
             )
-        if not (_is_integer(path_samples) and path_samples >= 2):
-            raise ConfigError(f"path_samples must be an integer >= 2, got {path_samples!r}")
-        if not (_is_integer(flush_steps) and flush_steps >= 1):
-            raise ConfigError(f"flush_steps must be an integer >= 1, got {flush_steps!r}")
+        check_count("path_samples", path_samples, 2)
+        check_count("flush_steps", flush_steps, 1)
         check_nonneg("flush_seconds", flush_seconds, " [s]")
         check_nonneg("trace_spacing", trace_spacing, " [m]")
         check_nonneg("robot_tolerance", robot_tolerance, " [rad or m]")

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from zdpin.activations import Activation, parse_activation
+from zdpin.checks import check_count
 from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, Solver, SolverTraits, register
@@ -97,12 +98,9 @@ class CTZD(Solver):
         substeps: int = 2,
         activation: str | Activation | None = None,
     ) -> None:
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
-            raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if substeps < 1:
-            raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
+        substeps = check_count("substeps", substeps, 1)
         super().__init__(tau=tau, h=h, gamma=gamma)
-        self.substeps = int(substeps)
+        self.substeps = substeps
         self.activation = parse_activation(activation)
         slope = self.activation.slope_at_zero
         h_eff = self.h * (slope if 0.0 < slope < math.inf else 1.0)
