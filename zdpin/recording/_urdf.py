@@ -169,18 +169,19 @@ def _urdf_joints(tree: rr.urdf.UrdfTree, frame_prefix: str) -> list[_Joint]:
 _MESH_CHECKED: dict[tuple[str, int, int], bool] = {}
 
 
-def _is_mesh_file(path: Path) -> bool:
-    """:func:`~zdpin.robot.meshes.is_mesh_file` (or a COLLADA file converted before), remembered while
-    the file is unchanged."""
+def _mesh_key(path: Path) -> tuple[str, int, int] | None:
+    """The (path, size, modification time) of a file :func:`~zdpin.robot.meshes.is_mesh_file` accepts
+    (or a COLLADA file converted before), None for any other; the verdict is remembered while the
+    file is unchanged."""
     try:
         st = path.stat()
     except OSError:
-        return False
+        return None
     key = (str(path), st.st_size, st.st_mtime_ns)
     verdict = _MESH_CHECKED.get(key)
     if verdict is None:
         verdict = _MESH_CHECKED[key] = converted(path) or is_mesh_file(path)
-    return verdict
+    return key if verdict else None
 
 
 def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...]]:
@@ -201,10 +202,10 @@ def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...
             for mesh in visual.iter("mesh"):
                 uri = mesh.get("filename", "")
                 found = robot.resolve_uri(uri)
-                if found is not None and _is_mesh_file(found):
+                key = _mesh_key(found) if found is not None else None
+                if key is not None:
                     mesh.set("filename", str(found))
-                    st = found.stat()
-                    meshes.append((str(found), st.st_size, st.st_mtime_ns))
+                    meshes.append(key)
                 else:
                     if found is not None and uri not in skipped:
                         skipped.append(uri if str(found) in uri else f"{uri} ({found})")
