@@ -31,7 +31,7 @@ from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 VARIABLE = "ZDPIN_PREBUILD_KERNELS"
 #: The longest the compilation may take [s] (it takes ~20 s of one core).
 TIMEOUT = 900.0
-COMPILE = "from zdpin.kernels.warmup import compile_entry_points; print(f'{compile_entry_points():.1f}')"
+COMPILE = "from zdpin.kernels.warmup import compile_entry_points; compile_entry_points()"
 
 
 class KernelCacheHook(BuildHookInterface):  # type: ignore[type-arg]
