@@ -10,7 +10,7 @@ import numpy as np
 
 from zdpin_bench import cases
 from zdpin_bench.cases import Loop
-from zdpin_bench.harness import Bench, median, median_ratio, no_gc, ratio_spread, spread
+from zdpin_bench.harness import Bench, median, no_gc, spread
 from zdpin_bench.table import Row, ratio_row
 
 NUMBER = 13
@@ -392,27 +392,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             None,
             spread(t["triangles alone"]),
         ),
-        Row(
+        ratio_row(
             "13 recording",
             "Panda: the recorder's cost per step (recorded − unrecorded − fixed) vs an unrecorded step",
-            1e6 * median(per_step),
-            1e6 * median(plain_step),
-            "µs",
-            median_ratio(per_step, plain_step),
-            "—",
-            None,
-            ratio_spread(per_step, plain_step),
+            per_step,
+            plain_step,
         ),
-        Row(
+        ratio_row(
             "13 recording",
             "Panda: a recorded step vs an unrecorded one (the fixed cost left out: the ratio of a long run)",
-            1e6 * median(recorded_step),
-            1e6 * median(plain_step),
-            "µs",
-            median_ratio(recorded_step, plain_step),
-            "—",
-            None,
-            ratio_spread(recorded_step, plain_step),
+            recorded_step,
+            plain_step,
         ),
         Row(
             "13 recording",
