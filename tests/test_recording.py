@@ -6,6 +6,7 @@ import argparse
 import math
 import os
 import sys
+import unicodedata
 import warnings
 from collections import defaultdict
 from collections.abc import Iterator
@@ -539,6 +540,27 @@ def test_default_blueprint_needs_a_run() -> None:
     assert isinstance(default_blueprint(["a/b", "c"]), rr.blueprint.Blueprint)
     with pytest.raises(ConfigError, match="at least one"):
         default_blueprint([])
+
+
+def _view_names(container: object) -> list[str]:
+    """The names of the views and containers under a blueprint container, depth first."""
+    found = []
+    for item in getattr(container, "contents", None) or []:
+        if isinstance(item, str):
+            continue  # a view's contents are entity paths
+        if getattr(item, "name", None):
+            found.append(item.name)
+        found += _view_names(item)
+    return found
+
+
+def test_default_blueprint_names_read_as_written() -> None:
+    # the viewer's font drops combining marks: "q̇" was drawn as "q", two tabs "q · run"
+    names = _view_names(default_blueprint(["runs/a", "runs/b"]).root_container)
+    assert "q · a" in names and "dq/dt · a" in names
+    assert len(names) == len(set(names)), names
+    marked = [name for name in names if any(unicodedata.combining(c) for c in name)]
+    assert not marked, marked
 
 
 # -- notebooks ------------------------------------------------------------------------------------

@@ -374,7 +374,8 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
     """The default layout for the runs under ``prefixes``: 3-D views side by side, shared plots.
 
     One 3-D view per run (robot, desired path, trace, tip and target); the log10 ‖ε‖ plot and the
-    per-axis error of every run; q and q̇ of each run; the solver residuals, σ_min(J) and
+    per-axis error of every run; q and q̇ of each run (the tab says dq/dt: the viewer's font drops
+    the combining dot of q̇, which made two tabs "q"); the solver residuals, σ_min(J) and
     manipulability, the velocity scaling; the events and settings.
 
     Args:
@@ -415,7 +416,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
             for p in runs
             for view in (
                 rrb.TimeSeriesView(name=f"q · {run_label(p)}", origin=f"/{p}/joints/q"),
-                rrb.TimeSeriesView(name=f"q̇ · {run_label(p)}", origin=f"/{p}/joints/qdot"),
+                rrb.TimeSeriesView(name=f"dq/dt · {run_label(p)}", origin=f"/{p}/joints/qdot"),
                 rrb.TimeSeriesView(name=f"limit margins · {run_label(p)}", origin=f"/{p}/{MARGINS}"),
             )
         ),
