@@ -43,7 +43,6 @@ PREFIX = "runs/tdtzd-u"
 TAU = 1e-3  # of every run here
 #: Every series a Recorder logs at every step.
 SERIES = [
-    "ee",
     "error/log10_norm",
     "error/eps",
     "joints/q",
@@ -54,7 +53,7 @@ SERIES = [
     "joints/limit_margin",
 ]
 #: The 3-D drawings, logged once they have moved a visible amount (1 mm, 1 mrad by default).
-DRAWINGS = ["trace", "target"]
+DRAWINGS = ["trace", "ee", "target"]
 JOINTS = [f"robot/joints/joint{i}" for i in range(1, 6)]  # planar5's
 
 
@@ -189,8 +188,7 @@ def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult
     ee = np.column_stack([result.f, np.full(len(result.f), z)])
     target = np.column_stack([result.r_d, np.full(len(result.r_d), z)])
     positions = "Points3D:positions"
-    assert_f32(rrd.values(f"{P}/ee", positions)[:, 0], ee)
-    for name, points in (("trace", ee), ("target", target)):  # the drawings at the steps they were logged
+    for name, points in (("trace", ee), ("ee", ee), ("target", target)):  # the drawings at the steps they were logged
         assert_f32(rrd.values(f"{P}/{name}", positions)[:, 0], points[rrd.steps(f"{P}/{name}")])
     # the command: velocity scale, damped flag, null-space velocity norm; the joint-limit margins
     command = np.column_stack([result.scale, result.damped.astype(float), np.zeros(result.scale.size)])
@@ -230,7 +228,7 @@ def test_drawings_follow_the_run_within_their_tolerance(planar5: Robot, planar_r
     z = planar5.placement(result.q[0]).translation[2]
     ee = np.column_stack([result.f, np.full(n, z)])
     target = np.column_stack([result.r_d, np.full(n, z)])
-    for name, points, last in (("trace", ee, False), ("target", target, True)):
+    for name, points, last in (("trace", ee, False), ("ee", ee, True), ("target", target, True)):
         steps = rrd.steps(f"{PREFIX}/{name}")
         assert steps[0] == 0 and (steps[-1] == n - 1 or not last) and 1 < steps.size < n, name
         assert _lag(steps, points, euclidean=True).max() <= 1e-3 + 1e-7, name  # float32 positions

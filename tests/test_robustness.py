@@ -312,6 +312,7 @@ def _interrupting(send, signum):
     return wrapped
 
 setattr(Recorder, method, signalling)
+Recorder.__init__.__kwdefaults__["flush_steps"] = 2000  # the CLI's recorder sends mid-run: its 1st send is not its last
 sys.exit(main(["run", "--robot", "planar3", "--duration", "5", "--no-progress", "--json", out + ".json",
                "--save", out + ".rrd", "--export", out + ".npz"]))
 """

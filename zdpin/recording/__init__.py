@@ -12,8 +12,8 @@ Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
                               locked joints (static)
     P/robot/joints/<joint>    each moving joint's Transform3D (its URDF frame names on every row)
     P/path                    desired path (static line strip, r_d at every step up to 100 000)
-    P/ee                      the tip at every step
-    P/trace, P/target         the tip's trace (shown up to the time cursor) and the target marker
+    P/ee, P/target            the tip and the target markers
+    P/trace                   the tip's trace (shown up to the time cursor)
     P/error/log10_norm        log10 ‖ε‖ (Rerun plots have no log axis; ‖ε‖ itself is the norm of ε)
     P/error/eps               ε per axis [m]
     P/joints/q, P/joints/qdot one series per moving joint [rad, rad/s]
@@ -24,10 +24,10 @@ Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
     P/events                  text log: near-singularity entered/left, joint limits, divergence, end
     P/settings, P/summary     text documents (also sent as recording properties)
 
-Every plotted series has every step. The 3-D drawings (robot, trace, target) are logged once
+Every plotted series has every step. The 3-D drawings (robot, trace, tip, target) are logged once
 they have moved a visible amount (``robot_tolerance`` 1 mrad, ``trace_spacing`` 1 mm; the robot and
-the target also at the end of every send), so no drawing is ever further than that from the run;
-0 logs every step.
+the two markers also at the end of every send), so no drawing is ever further than that from the
+run; 0 logs every step.
 
 Several recorders can share one recording (different prefixes) to compare runs side by side.
 :func:`open_recording` makes a stream with its own recording id that saves, spawns the native

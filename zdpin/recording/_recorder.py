@@ -124,11 +124,12 @@ class Recorder(Sink):
         path_samples: Most points of the static desired-path line strip (one per step up to this).
         flush_steps, flush_seconds: Blocks are gathered and sent once this many steps have come
             or this long [s] after the last send, whichever first (fewer, larger ``send_columns``
-            calls; a connected viewer still fills in several times a second). The end of the
-            run, also a failed one, sends the rest.
-        trace_spacing: The end-effector trace and the target marker (drawings: ``P/ee`` has the tip at
-            every step, ``P/path`` the desired path) keep a point each time they have gone this far
-            [m], the target also at the end of every send; 0 keeps every step.
+            calls: each costs ~0.15 ms whatever its length; a connected viewer still fills in
+            several times a second). The end of the run, also a failed one, sends the rest.
+        trace_spacing: The end-effector trace, the tip marker and the target marker (drawings:
+            ``P/trace``, ``P/ee``, ``P/target``; ``P/path`` is the desired path) keep a point each
+            time they have gone this far [m], the two markers also at the end of every send; 0
+            keeps every step.
         robot_tolerance: The drawn robot's joint transforms are logged once the joints have moved
             this much [rad or m] since the last logged pose, and at the end of every send, so the
             drawing is never further than this from any step (``P/joints/q`` has every step); 0
@@ -148,7 +149,7 @@ class Recorder(Sink):
         blueprint: bool = True,
         close: bool = False,
         path_samples: int = 100_000,
-        flush_steps: int = 5000,
+        flush_steps: int = 20_000,
         flush_seconds: float = 0.2,
         trace_spacing: float = 1e-3,
         robot_tolerance: float = 1e-3,
@@ -185,6 +186,7 @@ class Recorder(Sink):
         self._events_logged = 0
         self._thin = {  # the 3-D drawings logged at a spatial resolution, not every step
             "trace": _Thinning(self.trace_spacing, euclidean=True, keep_last=False),
+            "ee": _Thinning(self.trace_spacing, euclidean=True, keep_last=True),
             "target": _Thinning(self.trace_spacing, euclidean=True, keep_last=True),
             "robot": _Thinning(self.robot_tolerance, euclidean=False, keep_last=True),
         }
@@ -316,6 +318,7 @@ class Recorder(Sink):
             data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
             # the steps each drawing is logged at
             data["trace rows"] = self._thin["trace"].rows(data["ee"])
+            data["ee rows"] = self._thin["ee"].rows(data["ee"])
             data["target rows"] = self._thin["target"].rows(data["target"])
             if self._joint_columns:
                 data["robot rows"] = self._thin["robot"].rows(data["joints/q"][:, self._joint_columns])
@@ -335,15 +338,12 @@ class Recorder(Sink):
                 rec.send_columns(joint.entity, indexes=robot_idx, columns=cols)
                 sent.add(joint.entity)
             sent.add("robot/joints")
-        for name, points in (("trace", "ee"), ("target", "target")):  # the thinned drawings
+        for name, points in (("trace", "ee"), ("ee", "ee"), ("target", "target")):  # the thinned drawings
             keep = data[f"{name} rows"]
             if name not in sent and keep.size:
                 positions = columns.positions(data[points][keep])
                 rec.send_columns(f"{P}/{name}", indexes=[_times(data["t"][keep])], columns=[positions])
             sent.add(name)
-        if "ee" not in sent:
-            rec.send_columns(f"{P}/ee", indexes=idx, columns=[columns.positions(data["ee"])])
-            sent.add("ee")
         scalars = (*_SCALAR_SERIES, *((MARGINS,) if self._limited else ()), *self._signal_entities)
         for name in scalars:
             if name not in sent:
