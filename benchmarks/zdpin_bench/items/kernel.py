@@ -218,7 +218,7 @@ def update_alone(bench: Bench, quick: bool) -> list[Row]:
 
 
 def recording(bench: Bench, quick: bool) -> list[Row]:
-    """A recorded numba run vs the same run unrecorded (CPU); the recorder's fixed cost; bytes per step.
+    """A recorded numba run vs the same run unrecorded (CPU), 10 s and 60 s; the recorder's fixed cost; bytes per step.
 
     The fixed cost is a 2-step run recorded minus unrecorded, in this process (the recorder keeps
     the robot it read and the meshes it checked) and with those caches cleared before each run (what
@@ -231,6 +231,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     robot, path = cases.panda_circle()
     q0 = robot.q_reference
     duration, repeats = (2.0, 3) if quick else (10.0, 5)
+    long = 6 * duration  # a run long enough for the fixed cost to matter little
     steps = round(duration / cases.TAU)
     now = bench.now
     sizes: list[int] = []
@@ -319,6 +320,8 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "triangles alone": triangles_alone,
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
+            "recorded long": recorded_run(long),
+            "plain long": plain_run(long),
             "recorded short": recorded_run(0.002),
             "recorded short, cold": recorded_run(0.002, cold=True),
             "plain short": plain_run(0.002),
@@ -343,6 +346,16 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             f"Panda circle {steps} steps, engine=numba: recorded vs unrecorded (CPU)",
             t["recorded"],
             t["plain"],
+            "≤ 2×",
+            2.0,
+            unit="s",
+            scale=1.0,
+        ),
+        ratio_row(
+            "13 recording",
+            f"Panda circle {round(long / cases.TAU)} steps, engine=numba: recorded vs unrecorded (CPU)",
+            t["recorded long"],
+            t["plain long"],
             "≤ 2×",
             2.0,
             unit="s",
