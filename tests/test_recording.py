@@ -36,6 +36,7 @@ from zdpin.recording import (
     show_notebook,
 )
 from zdpin.recording._read import _runs_and_views
+from zdpin.recording._recorder import _Thinning
 from zdpin.recording._urdf import JointSet, _urdf_joints
 from zdpin.robot import Robot
 
@@ -238,6 +239,40 @@ def test_drawings_follow_the_run_within_their_tolerance(planar5: Robot, planar_r
     assert _lag(steps, angles, euclidean=False).max() <= 1e-3 + 1e-12
     for joint in JOINTS:  # every joint at the same steps
         np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{joint}"), steps, err_msg=joint)
+
+
+def _thinned_step_by_step(sends: list[np.ndarray], spacing: float, euclidean: bool, keep_last: bool) -> list[list[int]]:
+    """What _Thinning keeps, one step at a time: a step once the motion since the last kept one reaches
+    a further multiple of ``spacing`` (the motion carried across sends), the first step, the last of a send."""
+    kept, prev, along = [], None, 0.0
+    for values in sends:
+        rows = []
+        for i, row in enumerate(np.asarray(values, dtype=float)):
+            d = np.zeros_like(row) if prev is None else row - prev
+            step = float(np.sqrt(d @ d)) if euclidean else float(np.abs(d).max(initial=0.0))
+            before = along
+            along += step
+            if prev is None or np.floor(along / spacing) > np.floor(before / spacing):
+                rows.append(i)
+            prev = row
+        along -= np.floor(along / spacing) * spacing
+        if keep_last:
+            if rows[-1:] != [len(values) - 1]:
+                rows.append(len(values) - 1)
+            along = 0.0
+        kept.append(rows)
+    return kept
+
+
+@pytest.mark.parametrize(("euclidean", "keep_last", "width"), [(True, False, 3), (True, True, 3), (False, True, 7)])
+def test_thinning_keeps_what_a_step_by_step_count_keeps(euclidean: bool, keep_last: bool, width: int) -> None:
+    rng = np.random.default_rng(3)
+    walk = np.cumsum(rng.normal(scale=2e-4, size=(2500, width)), axis=0)
+    sends = [walk[:900], walk[900:901], walk[901:2500]]
+    thin = _Thinning(1e-3, euclidean=euclidean, keep_last=keep_last)
+    got = [thin.rows(values).tolist() for values in sends]
+    assert got == _thinned_step_by_step(sends, 1e-3, euclidean, keep_last)
+    assert 50 < sum(map(len, got)) < 2000  # it thins, and keeps more than the first step
 
 
 def test_zero_tolerances_log_the_drawings_at_every_step(planar5: Robot, tmp_path: Path) -> None:

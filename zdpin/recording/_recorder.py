@@ -97,12 +97,24 @@ class _Thinning:
         if self.spacing <= 0:
             return np.arange(n)
         first = self.prev is None
-        change = np.diff(values, axis=0, prepend=values[:1] if self.prev is None else self.prev[None])
-        moved = np.linalg.norm(change, axis=1) if self.euclidean else np.abs(change).max(axis=1, initial=0.0)
-        total = self.along + np.cumsum(moved)
+        width = int(values.shape[1])
+        before: Array = values[0] if self.prev is None else self.prev
+        change = np.empty((n, width))  # float64 whatever the values (float32 points)
+        np.subtract(values[0], before, out=change[0])
+        np.subtract(values[1:], values[:-1], out=change[1:])
+        if self.euclidean:
+            moved = np.sqrt(np.einsum("ij,ij->i", change, change))
+        else:  # the largest |change| of a row, column by column (10x numpy's max over a short axis)
+            np.abs(change, out=change)
+            moved = change[:, 0].copy() if width else np.zeros(n)
+            for j in range(1, width):
+                np.maximum(moved, change[:, j], out=moved)
+        total = np.cumsum(moved)
+        total += self.along
         level = np.floor(total / self.spacing)
-        keep = np.diff(level, prepend=0.0) > 0
-        keep[0] |= first
+        keep = np.empty(n, dtype=bool)
+        keep[0] = first or level[0] > 0
+        np.not_equal(level[1:], level[:-1], out=keep[1:])  # level never decreases
         self.along = float(total[-1] - level[-1] * self.spacing)
         if self.keep_last:
             keep[-1], self.along = True, 0.0
@@ -186,7 +198,6 @@ class Recorder(Sink):
         self._events_logged = 0
         self._thin = {  # the 3-D drawings logged at a spatial resolution, not every step
             "trace": _Thinning(self.trace_spacing, euclidean=True, keep_last=False),
-            "ee": _Thinning(self.trace_spacing, euclidean=True, keep_last=True),
             "target": _Thinning(self.trace_spacing, euclidean=True, keep_last=True),
             "robot": _Thinning(self.robot_tolerance, euclidean=False, keep_last=True),
         }
@@ -318,7 +329,8 @@ class Recorder(Sink):
             data = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
             # the steps each drawing is logged at
             data["trace rows"] = self._thin["trace"].rows(data["ee"])
-            data["ee rows"] = self._thin["ee"].rows(data["ee"])
+            # the tip marker: the trace's steps and the last one (its lag stays within the trace's)
+            data["ee rows"] = np.union1d(data["trace rows"], [len(data["t"]) - 1])
             data["target rows"] = self._thin["target"].rows(data["target"])
             if self._joint_columns:
                 data["robot rows"] = self._thin["robot"].rows(data["joints/q"][:, self._joint_columns])
