@@ -242,8 +242,11 @@ def test_drawings_follow_the_run_within_their_tolerance(planar5: Robot, planar_r
 
 
 def _thinned_step_by_step(sends: list[np.ndarray], spacing: float, euclidean: bool, keep_last: bool) -> list[list[int]]:
-    """What _Thinning keeps, one step at a time: a step once the motion since the last kept one reaches
-    a further multiple of ``spacing`` (the motion carried across sends), the first step, the last of a send."""
+    """What _Thinning keeps, counted one step at a time.
+
+    A step once the motion reaches a further multiple of ``spacing`` (the motion carried across
+    sends), the first step, and with ``keep_last`` the last step of a send.
+    """
     kept, prev, along = [], None, 0.0
     for values in sends:
         rows = []
