@@ -43,7 +43,7 @@ def test_a_quad_becomes_its_two_triangles_moved_by_its_node(cache: Path) -> None
     np.testing.assert_allclose(tri.normals, np.tile([0.0, 0.0, 1.0], (4, 1)))
     # diffuse 0.25 (linear, as COLLADA gives it) is sRGB 137; drawn opaque
     assert tri.colors.tolist() == [[137, 137, 137, 255]] * 4
-    assert list(cache.glob("*.npz")), "the triangles are kept on disk"
+    assert list(cache.glob("*.tri")), "the triangles are kept on disk"
 
 
 @pytest.mark.parametrize(
@@ -82,9 +82,11 @@ def test_a_changed_file_or_a_damaged_cache_entry_is_converted_again(tmp_path: Pa
     source = tmp_path / "quad.dae"
     shutil.copy(QUAD, source)
     assert collada_triangles(source) is not None
-    (entry,) = cache.glob("*.npz")
+    (entry,) = cache.glob("*.tri")
     whole = entry.read_bytes()
-    for damaged in (b"not an npz", whole[: len(whole) // 2], whole[:-30]):  # garbage, a truncated zip
+    first_index = 24 + 4 * 24  # the header, then the quad's 4 positions and 4 normals (float32 × 3 each)
+    bad_index = whole[:first_index] + b"\xff" * 4 + whole[first_index + 4 :]  # a vertex that does not exist
+    for damaged in (b"not a tri file", whole[: len(whole) // 2], whole[:-30], whole + b"x", bad_index):
         entry.write_bytes(damaged)
         tri = collada_triangles(source)
         assert tri is not None and tri.indices.shape == (2, 3)

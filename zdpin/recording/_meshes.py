@@ -14,9 +14,14 @@ A file is converted only when the result is the file's own geometry as Rerun wou
 - trimesh and pycollada read it, and the triangles take fewer bytes than the file.
 
 Anything else (and any error while reading) keeps the file as it is (an ``Asset3D``). The arrays are
-kept on disk, one ``.npz`` per file by its path, size and modification time, in :func:`mesh_cache_dir`:
-the first run on a machine reads the COLLADA (about 1.4 s for the Panda's ten files), later processes
-load the arrays (about 8 ms for the ten). Materials become opaque colours: a robot is drawn opaque.
+kept on disk, one ``.tri`` file per mesh file by its path, size and modification time, in
+:func:`mesh_cache_dir`: the first run on a machine reads the COLLADA (about 1.4 s for the Panda's ten
+files), later processes load the arrays (about 1.4 ms for the ten; they were ``.npz`` files, 10 ms).
+Materials become opaque colours: a robot is drawn opaque.
+
+A ``.tri`` file is a 24-byte header (``zdpintri``, then the vertex and triangle counts n and t as
+little-endian uint64) and the arrays' bytes in order: positions and normals (float32, n × 3 each),
+indices (uint32, t × 3), colours (uint8, n × 4). A file of any other length is not read.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import re
 import tempfile
 import warnings
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +45,17 @@ from zdpin.recording._common import Array
 
 #: Set to a folder to keep the converted meshes there (default: $XDG_CACHE_HOME/zdpin or ~/.cache/zdpin).
 CACHE_VARIABLE = "ZDPIN_CACHE_DIR"
-#: Bumped when the conversion changes: older cached arrays are then not read.
-FORMAT = 1
+#: Bumped when the conversion or the file format changes: older cached arrays are then not read.
+FORMAT = 2
+_MAGIC = b"zdpintri"
+_HEADER = np.dtype([("magic", "S8"), ("n", "<u8"), ("t", "<u8")])
+#: The arrays of a ``.tri`` file in order: field of Triangles, dtype, rows (n vertices or t triangles), width.
+_ARRAYS = (
+    ("positions", "<f4", "n", 3),
+    ("normals", "<f4", "n", 3),
+    ("indices", "<u4", "t", 3),
+    ("colors", "u1", "n", 4),
+)
 _HEAD = 4096  # the bytes read for <up_axis> and <unit>, which come in <asset> at the top
 
 
@@ -112,22 +127,36 @@ def convertible(data: bytes) -> bool:
     return b"<image" not in data
 
 
+@lru_cache(maxsize=1024)
+def _cache_name(path: str, size: int, mtime_ns: int) -> str:
+    """The cache file's name for a mesh file (a run asks two or three times per file; ``resolve`` is a few syscalls)."""
+    key = f"{FORMAT}|{Path(path).resolve()}|{size}|{mtime_ns}"
+    return f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.tri"
+
+
 def _cache_file(path: Path, size: int, mtime_ns: int) -> Path:
-    key = f"{FORMAT}|{path.resolve()}|{size}|{mtime_ns}"
-    return mesh_cache_dir() / f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.npz"
+    return mesh_cache_dir() / _cache_name(str(path), size, mtime_ns)
 
 
 def _read_cached(file: Path) -> Triangles | None:
+    """The triangles kept in ``file``; ``None`` if it is missing, of another format or damaged."""
     try:
-        with np.load(file, allow_pickle=False) as z:
-            found = Triangles(z["positions"], z["normals"], z["indices"], z["colors"])
-    except Exception:  # missing or damaged (a truncated zip is BadZipFile, EOFError, ...): convert again
+        data = np.fromfile(file, dtype=np.uint8)
+    except (OSError, ValueError):
         return None
-    n = found.positions.shape[0]
-    shapes_ok = found.normals.shape == (n, 3) and found.colors.shape == (n, 4) and found.positions.shape == (n, 3)
-    in_range = found.indices.size == 0 or int(found.indices.max()) < n
-    triangles_ok = found.indices.ndim == 2 and found.indices.shape[1] == 3
-    return found if shapes_ok and triangles_ok and in_range else None
+    if data.size < _HEADER.itemsize:
+        return None
+    head = data[: _HEADER.itemsize].view(_HEADER)[0]
+    rows = {"n": int(head["n"]), "t": int(head["t"])}
+    sizes = [rows[r] * width * np.dtype(dtype).itemsize for _, dtype, r, width in _ARRAYS]
+    if head["magic"] != _MAGIC or data.size != _HEADER.itemsize + sum(sizes):
+        return None
+    arrays, offset = {}, _HEADER.itemsize
+    for (name, dtype, r, width), size in zip(_ARRAYS, sizes, strict=True):
+        arrays[name] = np.frombuffer(data, dtype=dtype, count=rows[r] * width, offset=offset).reshape(rows[r], width)
+        offset += size
+    found = Triangles(**arrays)
+    return found if rows["t"] == 0 or int(found.indices.max()) < rows["n"] else None
 
 
 #: Cache folders that could not be written, each warned about once per process.
@@ -150,8 +179,11 @@ def _write_cached(file: Path, tri: Triangles) -> None:
             )
         return
     try:
+        head = np.array([(_MAGIC, tri.positions.shape[0], tri.indices.shape[0])], dtype=_HEADER)
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, positions=tri.positions, normals=tri.normals, indices=tri.indices, colors=tri.colors)
+            fh.write(head.tobytes())
+            for name, dtype, _, _ in _ARRAYS:
+                fh.write(np.ascontiguousarray(getattr(tri, name), dtype=dtype).tobytes())
         os.replace(tmp, file)
     except OSError:
         pass  # a full disk: the next process converts again
