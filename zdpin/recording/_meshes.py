@@ -134,6 +134,11 @@ def _cache_name(path: str, size: int, mtime_ns: int) -> str:
     return f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.tri"
 
 
+def forget_cache_names() -> None:
+    """Forget the cache file names worked out (``clear_caches``: what a new process knows)."""
+    _cache_name.cache_clear()
+
+
 def _cache_file(path: Path, size: int, mtime_ns: int) -> Path:
     return mesh_cache_dir() / _cache_name(str(path), size, mtime_ns)
 

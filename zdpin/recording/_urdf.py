@@ -27,7 +27,7 @@ import rerun as rr
 
 from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
-from zdpin.recording._meshes import Triangles, collada_triangles, converted, mesh3d
+from zdpin.recording._meshes import Triangles, collada_triangles, converted, forget_cache_names, mesh3d
 from zdpin.robot.meshes import is_mesh_file
 
 if TYPE_CHECKING:
@@ -245,6 +245,7 @@ def clear_caches() -> None:
     as the first run of a new process does."""
     _LOADED.clear()
     _MESH_CHECKED.clear()
+    forget_cache_names()
 
 
 def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Loaded:
