@@ -8,6 +8,7 @@ singularities, scaling), the same errors and statuses, the same partial results.
 from __future__ import annotations
 
 import dataclasses
+import time
 import warnings
 
 import numpy as np
@@ -15,7 +16,7 @@ import pytest
 
 pytest.importorskip("numba")
 
-from zdpin.control import Controller, RunOptions, RunResult, run
+from zdpin.control import Controller, RunOptions, RunResult, Sink, run
 from zdpin.control import controller as controller_module
 from zdpin.errors import ConfigError, DivergenceError, SingularityError, ZdpinWarning
 from zdpin.paths import Circle, Line, PosePath
@@ -361,3 +362,31 @@ def test_measurement_noise_is_numpy_only(planar5: Robot) -> None:
         assert result.settings["engine"] == "numpy" and "noise" in result.settings["engine_fallback"]
     with pytest.raises(ConfigError, match="jacobian_noise"):
         Controller(planar5, "pinv", jacobian_noise="uniform:1e-4,2", engine="numba")
+
+
+class _SlowStart(Sink):
+    """A sink whose start takes ``seconds`` (a recording's robot and blueprint, say)."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+
+    def on_start(self, info: object) -> None:
+        time.sleep(self.seconds)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_the_start_up_is_timed_apart(planar5: Robot, engine: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    from zdpin.kernels.engine import CompiledTick
+
+    loads: list[float] = []
+    load = CompiledTick.load
+    monkeypatch.setattr(CompiledTick, "load", lambda self: (loads.append(time.perf_counter()), load(self))[1])
+    path = get_scenario("S1").path(planar5)
+    opts = RunOptions(tau=TAU, duration=0.05, progress=False, engine=engine)
+    res = run(planar5, path, "tdtzd-u", options=opts, sinks=[_SlowStart(0.3)], h=0.3)
+    assert len(loads) == (engine == "numba")  # the kernels are loaded before the first step
+    assert 0.3 <= res.start_time_s < res.wall_time_s
+    assert res.wall_time_s - res.start_time_s < 0.3  # 51 steps, not the sink's start
+    assert res.time_per_step_us == pytest.approx(1e6 * (res.wall_time_s - res.start_time_s) / 51, rel=1e-12)
+    assert res.summary()["start_time_s"] == res.start_time_s
+    assert res.summary()["time_per_step_us"] == res.time_per_step_us

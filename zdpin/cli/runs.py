@@ -172,7 +172,8 @@ def _summary_lines(result: Any) -> list[str]:
         return [f"  status {s['status']}, no steps" + (f" ({s['error']})" if s["error"] else "")]
     lines = [
         f"  status {s['status']}, {s['steps']} steps, max ||e|| = {s['max_error']:.3e} m "
-        f"(t = {s['max_error_t']:g} s), final ||e|| = {s['final_error']:.3e} m, {s['time_per_step_us']:.1f} us/step",
+        f"(t = {s['max_error_t']:g} s), final ||e|| = {s['final_error']:.3e} m, {s['time_per_step_us']:.1f} us/step"
+        + (f" (after {s['start_time_s']:.2f} s of start-up)" if s["start_time_s"] >= 0.01 else ""),
         f"  max ||JX - I|| = {s['max_residual'].get('right_inverse', math.nan):.3e}, "
         f"min sigma(J) = {s['min_sigma']:.3g}",
     ]

@@ -249,8 +249,10 @@ def _coordinate_names(robot: Robot) -> list[str]:
     return names
 
 
-def finish(result: RunResult, state: BlockDiagnostics, wall: float, sinks: Sequence[Sink]) -> None:
+def finish(result: RunResult, state: BlockDiagnostics, wall: float, start: float, sinks: Sequence[Sink]) -> None:
     """Fill the result's summary from the running state and end every sink (each gets to close).
+
+    ``wall`` is the run's time so far [s] and ``start`` its start-up (before the first step).
 
     Raises:
         The first exception a sink raised in ``on_end``, when the run was otherwise ``ok``.
@@ -266,6 +268,7 @@ def finish(result: RunResult, state: BlockDiagnostics, wall: float, sinks: Seque
     result.max_error_t = state.max_error_t if n else math.nan
     result.final_error = state.final_error
     result.wall_time_s = wall
+    result.start_time_s = min(start, wall)
     result.singular_steps = state.singular_steps
     result.damped_steps = state.damped_steps
     result.scaled_steps = state.scaled_steps

@@ -226,6 +226,8 @@ class Run:
         self._diag.damped_solver = solver_fixed_point(solver) == "damped"  # e.g. dls
         self._diag.unused = {s.name for s in records.SERIES if s.optional and settings.get(s.name) is None}
         self._started: list[Sink] = []
+        self._t_start = 0.0
+        self._t_steps: float | None = None  # when the first step began (perf_counter)
         self._qs: list[Array] = []
         self._cmds: list[Command] = []
         self._block: tuple[int, Array, Array, Array] | None = None
@@ -241,7 +243,7 @@ class Run:
         """
         if self.result.status != "running" or self._started:
             raise ConfigError("a Run executes once; make a new Run (or call run()) for the next one")
-        t_start = time.perf_counter()
+        t_start = self._t_start = time.perf_counter()
         try:
             self._execute(t_start)
         except KeyboardInterrupt as exc:  # also a signal that came after the last step
@@ -289,8 +291,11 @@ class Run:
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
         if ctrl.compiled_tick is not None:  # (no measurement noise: refused above)
+            ctrl.compiled_tick.load()  # here, not in the first steps: the start-up is timed apart
+            self._t_steps = time.perf_counter()
             self._steps_compiled(pending)
             return
+        self._t_steps = time.perf_counter()
         step, integrate = ctrl.step, robot.integrate
         tick: Callable[[Array, Array, Array, float], Command] = step
         if self._q_noise is not None:  # the controller is given a noisy reading; the arm moves from its true q
@@ -436,7 +441,8 @@ class Run:
         return exc
 
     def _end(self, wall: float) -> None:
-        finish(self.result, self._diag, wall, self._started)
+        start = self._t_steps - self._t_start if self._t_steps is not None else wall
+        finish(self.result, self._diag, wall, start, self._started)
 
 
 def run(

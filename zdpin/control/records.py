@@ -199,7 +199,10 @@ class RunResult:
     steps_done: int = 0
     max_error: float = math.nan
     final_error: float = math.nan
-    wall_time_s: float = 0.0
+    wall_time_s: float = 0.0  #: the whole run [s]: start-up, steps, the sinks' end
+    #: Of which the start-up [s]: the sinks' ``on_start`` (a recording's robot and blueprint) and, on
+    #: the numba engine, loading the kernels (or compiling them); the steps are the rest.
+    start_time_s: float = 0.0
     status: RunStatus = "ok"  #: one of :data:`STATUSES`
     error: str | None = None
     limit_violations: dict[str, dict[str, float]] = field(default_factory=dict)
@@ -239,6 +242,11 @@ class RunResult:
         """How many events of one kind happened."""
         return sum(e.kind == kind for e in self.events)
 
+    @property
+    def time_per_step_us(self) -> float | None:
+        """Wall time per step done [µs], the start-up left out (``None`` before the first step)."""
+        return 1e6 * (self.wall_time_s - self.start_time_s) / self.steps_done if self.steps_done else None
+
     def summary(self) -> dict[str, Any]:
         """Summary figures as a JSON-ready dict."""
         return {
@@ -249,9 +257,10 @@ class RunResult:
             "max_error": self.max_error,
             "final_error": self.final_error,
             "wall_time_s": self.wall_time_s,
+            "start_time_s": self.start_time_s,
             "max_error_t": self.max_error_t,
             "tolerance": self.tolerance,
-            "time_per_step_us": 1e6 * self.wall_time_s / self.steps_done if self.steps_done else None,
+            "time_per_step_us": self.time_per_step_us,
             "max_residual": dict(self.max_residual),
             "min_sigma": self.min_sigma,
             "singular_steps": self.singular_steps,

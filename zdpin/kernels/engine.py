@@ -111,6 +111,19 @@ class CompiledTick:
         self._rotation = self._data.oMf[self._fid].rotation
         self._tick: Callable[..., int] | None = None  # tick's entry point for run_ticks' argument types
 
+    def load(self) -> None:
+        """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``) now.
+
+        Numba loads it from its cache on the first call (about 0.5 s in a new process: numba's own
+        set-up, then each kernel) or compiles it (about 20 s) where the cache has none; a run calls
+        this before its first step so that the start-up is not counted in its steps.
+        """
+        from zdpin.kernels.warmup import entry_points, signatures
+
+        kernels, types = entry_points(), signatures()
+        for name in ("tick", "block_diagnostics"):
+            kernels[name].compile(types[name])
+
     @property
     def rows(self) -> int:
         """Steps written in the current block."""

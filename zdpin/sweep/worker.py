@@ -158,7 +158,7 @@ def _row(
         gamma_used=None if gamma is None or math.isnan(gamma) else float(gamma),
         recording=None,
         wall_time_s=wall,
-        time_per_step_us=1e6 * result.wall_time_s / max(result.steps_done, 1) if result is not None else math.nan,
+        time_per_step_us=(result.time_per_step_us or math.nan) if result is not None else math.nan,
     )
     return row
 
