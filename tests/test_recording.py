@@ -321,7 +321,7 @@ def test_events_and_end_of_run_are_text_log_entries(planar5: Robot, tmp_path: Pa
     assert result.event_count("singular-enter") == 1
     texts = Rrd(path).texts(f"{PREFIX}/events")
     assert texts[0][:2] == (0, "WARN") and texts[0][2].startswith("singular-enter: sigma_min")
-    assert texts[-1][:2] == (300, "INFO") and texts[-1][2].startswith("run ok: 301 steps recorded")
+    assert texts[-1][:2] == (300, "INFO") and texts[-1][2].startswith("run ok: 301 samples recorded (k = 0 … 300)")
 
 
 # -- the Panda: meshes, locked joints, joint transforms -------------------------------------------

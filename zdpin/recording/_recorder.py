@@ -492,8 +492,10 @@ class Recorder(Sink):
         # at the last step recorded, or after a divergence at the step that failed
         last = max([self.steps_logged - 1, 0, *(int(e.step) for e in result.events)])
         level = rr.TextLogLevel.INFO if result.status == "ok" else rr.TextLogLevel.ERROR
+        n = self.steps_logged
+        recorded = f"{n} samples recorded (k = 0 … {n - 1})" if n else "no sample recorded"
         text = (
-            f"run {result.status}: {self.steps_logged} steps recorded, "
+            f"run {result.status}: {recorded}, "
             f"max ‖ε‖ = {result.max_error:.3g} m, "
             f"final ‖ε‖ = {result.final_error:.3g} m" + (f" ({result.error})" if result.error else "")
         )
