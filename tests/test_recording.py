@@ -599,6 +599,33 @@ def test_default_blueprint_names_read_as_written() -> None:
     assert not marked, marked
 
 
+def _eyes(blueprint: rr.blueprint.Blueprint) -> list[np.ndarray]:
+    """The eye position of every 3-D view of a blueprint, in order."""
+    found: list[np.ndarray] = []
+
+    def walk(container: object) -> None:
+        for item in getattr(container, "contents", None) or []:
+            if isinstance(item, rr.blueprint.Spatial3DView):
+                eye = item.properties["EyeControls3D"].position.as_arrow_array().to_pylist()
+                found.append(np.asarray(eye[0], dtype=float))
+            elif not isinstance(item, str):
+                walk(item)
+
+    walk(blueprint.root_container)
+    return found
+
+
+def test_side_by_side_views_look_from_farther() -> None:
+    # a view one of two or three in a row is narrower: its eye backs off so that the arm still fits
+    eye, target = np.array([1.0, 2.0, 3.0]), np.array([0.0, 0.0, 1.0])
+    views = {f"runs/{i}": (tuple(eye), tuple(target)) for i in range(4)}
+    for n, farther in ((1, 1.0), (2, 1.35), (3, 1.35**2), (4, 1.0)):  # four make a 2 × 2 grid
+        eyes = _eyes(default_blueprint([f"runs/{i}" for i in range(n)], views=views))
+        assert len(eyes) == n
+        for found in eyes:
+            np.testing.assert_allclose(found, target + farther * (eye - target), rtol=1e-6)  # float32
+
+
 # -- notebooks ------------------------------------------------------------------------------------
 
 

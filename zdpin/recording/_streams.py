@@ -370,6 +370,12 @@ def open_recording_from_args(args: Any, application_id: str = APPLICATION_ID) ->
     return open_recording(application_id, save=save, connect=connect, serve=serve, spawn=spawn)
 
 
+#: How much farther a 3-D view's eye is for each further view beside it (up to three in a row, a
+#: grid beyond): a view in a row is narrower, and the viewer frames it by its width, so the eye of
+#: one of three side by side is 1.35² = 1.8 times as far (chosen by looking: the arm then fits).
+FARTHER = 1.35
+
+
 def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] | None = None) -> rrb.Blueprint:
     """The default layout for the runs under ``prefixes``: 3-D views side by side, shared plots.
 
@@ -405,7 +411,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
             origin=f"/{p}",
             contents=[f"/{p}/robot/**", f"/{p}/path", f"/{p}/trace", f"/{p}/ee", f"/{p}/target"],
             overrides={f"/{p}/trace": trace_range},
-            eye_controls=_eye(views.get(p)),
+            eye_controls=_eye(views.get(p), farther=FARTHER ** (len(runs) - 1) if len(runs) <= 3 else 1.0),
         )
         for p in runs
     ]
@@ -445,7 +451,10 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
     )
 
 
-def _eye(view: View | None) -> rrb.EyeControls3D | None:
+def _eye(view: View | None, farther: float = 1.0) -> rrb.EyeControls3D | None:
+    """The eye of a run's 3-D view, ``farther`` times as far from its target (narrower views see less)."""
     if view is None:
         return None
-    return rrb.EyeControls3D(position=view[0], look_target=view[1], eye_up=(0.0, 0.0, 1.0))
+    eye, target = view
+    position = tuple(t + farther * (e - t) for e, t in zip(eye, target, strict=True))
+    return rrb.EyeControls3D(position=position, look_target=target, eye_up=(0.0, 0.0, 1.0))
