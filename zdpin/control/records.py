@@ -244,7 +244,7 @@ class RunResult:
 
     @property
     def time_per_step_us(self) -> float | None:
-        """Wall time per step done [µs], the start-up left out (``None`` before the first step)."""
+        """Wall time per step done [µs]: the run's time after its start-up (the steps, the sinks' end)."""
         return 1e6 * (self.wall_time_s - self.start_time_s) / self.steps_done if self.steps_done else None
 
     def summary(self) -> dict[str, Any]:
