@@ -344,6 +344,37 @@ def test_panda_meshes_resolved_and_collision_left_out(panda_run: tuple[RunResult
     assert not any("collision" in e for e in rrd.static)
 
 
+_FIRST_RECORDING = """
+import sys
+import numpy as np
+from zdpin.control import RunOptions, run
+from zdpin.paths import Circle
+from zdpin.recording import Recorder
+from zdpin.robot import load_robot
+
+panda = load_robot("panda")
+circle = Circle(panda.fk(np.asarray(panda.q_reference)), 0.05, 1.0)
+run(panda, circle, "tdtzd-u", options=RunOptions(tau=1e-3, duration=0.01, progress=False),
+    sinks=[Recorder.to_file(sys.argv[1])], h=0.3)
+print(sorted(m for m in sys.modules if m.startswith("pyarrow.compute")))
+"""
+
+
+def test_a_new_process_records_the_panda_without_pyarrow_compute(tmp_path: Path) -> None:
+    # ListArray.flatten imports pyarrow.compute: ~55 ms of CPU in a new process's first recording
+    import subprocess
+
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_RECORDING, str(tmp_path / "first.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+    assert (tmp_path / "first.rrd").stat().st_size > 1_000_000  # the meshes are in it
+
+
 def test_panda_joint_transform_equals_pinocchio_placement(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = panda_run
     P = PREFIX

@@ -322,7 +322,12 @@ def _blob(chunk: rr.chunk.Chunk) -> bytes | None:
     batch = chunk.to_record_batch()
     if "Asset3D:blob" not in batch.schema.names or batch.num_rows != 1:
         return None
-    return bytes(np.asarray(batch.column("Asset3D:blob").flatten().flatten()))
+    # the row's blobs through scalars, not ListArray.flatten: that imports pyarrow.compute, ~55 ms of
+    # CPU in a new process's first recording
+    blobs = batch.column("Asset3D:blob")[0].values
+    if blobs is None or len(blobs) != 1 or not blobs[0].is_valid:
+        return None
+    return bytes(np.asarray(blobs[0].values))
 
 
 def log_robot(
