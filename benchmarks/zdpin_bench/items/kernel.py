@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -328,6 +329,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
         },
         repeats,
     )
+    first = []  # a new process's first recording, each in its own process (children/first_recording.py)
+    for i in range(2 if quick else repeats):
+        out = subprocess.run(
+            bench.child("first_recording", str(tmp / f"first{i}.rrd")),
+            capture_output=True,
+            text=True,
+            env=bench.child_env(),
+            check=True,
+        )
+        first.append(float(out.stdout.strip().splitlines()[-1]))
+        (tmp / f"first{i}.rrd").unlink()
     fixed = [a - b for a, b in zip(t["recorded short"], t["plain short"], strict=True)]
     cold = [a - b for a, b in zip(t["recorded short, cold"], t["plain short"], strict=True)]
     per_step = [(a - b - median(fixed)) / steps for a, b in zip(t["recorded"], t["plain"], strict=True)]
@@ -382,6 +394,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "—",
             None,
             spread(cold),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the fixed cost of a new process's first recording (a process each, Rerun's import left out)",
+            1e3 * median(first),
+            None,
+            "ms",
+            None,
+            "≤ 50 ms",
+            median(first) <= 0.05,
+            spread(first),
         ),
         Row(
             "13 recording",
