@@ -118,11 +118,9 @@ class CompiledTick:
         set-up, then each kernel) or compiles it (about 20 s) where the cache has none; a run calls
         this before its first step so that the start-up is not counted in its steps.
         """
-        from zdpin.kernels.warmup import entry_points, signatures
+        from zdpin.kernels.warmup import compile_entry_points
 
-        kernels, types = entry_points(), signatures()
-        for name in ("tick", "block_diagnostics"):
-            kernels[name].compile(types[name])
+        compile_entry_points(("tick", "block_diagnostics"))
 
     @property
     def rows(self) -> int:

@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 from typing import IO, Any
 
@@ -56,16 +57,16 @@ def signatures() -> dict[str, tuple[Any, ...]]:
     }
 
 
-def compile_entry_points() -> float:
-    """Compile (or load from the cache) every entry point for :func:`signatures`; returns the seconds.
+def compile_entry_points(names: Iterable[str] | None = None) -> float:
+    """Compile (or load from the cache) the entry points ``names`` (all by default) for :func:`signatures`.
 
-    Needs numpy and numba only (no robot, no Pinocchio): what the wheel's build runs to ship the
-    kernels compiled (``hatch_build.py``).
+    Returns the seconds it took. Needs numpy and numba only (no robot, no Pinocchio): what the
+    wheel's build runs to ship the kernels compiled (``hatch_build.py``).
     """
     t0 = time.perf_counter()
-    functions = entry_points()
-    for name, argtypes in signatures().items():
-        functions[name].compile(argtypes)
+    functions, types = entry_points(), signatures()
+    for name in types if names is None else names:
+        functions[name].compile(types[name])
     return time.perf_counter() - t0
 
 
