@@ -609,21 +609,18 @@ def test_default_blueprint_needs_a_run() -> None:
         default_blueprint([])
 
 
-def _view_names(container: object) -> list[str]:
-    """The names of the views and containers under a blueprint container, depth first."""
-    found = []
+def _blueprint_items(container: object) -> Iterator[object]:
+    """The views and containers under a blueprint container, depth first."""
     for item in getattr(container, "contents", None) or []:
-        if isinstance(item, str):
-            continue  # a view's contents are entity paths
-        if getattr(item, "name", None):
-            found.append(item.name)
-        found += _view_names(item)
-    return found
+        if not isinstance(item, str):  # a view's contents are entity paths
+            yield item
+            yield from _blueprint_items(item)
 
 
 def test_default_blueprint_names_read_as_written() -> None:
     # the viewer's font drops combining marks: "q̇" was drawn as "q", two tabs "q · run"
-    names = _view_names(default_blueprint(["runs/a", "runs/b"]).root_container)
+    items = _blueprint_items(default_blueprint(["runs/a", "runs/b"]).root_container)
+    names = [item.name for item in items if getattr(item, "name", None)]  # type: ignore[attr-defined]
     assert "q · a" in names and "dq/dt · a" in names
     assert len(names) == len(set(names)), names
     marked = [name for name in names if any(unicodedata.combining(c) for c in name)]
@@ -632,18 +629,8 @@ def test_default_blueprint_names_read_as_written() -> None:
 
 def _eyes(blueprint: rr.blueprint.Blueprint) -> list[np.ndarray]:
     """The eye position of every 3-D view of a blueprint, in order."""
-    found: list[np.ndarray] = []
-
-    def walk(container: object) -> None:
-        for item in getattr(container, "contents", None) or []:
-            if isinstance(item, rr.blueprint.Spatial3DView):
-                eye = item.properties["EyeControls3D"].position.as_arrow_array().to_pylist()
-                found.append(np.asarray(eye[0], dtype=float))
-            elif not isinstance(item, str):
-                walk(item)
-
-    walk(blueprint.root_container)
-    return found
+    views = [v for v in _blueprint_items(blueprint.root_container) if isinstance(v, rr.blueprint.Spatial3DView)]
+    return [np.asarray(v.properties["EyeControls3D"].position.as_arrow_array().to_pylist()[0]) for v in views]
 
 
 def test_side_by_side_views_look_from_farther() -> None:
