@@ -61,19 +61,24 @@ def child_env() -> dict[str, str]:
     return env
 
 
-def run_once(robot: str, duration: float, engine: str) -> tuple[float, float]:
-    """Wall and CPU time [s] of one ``zdpin run`` in a new process."""
-    path = PATHS.get(robot, [])
-    args = ["run", "--robot", robot, *path, "--duration", f"{duration:g}", "--engine", engine]
+def cli_process(args: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
+    """Wall and CPU time [s] (user + system, all threads) of ``zdpin ARGS --no-progress`` in a new process."""
     code = f"import sys; from zdpin.cli import main; sys.exit(main({[*args, '--no-progress']!r}))"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", code], env=child_env(), capture_output=True, text=True, check=False)
+    cmd = [sys.executable, "-c", code]
+    proc = subprocess.run(cmd, env=env or child_env(), capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
-        raise SystemExit(f"zdpin run {' '.join(args)} failed: {proc.stderr[-2000:]}")
+        raise SystemExit(f"zdpin {' '.join(args)} failed: {proc.stderr[-2000:]}")
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def run_once(robot: str, duration: float, engine: str) -> tuple[float, float]:
+    """Wall and CPU time [s] of one ``zdpin run`` in a new process."""
+    path = PATHS.get(robot, [])
+    return cli_process(["run", "--robot", robot, *path, "--duration", f"{duration:g}", "--engine", engine])
 
 
 def spread(values: list[float]) -> str:

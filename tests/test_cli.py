@@ -274,6 +274,31 @@ def test_help_builds_the_parser_without_numpy_or_pinocchio() -> None:
     assert proc.returncode == 0, proc.stderr
 
 
+def _blas_setting_and_threads(env: dict[str, str]) -> tuple[str, int]:
+    """OPENBLAS_NUM_THREADS after ``main(['solvers'])`` in a new process, and its thread count then."""
+    code = (
+        "import os, sys\nfrom zdpin.cli import main\nmain(['solvers'])\nimport numpy\n"
+        "assert 'numpy' in sys.modules\n"
+        "threads = [l for l in open('/proc/self/status') if l.startswith('Threads:')]\n"
+        "print(os.environ.get('OPENBLAS_NUM_THREADS'), threads[0].split()[1] if threads else -1)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    setting, threads = proc.stdout.split()[-2:]
+    return setting, int(threads)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="counts threads in /proc")
+def test_the_command_line_runs_openblas_single_threaded_unless_told() -> None:
+    """The CLI sets OPENBLAS_NUM_THREADS=1 before numpy loads (an OpenBLAS pool only spins at zdpin's
+    sizes): the process has the threads it has with the variable set by hand; a user's value stays."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    setting, threads = _blas_setting_and_threads(env)
+    _, by_hand = _blas_setting_and_threads({**env, "OPENBLAS_NUM_THREADS": "1"})
+    assert setting == "1" and threads == by_hand
+    assert _blas_setting_and_threads({**env, "OPENBLAS_NUM_THREADS": "2"})[0] == "2"
+
+
 # -- issue 18: options that do not apply (item 17), the class: CLI option combinations ---------------------
 
 _PLANES = {"xy": ((1, 0, 0), (0, 1, 0)), "xz": ((1, 0, 0), (0, 0, 1)), "yz": ((0, 1, 0), (0, 0, 1))}

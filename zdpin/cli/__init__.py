@@ -64,8 +64,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return int(cli_sweep(args))
 
 
+#: The BLAS threads the command line asks for, unless the environment says otherwise (see :func:`main`).
+BLAS_THREADS = "1"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``zdpin`` (and ``python -m zdpin``). Returns the exit code."""
+    """Entry point of ``zdpin`` (and ``python -m zdpin``). Returns the exit code.
+
+    OpenBLAS runs single-threaded unless ``OPENBLAS_NUM_THREADS`` is set: each OpenBLAS library a
+    process loads (numpy's, and SciPy's when numba loads) starts a thread per further core that
+    spins for about 0.1 s of CPU, and zdpin's matrices (at most 6 × n) are far too small for it to use
+    them. Set before anything imports numpy; in a process that has imported it already (``main``
+    called from Python), numpy keeps its threads and only child processes see the setting.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
