@@ -226,11 +226,22 @@ def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...
 @dataclass
 class _Loaded:
     """A recordable URDF as Rerun read it: the tree, the chunks of its visuals (frames under a prefix)
-    and the COLLADA visuals converted to triangles (their entity paths, see :mod:`._meshes`)."""
+    and the COLLADA visuals converted to triangles (by entity path, each a static ``Mesh3D`` chunk;
+    see :mod:`._meshes`)."""
 
     tree: rr.urdf.UrdfTree
     visuals: list[rr.chunk.Chunk]
-    meshes: list[tuple[str, rr.Mesh3D]]
+    meshes: list[tuple[str, rr.chunk.Chunk]]
+
+
+def _static_chunk(entity: str, archetype: rr.Mesh3D) -> rr.chunk.Chunk:
+    """One static row of ``archetype`` as a chunk, sent as it is with the visuals' chunks rather than
+    ``log``-ged through Rerun's batcher."""
+    columns = [
+        rr.ComponentColumn(b.component_descriptor(), b, offsets=np.array([0, len(b.as_arrow_array())], np.int32))
+        for b in archetype.as_component_batches()
+    ]
+    return rr.chunk.Chunk.from_columns(entity, [], columns)
 
 
 #: The last robots read, by (URDF copy, its meshes' files, frame prefix): the next run of the same arm
@@ -264,13 +275,13 @@ def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Lo
             c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
         ]
     kept: list[rr.chunk.Chunk] = []
-    triangles: list[tuple[str, rr.Mesh3D]] = []
+    triangles: list[tuple[str, rr.chunk.Chunk]] = []
     for chunk in visuals:
         tri = stand_ins.get(_blob(chunk) or b"") if stand_ins else None
         if tri is None:
             kept.append(chunk)
         else:
-            triangles.append((chunk.entity_path, mesh3d(tri)))
+            triangles.append((chunk.entity_path, _static_chunk(chunk.entity_path, mesh3d(tri))))
     loaded = _LOADED[key] = _Loaded(tree, kept, triangles)
     while len(_LOADED) > _LOADED_MAX:
         _LOADED.popitem(last=False)
@@ -344,9 +355,8 @@ def log_robot(
     """
     loaded = _load(robot, f"{P}/", progress)
     tree = loaded.tree
-    rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in loaded.visuals), recording=rec)
-    for entity, mesh in loaded.meshes:
-        rec.log(f"/{P}/robot{entity}", mesh, static=True)
+    chunks = [*loaded.visuals, *(c for _, c in loaded.meshes)]
+    rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in chunks), recording=rec)
     root = f"{P}/{tree.root_link().name}"
     # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
     rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)
