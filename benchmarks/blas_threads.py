@@ -6,7 +6,7 @@ with OpenBLAS's own default, one thread per core (the variable set to the core c
     python benchmarks/blas_threads.py [--repeats 5]
 
 Each OpenBLAS library a process loads (numpy's; SciPy's when numba loads its kernels) starts a thread
-per further core, which spins for about 0.1 s of CPU before it sleeps. zdpin's matrices never reach
+per further core, which spins for about 80 ms of CPU before it sleeps. zdpin's matrices never reach
 the sizes at which OpenBLAS would use those threads. Prints wall and CPU time (user + system, all
 threads) of each command, median [min-max], and the medians' ratio.
 """

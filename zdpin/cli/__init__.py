@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     OpenBLAS runs single-threaded unless ``OPENBLAS_NUM_THREADS`` is set: each OpenBLAS library a
     process loads (numpy's, and SciPy's when numba loads) starts a thread per further core that
-    spins for about 0.1 s of CPU, and zdpin's matrices (at most 6 × n) are far too small for it to use
+    spins for about 80 ms of CPU, and zdpin's matrices (at most 6 × n) are far too small for it to use
     them. Set before anything imports numpy; in a process that has imported it already (``main``
     called from Python), numpy keeps its threads and only child processes see the setting.
     """
