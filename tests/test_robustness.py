@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -553,7 +554,24 @@ class _Signal(Sink):
             self._send()
 
 
-@pytest.mark.skipif(signal.getsignal(signal.SIGINT) is not signal.default_int_handler, reason="SIGINT is handled")
+@pytest.fixture
+def python_sigint() -> Iterator[None]:
+    """Python's own SIGINT handler during the test.
+
+    A process started in the background (``cmd &``) inherits SIGINT ignored, and Python then installs
+    no handler of its own. Another handler in place skips the test.
+    """
+    before = signal.getsignal(signal.SIGINT)
+    if before not in (signal.default_int_handler, signal.SIG_IGN, signal.SIG_DFL):
+        pytest.skip(f"SIGINT is handled by {before!r}")
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.usefixtures("python_sigint")
 @pytest.mark.parametrize(
     ("phase", "done", "status"), [("start", 0, "interrupted"), ("block", 300, "interrupted"), ("end", 1001, "ok")]
 )
