@@ -8,6 +8,7 @@ import os
 import sys
 import unicodedata
 import warnings
+import xml.etree.ElementTree as ET
 from collections import defaultdict
 from collections.abc import Iterator
 from pathlib import Path
@@ -538,6 +539,56 @@ def test_several_runs_share_one_recording(planar5: Robot, tmp_path: Path) -> Non
     assert runs_in(path) == ["cmp/zd", "cmp/pinv"]
     views = _runs_and_views(path)  # each run's camera, for the notebook's blueprint
     assert all(view is not None and len(view[0]) == 3 for view in views.values())
+
+
+@pytest.mark.parametrize("rewritable", [True, False])
+def test_one_read_of_the_urdf_serves_every_run_each_visual_on_its_runs_frame(
+    planar5: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, rewritable: bool
+) -> None:
+    """Runs of one arm under several prefixes: Rerun reads the URDF once, without a frame prefix.
+
+    Each run's visuals name its own frames. Where Rerun's frame names cannot be rewritten (emulated:
+    no chunk is a frame alone), it reads the URDF again under each run's prefix.
+    """
+    from zdpin.recording import _urdf, clear_caches
+
+    clear_caches()
+    if not rewritable:
+        monkeypatch.setattr(_urdf, "_frame_only", lambda chunk: None)
+    reads: list[str | None] = []
+    loader = rr.urdf.UrdfTree.from_file_path
+
+    def counting(path: Any, *args: Any, **kwargs: Any) -> Any:
+        reads.append(kwargs.get("frame_prefix"))
+        return loader(path, *args, **kwargs)
+
+    monkeypatch.setattr(rr.urdf.UrdfTree, "from_file_path", staticmethod(counting))
+    path = tmp_path / "frames.rrd"
+    rec = open_recording(save=path)
+    prefixes = ["a/one", "b/two", "c"]
+    try:
+        for prefix in prefixes:
+            _run(planar5, _square(planar5), [Recorder(rec, prefix)], duration=0.01)
+        close_recording(rec)
+    finally:
+        clear_caches()  # no emulated reads left for other tests
+    assert reads == ([None] if rewritable else [None, "a/one/", "b/two/", "c/"])
+    rrd = Rrd(path)
+    placed = {}
+    for prefix in prefixes:
+        root = f"/{prefix}/robot/planar5"
+        frames = {
+            e[len(root) :]: rrd.static_columns(e[1:])["CoordinateFrame:frame"]
+            for e in rrd.static
+            if e.startswith(root) and "CoordinateFrame:frame" in rrd.static_columns(e[1:])
+        }
+        assert frames and all(f[0].startswith(f"{prefix}/") for f in frames.values())
+        placed[prefix] = {e: f[0][len(prefix) + 1 :] for e, f in frames.items()}
+    assert placed["a/one"] == placed["b/two"] == placed["c"]  # the same links, each under its run
+    assert planar5.urdf is not None
+    links = ET.fromstring(planar5.urdf.text).iter("link")
+    drawn = {link.get("name") for link in links if link.find("visual") is not None}
+    assert set(placed["c"].values()) == drawn | {"base_link"}  # and the root, on Pinocchio's world
 
 
 def _info(robot: Robot) -> Any:

@@ -225,13 +225,20 @@ def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...
 
 @dataclass
 class _Loaded:
-    """A recordable URDF as Rerun read it: the tree, the chunks of its visuals (frames under a prefix)
-    and the COLLADA visuals converted to triangles (by entity path, each a static ``Mesh3D`` chunk;
-    see :mod:`._meshes`)."""
+    """A recordable URDF as Rerun read it: the tree, the chunks of its visuals, the frame each visual
+    (and the root) is attached to, and the COLLADA visuals converted to triangles (by entity path,
+    each a static ``Mesh3D`` chunk; see :mod:`._meshes`).
+
+    Read without a frame prefix, ``frames`` holds the frame names for :func:`log_robot` to prefix per
+    run, so one read serves every run of the arm. Where Rerun wrote a frame name elsewhere than in a
+    chunk of its own (``rewritable`` false), the URDF is read again under each run's prefix instead.
+    """
 
     tree: rr.urdf.UrdfTree
     visuals: list[rr.chunk.Chunk]
     meshes: list[tuple[str, rr.chunk.Chunk]]
+    frames: list[tuple[str, str]]
+    rewritable: bool = True
 
 
 def _static_chunk(entity: str, archetype: rr.Mesh3D) -> rr.chunk.Chunk:
@@ -244,9 +251,26 @@ def _static_chunk(entity: str, archetype: rr.Mesh3D) -> rr.chunk.Chunk:
     return rr.chunk.Chunk.from_columns(entity, [], columns)
 
 
-#: The last robots read, by (URDF copy, its meshes' files, frame prefix): the next run of the same arm
-#: under the same prefix sends the same chunks again (relocated, so with new chunk ids) instead of
-#: reading and parsing every mesh file again. A few entries: a chunk list holds the meshes' bytes.
+_FRAME = "CoordinateFrame:frame"
+
+
+def _components(batch: Any) -> list[str]:
+    return [n for n in batch.schema.names if not n.startswith("rerun.controls.")]
+
+
+def _frame_only(chunk: rr.chunk.Chunk) -> str | None:
+    """The frame name of a one-row chunk that holds nothing but a ``CoordinateFrame`` (else None)."""
+    batch = chunk.to_record_batch()
+    if _components(batch) != [_FRAME] or batch.num_rows != 1:
+        return None
+    names = batch.column(_FRAME)[0].as_py()
+    return names[0] if isinstance(names, list) and len(names) == 1 and isinstance(names[0], str) else None
+
+
+#: The last robots read, by (URDF copy, its meshes' files, frame prefix; the prefix is "" unless the
+#: frames are not rewritable): the next run of the same arm sends the same chunks again (relocated,
+#: so with new chunk ids) instead of reading and parsing every mesh file again. A few entries: a
+#: chunk list holds the meshes' bytes.
 _LOADED: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], str], _Loaded] = OrderedDict()
 _LOADED_MAX = 2
 
@@ -260,7 +284,15 @@ def clear_caches() -> None:
 
 
 def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Loaded:
+    """The robot as Rerun reads it, for a run whose frames take ``frame_prefix`` (see :class:`_Loaded`)."""
     text, meshes = _recordable_urdf(robot)
+    loaded = _read(robot, text, meshes, "", progress)
+    return loaded if loaded.rewritable else _read(robot, text, meshes, frame_prefix, progress)
+
+
+def _read(
+    robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...], frame_prefix: str, progress: bool | None
+) -> _Loaded:
     key = (text, meshes, frame_prefix)
     loaded = _LOADED.get(key)
     if loaded is not None:
@@ -270,19 +302,27 @@ def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Lo
         text, stand_ins = _stand_ins(text, Path(tmp), progress)
         path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
         path.write_text(text, encoding="utf-8")
-        tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
+        tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix or None)
         visuals = [  # collision geometry is left out; Rerun reads the meshes while streaming
             c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
         ]
     kept: list[rr.chunk.Chunk] = []
     triangles: list[tuple[str, rr.chunk.Chunk]] = []
+    frames: list[tuple[str, str]] = []
+    rewritable = True
     for chunk in visuals:
         tri = stand_ins.get(_blob(chunk) or b"") if stand_ins else None
-        if tri is None:
-            kept.append(chunk)
-        else:
+        if tri is not None:
             triangles.append((chunk.entity_path, _static_chunk(chunk.entity_path, mesh3d(tri))))
-    loaded = _LOADED[key] = _Loaded(tree, kept, triangles)
+            continue
+        frame = None if frame_prefix else _frame_only(chunk)
+        if frame is not None:
+            frames.append((chunk.entity_path, frame))
+            continue
+        if not frame_prefix and any("frame" in n.lower() for n in _components(chunk.to_record_batch())):
+            rewritable = False  # a frame name inside other data: only Rerun's loader can prefix it
+        kept.append(chunk)
+    loaded = _LOADED[key] = _Loaded(tree, kept, triangles, frames, rewritable)
     while len(_LOADED) > _LOADED_MAX:
         _LOADED.popitem(last=False)
     return loaded
@@ -357,6 +397,8 @@ def log_robot(
     tree = loaded.tree
     chunks = [*loaded.visuals, *(c for _, c in loaded.meshes)]
     rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in chunks), recording=rec)
+    for entity, frame in loaded.frames:  # each visual on its link's frame, under this run's prefix
+        rec.log(f"/{P}/robot{entity}", rr.CoordinateFrame(f"{P}/{frame}"), static=True)
     root = f"{P}/{tree.root_link().name}"
     # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
     rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)
