@@ -222,8 +222,9 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     """A recorded numba run vs the same run unrecorded (CPU), 10 s and 60 s; the recorder's fixed cost; bytes per step.
 
     The fixed cost is a 2-step run recorded minus unrecorded, in this process (the recorder keeps
-    the robot it read and the meshes it checked) and with those caches cleared before each run (what
-    a new process's first run pays); the cost per step is what remains of the 10 s run's difference.
+    the robot it read and the meshes it checked), under a new prefix each run (several runs of the arm
+    in one recording) and with those caches cleared before each run (what a new process's first run
+    pays); the cost per step is what remains of the 10 s run's difference.
     """
     from zdpin.control import run
     from zdpin.recording import Recorder, clear_caches, close_recording, open_recording
@@ -238,18 +239,20 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     sizes: list[int] = []
 
     def recorded_run(duration: float, engine: str = "numba", robot: Any = robot, path: Any = path,
-                     q0: Any = q0, kappa: float = 10.0, cold: bool = False) -> Loop:  # fmt: skip
+                     q0: Any = q0, kappa: float = 10.0, cold: bool = False,
+                     new_prefix: bool = False) -> Loop:  # fmt: skip
         opts = cases.options(duration, kappa, engine=engine)
 
         def go() -> float:
             file = tmp / f"r{len(sizes)}.rrd"
+            prefix = f"run{len(sizes)}" if new_prefix else "run"
             if cold:
                 clear_caches()
             with no_gc():
                 t0 = now()
                 rec = open_recording(recording_name="bench", save=str(file))
                 try:
-                    res = run(robot, path, "tdtzd-u", q0=q0, options=opts, sinks=[Recorder(rec, prefix="run")], h=0.3)
+                    res = run(robot, path, "tdtzd-u", q0=q0, options=opts, sinks=[Recorder(rec, prefix=prefix)], h=0.3)
                 finally:
                     close_recording(rec)
                 elapsed = now() - t0
@@ -325,6 +328,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "plain long": plain_run(long),
             "recorded short": recorded_run(0.002),
             "recorded short, cold": recorded_run(0.002, cold=True),
+            "recorded short, new prefix": recorded_run(0.002, new_prefix=True),
             "plain short": plain_run(0.002),
         },
         repeats,
@@ -342,6 +346,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
         (tmp / f"first{i}.rrd").unlink()
     fixed = [a - b for a, b in zip(t["recorded short"], t["plain short"], strict=True)]
     cold = [a - b for a, b in zip(t["recorded short, cold"], t["plain short"], strict=True)]
+    renamed = [a - b for a, b in zip(t["recorded short, new prefix"], t["plain short"], strict=True)]
     per_step = [(a - b - median(fixed)) / steps for a, b in zip(t["recorded"], t["plain"], strict=True)]
     plain_step = [b / steps for b in t["plain"]]
     recorded_step = [a + b for a, b in zip(per_step, plain_step, strict=True)]
@@ -383,6 +388,17 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "≤ 50 ms",
             median(fixed) <= 0.05,
             spread(fixed),
+        ),
+        Row(
+            "13 recording",
+            "Panda: the same under a new prefix each run (several runs of the arm in one recording)",
+            1e3 * median(renamed),
+            None,
+            "ms",
+            None,
+            "≤ 50 ms",
+            median(renamed) <= 0.05,
+            spread(renamed),
         ),
         Row(
             "13 recording",
