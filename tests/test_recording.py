@@ -554,7 +554,7 @@ def test_one_read_of_the_urdf_serves_every_run_each_visual_on_its_runs_frame(
 
     clear_caches()
     if not rewritable:
-        monkeypatch.setattr(_urdf, "_frame_only", lambda chunk: None)
+        monkeypatch.setattr(_urdf, "_frame_only", lambda batch: None)
     reads: list[str | None] = []
     loader = rr.urdf.UrdfTree.from_file_path
 

@@ -258,9 +258,9 @@ def _components(batch: Any) -> list[str]:
     return [n for n in batch.schema.names if not n.startswith("rerun.controls.")]
 
 
-def _frame_only(chunk: rr.chunk.Chunk) -> str | None:
-    """The frame name of a one-row chunk that holds nothing but a ``CoordinateFrame`` (else None)."""
-    batch = chunk.to_record_batch()
+def _frame_only(batch: Any) -> str | None:
+    """The frame name of a one-row chunk (its record batch) that holds nothing but a ``CoordinateFrame``
+    (else None)."""
     if _components(batch) != [_FRAME] or batch.num_rows != 1:
         return None
     names = batch.column(_FRAME)[0].as_py()
@@ -311,15 +311,16 @@ def _read(
     frames: list[tuple[str, str]] = []
     rewritable = True
     for chunk in visuals:
-        tri = stand_ins.get(_blob(chunk) or b"") if stand_ins else None
+        batch = chunk.to_record_batch()
+        tri = stand_ins.get(_blob(batch) or b"") if stand_ins else None
         if tri is not None:
             triangles.append((chunk.entity_path, _static_chunk(chunk.entity_path, mesh3d(tri))))
             continue
-        frame = None if frame_prefix else _frame_only(chunk)
+        frame = None if frame_prefix else _frame_only(batch)
         if frame is not None:
             frames.append((chunk.entity_path, frame))
             continue
-        if not frame_prefix and any("frame" in n.lower() for n in _components(chunk.to_record_batch())):
+        if not frame_prefix and any("frame" in n.lower() for n in _components(batch)):
             rewritable = False  # a frame name inside other data: only Rerun's loader can prefix it
         kept.append(chunk)
     loaded = _LOADED[key] = _Loaded(tree, kept, triangles, frames, rewritable)
@@ -368,9 +369,8 @@ def _conversion_bar(total: int, progress: bool | None) -> Any:
     return tqdm(total=total, delay=1.0, unit="mesh", desc=desc, leave=False, disable=disable)
 
 
-def _blob(chunk: rr.chunk.Chunk) -> bytes | None:
-    """The bytes of a one-row ``Asset3D`` chunk (``None`` for any other chunk)."""
-    batch = chunk.to_record_batch()
+def _blob(batch: Any) -> bytes | None:
+    """The bytes of a one-row ``Asset3D`` chunk, given its record batch (``None`` for any other chunk)."""
     if "Asset3D:blob" not in batch.schema.names or batch.num_rows != 1:
         return None
     # the row's blobs through scalars, not ListArray.flatten: that imports pyarrow.compute, ~55 ms of
