@@ -16,12 +16,10 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import tempfile
 from pathlib import Path
 
-from engine_break_even import child_env, cli_process, spread
-from zdpin_bench.machine import cpu_model
+from engine_break_even import child_env, cli_process, spread, table_head
 
 
 def commands(folder: Path) -> dict[str, list[str]]:
@@ -52,10 +50,10 @@ def main() -> None:
                     env = {**child_env(), "OPENBLAS_NUM_THREADS": value}
                     got.setdefault((name, label), []).append(cli_process(argv, env))
             print(f"  repeat {r + 1} of {args.repeats} done", flush=True)
-    print(f"\n`zdpin` in a new process [s], median [min-max] of {args.repeats}, by OPENBLAS_NUM_THREADS")
-    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; python {sys.version.split()[0]}\n")
-    print("| command | OPENBLAS_NUM_THREADS | wall | CPU | wall / CPU vs 1 |")
-    print("|---|---|---|---|---|")
+    table_head(
+        f"`zdpin` in a new process [s], median [min-max] of {args.repeats}, by OPENBLAS_NUM_THREADS",
+        ["command", "OPENBLAS_NUM_THREADS", "wall", "CPU", "wall / CPU vs 1"],
+    )
     for name in cmds:
         base = [statistics.median(v[k] for v in got[(name, "1 (the CLI's)")]) for k in (0, 1)]
         for label in settings:

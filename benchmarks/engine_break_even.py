@@ -81,6 +81,14 @@ def run_once(robot: str, duration: float, engine: str) -> tuple[float, float]:
     return cli_process(["run", "--robot", robot, *path, "--duration", f"{duration:g}", "--engine", engine])
 
 
+def table_head(title: str, columns: list[str]) -> None:
+    """Print a table's title, the machine it ran on and its Markdown header."""
+    print(f"\n{title}")
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; python {sys.version.split()[0]}\n")
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
+
+
 def spread(values: list[float]) -> str:
     """``median [min-max]``."""
     return f"{statistics.median(values):.3f} [{min(values):.3f}-{max(values):.3f}]"
@@ -111,10 +119,8 @@ def main() -> None:
                 for engine in engines:
                     got.setdefault((robot, duration, engine), []).append(run_once(robot, duration, engine))
         print(f"  repeat {r + 1} of {args.repeats} done", flush=True)
-    print(f"\n`zdpin run` in a new process [s], median [min-max] of {args.repeats}")
-    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; python {sys.version.split()[0]}\n")
-    print("| robot | run | engine | wall | CPU |")
-    print("|---|---|---|---|---|")
+    table_head(f"`zdpin run` in a new process [s], median [min-max] of {args.repeats}",
+               ["robot", "run", "engine", "wall", "CPU"])  # fmt: skip
     for robot in robots:
         for duration in durations:
             for engine in engines:
