@@ -255,6 +255,7 @@ _FRAME = "CoordinateFrame:frame"
 
 
 def _components(batch: Any) -> list[str]:
+    """The component columns of a chunk's record batch (Rerun's row ids left out)."""
     return [n for n in batch.schema.names if not n.startswith("rerun.controls.")]
 
 
