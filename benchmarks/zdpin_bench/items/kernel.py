@@ -327,8 +327,8 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "recorded long": recorded_run(long),
             "plain long": plain_run(long),
             "recorded short": recorded_run(0.002),
+            "recorded short, new prefix": recorded_run(0.002, new_prefix=True),  # before the cold one
             "recorded short, cold": recorded_run(0.002, cold=True),
-            "recorded short, new prefix": recorded_run(0.002, new_prefix=True),
             "plain short": plain_run(0.002),
         },
         repeats,
