@@ -215,6 +215,7 @@ def test_a_converted_visual_keeps_its_link_origin_and_scale(tmp_path: Path, monk
 
     converted, meshes = chunks()
     monkeypatch.setattr(_urdf, "collada_triangles", lambda path: None)
+    monkeypatch.setattr(_urdf, "_from_file", lambda *args: None)  # the robot cache holds the converted reading
     kept, none = chunks()
     assert meshes == {"/arm/visual_geometries/base_link/visual_0", "/arm/visual_geometries/link1/visual_0"}
     assert not none
@@ -223,4 +224,55 @@ def test_a_converted_visual_keeps_its_link_origin_and_scale(tmp_path: Path, monk
     # everything else Rerun wrote for the visuals (frames, origins, the scale 2) is the same
     assert converted == {e: [v for v in vs if not v.startswith("Asset3D")] for e, vs in kept.items()}
     assert any("InstancePoses3D:scales=[[[2.0, 2.0, 2.0]]]" in v for v in converted[min(meshes)])
+    _urdf.clear_caches()
+
+
+def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_read_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What a reading of the URDF gives is kept, in ``robots/<hash>.rrd`` beside the meshes.
+
+    The next process (emulated by clearing the in-memory caches) sends the same chunks without Rerun's
+    loader streaming the visuals again; a file shorter than its record, or a mesh file changed since,
+    is read again.
+    """
+    import os
+
+    import rerun as rr
+
+    from zdpin.recording import _urdf
+    from zdpin.robot import load_robot
+
+    monkeypatch.setenv("ZDPIN_CACHE_DIR", str(tmp_path / "cache"))
+    robot = load_robot(_arm(tmp_path), frame="tool0")
+    streams: list[int] = []
+    stream = rr.urdf.UrdfTree.stream
+
+    def counting(self: object, *args: object, **kwargs: object) -> object:
+        streams.append(1)
+        return stream(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(rr.urdf.UrdfTree, "stream", counting)
+
+    def placed() -> dict[str, object]:
+        _urdf.clear_caches()  # what a new process knows
+        loaded = _urdf._load(robot, "run/")
+        out: dict[str, object] = {"frames": sorted(loaded.frames)}
+        for c in [*loaded.visuals, *(c for _, c in loaded.meshes)]:
+            batch = c.to_record_batch()
+            cols = {n: batch.column(n).to_pylist() for n in batch.schema.names if "RowId" not in n}
+            out.setdefault(c.entity_path, []).append(cols)  # type: ignore[union-attr]
+        return out
+
+    first = placed()  # read from the URDF, kept in the robot cache
+    files = list((tmp_path / "cache" / "robots").glob("*.rrd"))
+    assert len(files) == 1 and files[0].with_suffix(".json").is_file() and len(streams) == 1
+    assert any(e.endswith("link1/visual_0") for e in first) and first["frames"]
+    assert placed() == first and len(streams) == 1  # from the file
+    files[0].write_bytes(files[0].read_bytes()[:-64])  # damaged
+    assert placed() == first and len(streams) == 2  # read again, and kept whole again
+    assert placed() == first and len(streams) == 2
+    mesh = tmp_path / "quad.dae"
+    os.utime(mesh, ns=(mesh.stat().st_atime_ns, mesh.stat().st_mtime_ns + 10**9))  # changed since
+    assert placed() == first and len(streams) == 3
     _urdf.clear_caches()

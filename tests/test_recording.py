@@ -553,6 +553,7 @@ def test_one_read_of_the_urdf_serves_every_run_each_visual_on_its_runs_frame(
     from zdpin.recording import _urdf, clear_caches
 
     clear_caches()
+    monkeypatch.setenv("ZDPIN_CACHE_DIR", str(tmp_path / "cache"))  # no robot file from another test
     if not rewritable:
         monkeypatch.setattr(_urdf, "_frame_only", lambda batch: None)
     reads: list[str | None] = []

@@ -10,7 +10,11 @@ recorded.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import math
+import os
 import re
 import struct
 import tempfile
@@ -27,7 +31,14 @@ import rerun as rr
 
 from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
-from zdpin.recording._meshes import Triangles, collada_triangles, converted, forget_cache_names, mesh3d
+from zdpin.recording._meshes import (
+    Triangles,
+    collada_triangles,
+    converted,
+    forget_cache_names,
+    mesh3d,
+    mesh_cache_dir,
+)
 from zdpin.robot.meshes import is_mesh_file
 
 if TYPE_CHECKING:
@@ -252,6 +263,7 @@ def _static_chunk(entity: str, archetype: rr.Mesh3D) -> rr.chunk.Chunk:
 
 
 _FRAME = "CoordinateFrame:frame"
+_MESH = "Mesh3D:vertex_positions"
 
 
 def _components(batch: Any) -> list[str]:
@@ -278,7 +290,7 @@ _LOADED_MAX = 2
 
 def clear_caches() -> None:
     """Forget the robots read and the mesh files checked: the next run reads and checks them again,
-    as the first run of a new process does."""
+    as the first run of a new process does (from the mesh and robot caches on disk, which stay)."""
     _LOADED.clear()
     _MESH_CHECKED.clear()
     forget_cache_names()
@@ -299,23 +311,48 @@ def _read(
     if loaded is not None:
         _LOADED.move_to_end(key)
         return loaded
+    loaded = None if frame_prefix else _from_file(robot, text, meshes)
+    if loaded is None:
+        loaded = _from_urdf(robot, text, meshes, frame_prefix, progress)
+    _LOADED[key] = loaded
+    while len(_LOADED) > _LOADED_MAX:
+        _LOADED.popitem(last=False)
+    return loaded
+
+
+def _from_urdf(
+    robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...], frame_prefix: str, progress: bool | None
+) -> _Loaded:
+    """Rerun's reading of the URDF copy, COLLADA visuals swapped for their triangles; kept in the
+    robot cache (:func:`_robot_file`) when read without a prefix."""
     with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
-        text, stand_ins = _stand_ins(text, Path(tmp), progress)
+        copy, stand_ins = _stand_ins(text, Path(tmp), progress)
         path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
-        path.write_text(text, encoding="utf-8")
+        path.write_text(copy, encoding="utf-8")
         tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix or None)
         visuals = [  # collision geometry is left out; Rerun reads the meshes while streaming
             c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
         ]
+    chunks = []
+    for chunk in visuals:
+        tri = stand_ins.get(_blob(chunk.to_record_batch()) or b"") if stand_ins else None
+        chunks.append(chunk if tri is None else _static_chunk(chunk.entity_path, mesh3d(tri)))
+    loaded = _classified(tree, chunks, frame_prefix)
+    if not frame_prefix and loaded.rewritable:
+        _write_robot_file(_robot_file(text, meshes), chunks)
+    return loaded
+
+
+def _classified(tree: rr.urdf.UrdfTree, chunks: list[rr.chunk.Chunk], frame_prefix: str) -> _Loaded:
+    """The visuals' chunks sorted into triangles, frames (read without a prefix) and the rest."""
     kept: list[rr.chunk.Chunk] = []
     triangles: list[tuple[str, rr.chunk.Chunk]] = []
     frames: list[tuple[str, str]] = []
     rewritable = True
-    for chunk in visuals:
+    for chunk in chunks:
         batch = chunk.to_record_batch()
-        tri = stand_ins.get(_blob(batch) or b"") if stand_ins else None
-        if tri is not None:
-            triangles.append((chunk.entity_path, _static_chunk(chunk.entity_path, mesh3d(tri))))
+        if _MESH in _components(batch):
+            triangles.append((chunk.entity_path, chunk))
             continue
         frame = None if frame_prefix else _frame_only(batch)
         if frame is not None:
@@ -324,10 +361,56 @@ def _read(
         if not frame_prefix and any("frame" in n.lower() for n in _components(batch)):
             rewritable = False  # a frame name inside other data: only Rerun's loader can prefix it
         kept.append(chunk)
-    loaded = _LOADED[key] = _Loaded(tree, kept, triangles, frames, rewritable)
-    while len(_LOADED) > _LOADED_MAX:
-        _LOADED.popitem(last=False)
-    return loaded
+    return _Loaded(tree, kept, triangles, frames, rewritable)
+
+
+#: Bumped when what a robot file holds changes: older files are then not read.
+ROBOT_FORMAT = 1
+
+
+def _robot_file(text: str, meshes: tuple[tuple[str, int, int], ...]) -> Path:
+    """The robot cache's file for a URDF copy and its meshes' files (path, size, modification time),
+    for this Rerun version: beside the mesh cache, ``robots/<hash>.rrd``."""
+    key = f"{ROBOT_FORMAT}|{rr.__version__}|{text}|{meshes!r}"
+    return mesh_cache_dir().parent / "robots" / f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.rrd"
+
+
+def _write_robot_file(file: Path, chunks: list[rr.chunk.Chunk]) -> None:
+    """Keep ``chunks`` in ``file`` and its count beside it (``.json``), each written whole or not at
+    all. A folder that cannot be written is left alone: the mesh cache beside it warns about it."""
+    tmp = file.with_name(f".{file.stem}.{os.getpid()}.tmp.rrd")
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        rr.chunk.ChunkStore.from_chunks(chunks).write_rrd(tmp, application_id="zdpin", recording_id=file.stem)
+        record = json.dumps({"chunks": len(chunks), "bytes": tmp.stat().st_size})
+        os.replace(tmp, file)
+        side = file.with_suffix(".json.tmp")
+        side.write_text(record, encoding="utf-8")
+        os.replace(side, file.with_suffix(".json"))
+    except Exception:  # a full disk or a Rerun that cannot write it: the next process reads the URDF
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]) -> _Loaded | None:
+    """The robot as a former reading left it in the robot cache; None if there is none, or it is not
+    whole (its size or number of chunks is not the recorded one), or it cannot be read."""
+    file = _robot_file(text, meshes)
+    try:
+        record = json.loads(file.with_suffix(".json").read_text(encoding="utf-8"))
+        if file.stat().st_size != record["bytes"]:
+            return None
+        chunks = list(rr.chunk.RrdReader(file).stream())
+        if len(chunks) != record["chunks"]:
+            return None
+        with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
+            path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
+            path.write_text(text, encoding="utf-8")
+            tree = rr.urdf.UrdfTree.from_file_path(path)  # for the joints and the root link
+    except Exception:  # missing, damaged, of another format
+        return None
+    loaded = _classified(tree, chunks, "")
+    return loaded if loaded.rewritable else None
 
 
 def _stand_ins(text: str, folder: Path, progress: bool | None = False) -> tuple[str, dict[bytes, Triangles]]:
