@@ -275,4 +275,9 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
     mesh = tmp_path / "quad.dae"
     os.utime(mesh, ns=(mesh.stat().st_atime_ns, mesh.stat().st_mtime_ns + 10**9))  # changed since
     assert placed() == first and len(streams) == 3
+    # a COLLADA file that did not convert may in a later process: that arm is not kept
+    monkeypatch.setenv("ZDPIN_CACHE_DIR", str(tmp_path / "other"))
+    monkeypatch.setattr(_urdf, "collada_triangles", lambda path: None)
+    placed()
+    assert not list((tmp_path / "other").glob("robots/*"))
     _urdf.clear_caches()

@@ -31,6 +31,7 @@ import rerun as rr
 
 from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
+from zdpin.recording._meshes import FORMAT as MESH_FORMAT
 from zdpin.recording._meshes import (
     Triangles,
     collada_triangles,
@@ -338,7 +339,10 @@ def _from_urdf(
         tri = stand_ins.get(_blob(chunk.to_record_batch()) or b"") if stand_ins else None
         chunks.append(chunk if tri is None else _static_chunk(chunk.entity_path, mesh3d(tri)))
     loaded = _classified(tree, chunks, frame_prefix)
-    if not frame_prefix and loaded.rewritable:
+    colladas = sum(Path(m[0]).suffix.lower() == ".dae" for m in meshes)
+    if not frame_prefix and loaded.rewritable and len(loaded.meshes) == colladas:
+        # every COLLADA file converted: one that did not may convert in a later process (trimesh
+        # installed, say), so its arm is not kept
         _write_robot_file(_robot_file(text, meshes), chunks)
     return loaded
 
@@ -370,8 +374,9 @@ ROBOT_FORMAT = 1
 
 def _robot_file(text: str, meshes: tuple[tuple[str, int, int], ...]) -> Path:
     """The robot cache's file for a URDF copy and its meshes' files (path, size, modification time),
-    for this Rerun version: beside the mesh cache, ``robots/<hash>.rrd``."""
-    key = f"{ROBOT_FORMAT}|{rr.__version__}|{text}|{meshes!r}"
+    for this Rerun version and this conversion of COLLADA files (:data:`._meshes.FORMAT`): beside the
+    mesh cache, ``robots/<hash>.rrd``."""
+    key = f"{ROBOT_FORMAT}|{MESH_FORMAT}|{rr.__version__}|{text}|{meshes!r}"
     return mesh_cache_dir().parent / "robots" / f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.rrd"
 
 
