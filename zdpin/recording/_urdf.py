@@ -328,9 +328,7 @@ def _from_urdf(
     robot cache (:func:`_robot_file`) when read without a prefix."""
     with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
         copy, stand_ins = _stand_ins(text, Path(tmp), progress)
-        path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
-        path.write_text(copy, encoding="utf-8")
-        tree = rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix or None)
+        tree = _tree(robot, copy, Path(tmp), frame_prefix or None)
         visuals = [  # collision geometry is left out; Rerun reads the meshes while streaming
             c for c in tree.stream(include_joint_transforms=False) if "/collision_geometries" not in c.entity_path
         ]
@@ -345,6 +343,13 @@ def _from_urdf(
         # installed, say), so its arm is not kept
         _write_robot_file(_robot_file(text, meshes), chunks)
     return loaded
+
+
+def _tree(robot: Robot, text: str, folder: Path, frame_prefix: str | None = None) -> rr.urdf.UrdfTree:
+    """Rerun's tree of the URDF ``text``, written into ``folder`` under the robot's file name."""
+    path = folder / (robot.urdf_path.name.split(".")[0] + ".urdf")
+    path.write_text(text, encoding="utf-8")
+    return rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
 
 
 def _classified(tree: rr.urdf.UrdfTree, chunks: list[rr.chunk.Chunk], frame_prefix: str) -> _Loaded:
@@ -409,9 +414,7 @@ def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]
         if len(chunks) != record["chunks"]:
             return None
         with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
-            path = Path(tmp) / (robot.urdf_path.name.split(".")[0] + ".urdf")
-            path.write_text(text, encoding="utf-8")
-            tree = rr.urdf.UrdfTree.from_file_path(path)  # for the joints and the root link
+            tree = _tree(robot, text, Path(tmp))  # for the joints and the root link
     except Exception:  # missing, damaged, of another format
         return None
     loaded = _classified(tree, chunks, "")
