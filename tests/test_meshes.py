@@ -269,6 +269,8 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
     assert len(files) == 1 and files[0].with_suffix(".json").is_file() and len(streams) == 1
     assert any(e.endswith("link1/visual_0") for e in first) and first["frames"]
     assert placed() == first and len(streams) == 1  # from the file
+    os.utime(files[0], ns=(0, 0))
+    assert placed() == first and files[0].stat().st_mtime_ns > 0  # marked as used: pruned last
     files[0].write_bytes(files[0].read_bytes()[:-64])  # damaged
     assert placed() == first and len(streams) == 2  # read again, and kept whole again
     assert placed() == first and len(streams) == 2
@@ -281,3 +283,26 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
     placed()
     assert not list((tmp_path / "other").glob("robots/*"))
     _urdf.clear_caches()
+
+
+def test_the_robot_cache_keeps_the_most_recently_used_files(tmp_path: Path) -> None:
+    """The oldest robot files beyond ROBOT_FILES go, with their records; a writer's temporary file stays.
+
+    A URDF edited again and again makes a robot file each time.
+    """
+    import os
+
+    from zdpin.recording import _urdf
+
+    n = _urdf.ROBOT_FILES + 4
+    for i in range(n):
+        for suffix in (".rrd", ".json"):
+            f = tmp_path / f"robot{i:02d}{suffix}"
+            f.write_text("x")
+            os.utime(f, ns=(i * 10**9, i * 10**9))
+    (tmp_path / ".robot00.123.tmp.rrd").write_text("being written")
+    _urdf._prune(tmp_path)
+    left = sorted(f.name for f in tmp_path.glob("robot*.rrd"))
+    assert left == [f"robot{i:02d}.rrd" for i in range(4, n)]
+    assert sorted(f.stem for f in tmp_path.glob("robot*.json")) == [f.removesuffix(".rrd") for f in left]
+    assert (tmp_path / ".robot00.123.tmp.rrd").exists()

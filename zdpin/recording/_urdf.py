@@ -375,6 +375,8 @@ def _classified(tree: rr.urdf.UrdfTree, chunks: list[rr.chunk.Chunk], frame_pref
 
 #: Bumped when what a robot file holds changes: older files are then not read.
 ROBOT_FORMAT = 1
+#: Robot files kept (the most recently used): a URDF edited again and again makes a file each time.
+ROBOT_FILES = 16
 
 
 def _robot_file(text: str, meshes: tuple[tuple[str, int, int], ...]) -> Path:
@@ -400,6 +402,19 @@ def _write_robot_file(file: Path, chunks: list[rr.chunk.Chunk]) -> None:
     except Exception:  # a full disk or a Rerun that cannot write it: the next process reads the URDF
         with contextlib.suppress(OSError):
             tmp.unlink()
+        return
+    _prune(file.parent)
+
+
+def _prune(folder: Path) -> None:
+    """Remove all but the :data:`ROBOT_FILES` most recently used robot files (and their records)."""
+    with contextlib.suppress(OSError):
+        kept = [f for f in folder.glob("*.rrd") if not f.name.startswith(".")]  # not a writer's temporary file
+        files = sorted(kept, key=lambda f: f.stat().st_mtime_ns, reverse=True)
+        for old in files[ROBOT_FILES:]:
+            for f in (old, old.with_suffix(".json")):
+                with contextlib.suppress(OSError):
+                    f.unlink()
 
 
 def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]) -> _Loaded | None:
@@ -413,6 +428,8 @@ def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]
         chunks = list(rr.chunk.RrdReader(file).stream())
         if len(chunks) != record["chunks"]:
             return None
+        with contextlib.suppress(OSError):
+            os.utime(file)  # used now: the last to be pruned
         with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
             tree = _tree(robot, text, Path(tmp))  # for the joints and the root link
     except Exception:  # missing, damaged, of another format
