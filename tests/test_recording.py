@@ -362,18 +362,29 @@ print(sorted(m for m in sys.modules if m.startswith("pyarrow.compute")))
 
 
 def test_a_new_process_records_the_panda_without_pyarrow_compute(tmp_path: Path) -> None:
-    # ListArray.flatten imports pyarrow.compute: ~55 ms of CPU in a new process's first recording
+    # ListArray.flatten imports pyarrow.compute: ~55 ms of CPU in a new process's first recording.
+    # Two processes: the first reads the URDF (no robot file yet; the session's converted meshes),
+    # the second the robot file the first left.
     import subprocess
 
-    out = subprocess.run(
-        [sys.executable, "-c", _FIRST_RECORDING, str(tmp_path / "first.rrd")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=True,
-    )
-    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
-    assert (tmp_path / "first.rrd").stat().st_size > 1_000_000  # the meshes are in it
+    from zdpin.recording import mesh_cache_dir
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    mesh_cache_dir().mkdir(parents=True, exist_ok=True)
+    (cache / "meshes").symlink_to(mesh_cache_dir(), target_is_directory=True)
+    for i in range(2):
+        out = subprocess.run(
+            [sys.executable, "-c", _FIRST_RECORDING, str(tmp_path / f"first{i}.rrd")],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=True,
+            env={**os.environ, "ZDPIN_CACHE_DIR": str(cache)},
+        )
+        assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+        assert (tmp_path / f"first{i}.rrd").stat().st_size > 1_000_000  # the meshes are in it
+        assert len(list((cache / "robots").glob("*.rrd"))) == 1  # written by the first, read by the second
 
 
 def test_panda_joint_transform_equals_pinocchio_placement(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
