@@ -193,7 +193,7 @@ def test_cli_noise_quick_writes_figures_table_and_one_recording(tmp_path: Path) 
     rrd = Rrd(out / "noise.rrd")
     prefixes = {e.split("/signals")[0] for e in rrd.temporal if "/signals/" in e}
     assert prefixes == {"/runs/S2/S2-constant-plain", "/runs/S2/S2-constant-enhanced"}  # runs with noise
-    assert {"/runs/S2/S2-none-plain/error/eps", "/runs/S2/S2-none-enhanced/error/eps"} <= set(rrd.temporal)
+    assert {"/runs/S2/S2-none-plain/series", "/runs/S2/S2-none-enhanced/series"} <= set(rrd.temporal)
 
 
 def test_cli_noise_refuses_unknown_names(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -36,6 +36,7 @@ from zdpin.recording import (
     runs_in,
     show_notebook,
 )
+from zdpin.recording._common import series_component
 from zdpin.recording._read import _runs_and_views
 from zdpin.recording._recorder import _Thinning
 from zdpin.recording._urdf import JointSet, _urdf_joints
@@ -43,7 +44,7 @@ from zdpin.robot import Robot
 
 PREFIX = "runs/tdtzd-u"
 TAU = 1e-3  # of every run here
-#: Every series a Recorder logs at every step.
+#: Every series a Recorder logs at every step, each a component of ``P/series``.
 SERIES = [
     "error/log10_norm",
     "error/eps",
@@ -87,6 +88,10 @@ class Rrd:
 
     def values(self, name: str, column: str) -> np.ndarray:
         return np.array(self.entity(name).column(column).to_pylist(), dtype=float)
+
+    def plot(self, prefix: str, name: str) -> np.ndarray:
+        """The values of the plotted series ``name`` of the run ``prefix`` (a component of its ``P/series``)."""
+        return self.values(f"{prefix}/series", series_component(name))
 
     def steps(self, name: str) -> np.ndarray:
         return self._steps(self.entity(name))
@@ -155,14 +160,30 @@ def test_every_series_has_one_row_per_step(planar_run: tuple[RunResult, Rrd]) ->
     n = result.steps + 1
     assert n == 301 and result.status == "ok"
     assert len(rrd.recordings) == 1 and rrd.blueprints  # a default blueprint was sent
-    for name in SERIES:
-        np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(n), err_msg=name)
-        ns = np.array(rrd.entity(f"{PREFIX}/{name}").column(TIME).cast(pa.int64()).to_pylist())
-        np.testing.assert_array_equal(ns, np.round(1e9 * result.t).astype(np.int64), err_msg=name)
+    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/series"), np.arange(n))
+    ns = np.array(rrd.entity(f"{PREFIX}/series").column(TIME).cast(pa.int64()).to_pylist())
+    np.testing.assert_array_equal(ns, np.round(1e9 * result.t).astype(np.int64))
+    series = rrd.entity(f"{PREFIX}/series")
+    for name in SERIES:  # every plot on every row of the one entity
+        assert series.column(series_component(name)).null_count == 0, name
+    assert {c for c in series.column_names if c.startswith("zdpin")} == {series_component(s) for s in SERIES}
     # nothing else but the drawings, one entity per moving joint, and the events
     logged = {e.strip("/") for e in rrd.temporal}
-    expected = {f"{PREFIX}/{s}" for s in SERIES + DRAWINGS + JOINTS} | {f"{PREFIX}/events"}
+    expected = {f"{PREFIX}/{s}" for s in ["series", *DRAWINGS, *JOINTS]} | {f"{PREFIX}/events"}
     assert logged == expected
+
+
+def test_each_plot_has_its_legend(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
+    """The legends of the plots are static components of ``P/series`` that the blueprint maps onto the lines."""
+    _, rrd = planar_run
+    style = rrd.static_columns(f"{PREFIX}/series")
+    names = {name: style[series_component(name, "names")] for name in SERIES}
+    assert names["joints/q"] == planar5.joint_names
+    assert names["error/log10_norm"] == ["log10 ‖ε‖ tdtzd-u"]
+    assert names["error/eps"] == ["ε_x tdtzd-u", "ε_y tdtzd-u"]
+    for name in SERIES:  # a name for each line
+        assert len(names[name]) == rrd.plot(PREFIX, name).shape[1], name
+    assert len(style[series_component("error/log10_norm", "colors")]) == 1  # the run's colour
 
 
 def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult, Rrd]) -> None:
@@ -170,7 +191,7 @@ def test_values_equal_the_run_result(planar5: Robot, planar_run: tuple[RunResult
     P = PREFIX
 
     def scalars(name: str) -> np.ndarray:
-        return rrd.values(f"{P}/{name}", "Scalars:scalars")
+        return rrd.plot(P, name)
 
     # float64 series are exact; ‖ε‖ is the norm of ε
     np.testing.assert_array_equal(scalars("error/eps"), result.eps)
@@ -488,9 +509,8 @@ def test_a_failing_sink_leaves_a_readable_rrd(planar5: Robot, tmp_path: Path, re
     k = 200 if recorder_first else 150
     assert recorder.steps_logged == k
     rrd = Rrd(path)
-    for name in SERIES:
-        np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/{name}"), np.arange(k), err_msg=name)
-    eps = rrd.values(f"{PREFIX}/error/eps", "Scalars:scalars")
+    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/series"), np.arange(k))
+    eps = rrd.plot(PREFIX, "error/eps")
     np.testing.assert_array_equal(eps, result.eps[:k])
     last = rrd.texts(f"{PREFIX}/events")[-1]
     assert last[:2] == (k - 1, "ERROR") and "run failed" in last[2] and "stop at step 150" in last[2]
@@ -514,7 +534,7 @@ def test_divergence_is_logged_and_the_steps_before_kept(planar5: Robot, tmp_path
     k = result.steps_done
     assert 0 < k < 100  # diverged inside the first block: the partial block was handed over
     rrd = Rrd(path)
-    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/error/eps"), np.arange(k))
+    np.testing.assert_array_equal(rrd.steps(f"{PREFIX}/series"), np.arange(k))
     texts = rrd.texts(f"{PREFIX}/events")
     divergence = [t for t in texts if t[2].startswith("divergence:")]
     assert len(divergence) == 1 and divergence[0][1] == "ERROR"
@@ -538,7 +558,7 @@ def test_several_runs_share_one_recording(planar5: Robot, tmp_path: Path) -> Non
     rrd = Rrd(path)
     assert len(rrd.recordings) == 1
     for prefix, result in results.items():
-        eps = rrd.values(f"{prefix}/error/eps", "Scalars:scalars")
+        eps = rrd.plot(prefix, "error/eps")
         np.testing.assert_array_equal(eps, result.eps)
         frames = {
             c[0]
@@ -663,7 +683,7 @@ def test_open_recording_from_the_standard_cli_flags(planar5: Robot, tmp_path: Pa
     args = parser.parse_args(["--save", str(tmp_path / "cli.rrd")])
     rec = open_recording_from_args(args)
     _run(planar5, _square(planar5), [Recorder(rec, close=True)], duration=0.01)
-    assert Rrd(tmp_path / "cli.rrd").steps(f"{PREFIX}/error/eps").tolist() == list(range(11))
+    assert Rrd(tmp_path / "cli.rrd").steps(f"{PREFIX}/series").tolist() == list(range(11))
 
 
 def test_default_blueprint_needs_a_run() -> None:
@@ -768,7 +788,7 @@ def test_read_scalars_needs_the_run_that_holds_the_series(tmp_path: Path) -> Non
 
 def test_log10_floor_keeps_the_plot_finite(planar_run: tuple[RunResult, Rrd]) -> None:
     result, rrd = planar_run
-    log10 = rrd.values(f"{PREFIX}/error/log10_norm", "Scalars:scalars")[:, 0]
+    log10 = rrd.plot(PREFIX, "error/log10_norm")[:, 0]
     assert np.all(np.isfinite(log10)) and log10.min() >= -16.0
     assert math.isclose(log10[-1], math.log10(result.error_norm[-1]))
 

@@ -395,11 +395,12 @@ def test_a_failing_recorder_send_loses_no_step(planar3: Robot, tmp_path: Path) -
     send = rec.recording.send_columns
     calls = []
 
-    def flaky(*args: object, **kwargs: object) -> None:
-        calls.append(1)
-        if len(calls) == 20:  # in the middle of the second send
-            raise KeyboardInterrupt
-        send(*args, **kwargs)  # type: ignore[arg-type]
+    def flaky(entity: str, *args: object, **kwargs: object) -> None:
+        if entity.endswith("/series"):
+            calls.append(1)
+            if len(calls) == 2:  # in the middle of the second send: its joints and drawings went
+                raise KeyboardInterrupt
+        send(entity, *args, **kwargs)  # type: ignore[arg-type]
 
     rec.recording.send_columns = flaky  # type: ignore[method-assign]
     path = Circle(planar3.fk(planar3.q_reference), 0.1, 1.0)
@@ -407,8 +408,23 @@ def test_a_failing_recorder_send_loses_no_step(planar3: Robot, tmp_path: Path) -
         run(planar3, path, "pinv", options=RunOptions(duration=1.0, block=100, progress=False), sinks=[rec])
     result = info.value.result  # type: ignore[attr-defined]
     assert result.status == "interrupted"
-    for entity in ("error/log10_norm", "error/eps", "joints/q"):  # before, at and after the interrupted send
-        assert read_scalar_rows(tmp_path / "r.rrd", f"runs/pinv/{entity}") == result.steps_done == 200
+    # the plots once each (the send resumed at them), the drawings sent before them not twice
+    assert read_scalar_rows(tmp_path / "r.rrd", "runs/pinv/error/eps") == result.steps_done == 200
+    for entity in ("trace", "robot/joints/joint1"):
+        steps = _steps_of(tmp_path / "r.rrd", f"/runs/pinv/{entity}")
+        assert steps.size == np.unique(steps).size > 0, entity
+
+
+def _steps_of(rrd: Path, entity: str) -> np.ndarray:
+    """The times [ns] of an entity's rows in a saved recording."""
+    import pyarrow as pa
+    import rerun as rr
+
+    times = []
+    for chunk in rr.chunk.RrdReader(rrd).stream():
+        if chunk.entity_path == entity and not chunk.is_static:
+            times.extend(chunk.to_record_batch().column("time").cast(pa.int64()).to_pylist())
+    return np.array(times, dtype=np.int64)
 
 
 # -- properties -----------------------------------------------------------------------------------------

@@ -14,17 +14,23 @@ Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
     P/path                    desired path (static line strip, r_d at every step up to 100 000)
     P/ee, P/target            the tip and the target markers
     P/trace                   the tip's trace (shown up to the time cursor)
-    P/error/log10_norm        log10 ‖ε‖ (Rerun plots have no log axis; ‖ε‖ itself is the norm of ε)
-    P/error/eps               ε per axis [m]
-    P/joints/q, P/joints/qdot one series per moving joint [rad, rad/s]
-    P/joints/limit_margin     distance of each limited joint to its nearest limit
-    P/diagnostics/residuals   the solver residuals of zdpin.diagnostics (zd once: it is penrose2)
-    P/diagnostics/conditioning σ_min(J), manipulability
-    P/diagnostics/command     velocity-limit scale, damped-fallback flag, null-space velocity
+    P/series                  every plotted series, a component each (zdpin.Series:<field>), with
+                              its legends (static <field>_names):
+        log10_norm            log10 ‖ε‖ (Rerun plots have no log axis; ‖ε‖ itself is the norm of ε)
+        eps                   ε per axis [m]
+        q, qdot               one series per moving joint [rad, rad/s]
+        limit_margin          distance of each limited joint to its nearest limit
+        residuals             the solver residuals of zdpin.diagnostics (zd once: it is penrose2)
+        conditioning          σ_min(J), manipulability
+        command               velocity-limit scale, damped-fallback flag, null-space velocity
+    P/signals/<name>          any other series of the run (Scalars), e.g. the noise applied
     P/events                  text log: near-singularity entered/left, joint limits, divergence, end
     P/settings, P/summary     text documents (also sent as recording properties)
 
-Every plotted series has every step. The 3-D drawings (robot, trace, tip, target) are logged once
+One entity for the plots costs one row id and one time a step for all of them (an entity each cost
+~14 B a step more each, 100 B of planar5's 394); the default blueprint maps each view onto its
+component. :func:`read_scalars` reads a plot by its name, ``P/error/eps``, ``P/joints/q``, ...
+(the entity each had of its own before). Every plotted series has every step. The 3-D drawings (robot, trace, tip, target) are logged once
 they have moved a visible amount (``robot_tolerance`` 1 mrad, ``trace_spacing`` 1 mm; the robot and
 the two markers also at the end of every send), so no drawing is ever further than that from the
 run; 0 logs every step.

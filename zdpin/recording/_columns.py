@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from zdpin.recording._common import Array
+from zdpin.recording._common import SERIES_ARCHETYPE, Array, series_component
 
 _SCALARS = rr.Scalars.descriptor_scalars()
 _POSITIONS = rr.Points3D.descriptor_positions()
@@ -46,12 +46,23 @@ def _offsets(rows: int, width: int) -> Array:
     return np.arange(0, rows * width + 1, width, dtype=np.int32)
 
 
-def scalars(values: Array) -> rr.ComponentColumn:
-    """``Scalars`` rows from values (n,) or (n, k): one row of k scalars per step."""
+_SERIES_TYPES = {"": "rerun.components.Scalar", "names": "rerun.components.Name", "colors": "rerun.components.Color"}
+
+
+@lru_cache(maxsize=64)
+def series(name: str, what: str = "") -> rr.ComponentDescriptor:
+    """The descriptor of the ``P/series`` component of the plot ``name``: its values, ``names`` or ``colors``."""
+    return rr.ComponentDescriptor(
+        series_component(name, what), archetype=SERIES_ARCHETYPE, component_type=_SERIES_TYPES[what]
+    )
+
+
+def scalars(values: Array, descriptor: rr.ComponentDescriptor = _SCALARS) -> rr.ComponentColumn:
+    """Scalar rows from values (n,) or (n, k): one row of k scalars per step (``Scalars`` by default)."""
     v = np.ascontiguousarray(values, dtype=np.float64)
     n = v.shape[0]
     width = v.size // n if n else 1
-    return rr.ComponentColumn(_SCALARS, _Arrow(_SCALARS, pa.array(v.reshape(-1))), offsets=_offsets(n, width))
+    return rr.ComponentColumn(descriptor, _Arrow(descriptor, pa.array(v.reshape(-1))), offsets=_offsets(n, width))
 
 
 def _vectors(descriptor: rr.ComponentDescriptor, values: Array, dtype: pa.DataType) -> rr.ComponentColumn:

@@ -17,6 +17,27 @@ TIME = "time"
 APPLICATION_ID = "zdpin"
 #: Also recorded when the arm has joints with position limits: distance to the nearest limit [rad or m].
 MARGINS = "joints/limit_margin"
+#: The entity of a run's plotted series, ``P/series``: one component per plot (below), so that a
+#: step costs one row id and one time for all of them (an entity per plot cost ~14 B a step each).
+SERIES = "series"
+#: The plotted series by name, and the field of the ``P/series`` component each is recorded in.
+#: :func:`~zdpin.recording.read_scalars` takes ``P/<name>`` (the entity each had of its own before).
+PLOTS = {
+    "error/log10_norm": "log10_norm",
+    "error/eps": "eps",
+    "joints/q": "q",
+    "joints/qdot": "qdot",
+    MARGINS: "limit_margin",
+    "diagnostics/residuals": "residuals",
+    "diagnostics/conditioning": "conditioning",
+    "diagnostics/command": "command",
+}
+SERIES_ARCHETYPE = "zdpin.Series"
+
+
+def series_component(name: str, what: str = "") -> str:
+    """The ``P/series`` component of the plot ``name`` (:data:`PLOTS`): its values, or its ``names`` or ``colors``."""
+    return f"{SERIES_ARCHETYPE}:{PLOTS[name]}" + (f"_{what}" if what else "")
 _PREFIX_PART = re.compile(r"^[A-Za-z0-9_.\-]+$")
 #: A 3-D view's camera: eye position and look target [m].
 View = tuple[tuple[float, float, float], tuple[float, float, float]]

@@ -12,7 +12,7 @@ import pyarrow as pa
 import rerun as rr
 
 from zdpin.errors import ConfigError
-from zdpin.recording._common import TIME, Array, View
+from zdpin.recording._common import PLOTS, SERIES, TIME, Array, View, series_component
 from zdpin.recording._streams import default_blueprint
 
 if TYPE_CHECKING:
@@ -32,12 +32,17 @@ def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, 
 
     Args:
         rrd_path: An ``.rrd`` file.
-        entity: Entity path, e.g. ``runs/tdtzd-u/error/eps``.
+        entity: A plotted series by its run's prefix and name, e.g. ``runs/tdtzd-u/error/eps`` (the
+            ``P/series`` component it is recorded in, see :mod:`zdpin.recording`), or the path of an
+            entity with ``Scalars`` (``runs/tdtzd-u/signals/noise``).
 
     Raises:
         ConfigError: the series has rows but no run of the file holds it (no τ to count steps with).
     """
-    target = "/" + entity.strip("/")
+    target, column = "/" + entity.strip("/"), "Scalars:scalars"
+    for name in PLOTS:
+        if target.endswith(f"/{name}"):
+            target, column = target[: -len(name)] + SERIES, series_component(name)
     times: list[int] = []
     values: list[list[float]] = []
     taus: dict[str, float] = {}  # run prefix → τ [s]
@@ -51,10 +56,10 @@ def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, 
         if path != target or chunk.is_static:
             continue
         batch = chunk.to_record_batch()
-        if "Scalars:scalars" not in batch.schema.names or TIME not in batch.schema.names:
+        if column not in batch.schema.names or TIME not in batch.schema.names:
             continue
         times.extend(batch.column(TIME).cast(pa.int64()).to_pylist())
-        values.extend(batch.column("Scalars:scalars").to_pylist())
+        values.extend(batch.column(column).to_pylist())
     if not times:
         return np.zeros(0, dtype=np.int64), np.zeros((0, 0))
     runs = [p for p in taus if target.startswith(f"/{p}/")]

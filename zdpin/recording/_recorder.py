@@ -11,13 +11,14 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 import zdpin.recording._columns as columns
 from zdpin.checks import check_count, check_nonneg
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
-from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, Array, check_prefix, run_label
+from zdpin.recording._common import APPLICATION_ID, MARGINS, PLOTS, SERIES, TIME, Array, check_prefix, run_label
 from zdpin.recording._runs import close, is_closed, recorded_runs
 from zdpin.recording._streams import default_blueprint, flush_recording, open_recording
 from zdpin.recording._urdf import JointSet, log_robot
@@ -52,15 +53,6 @@ _RESIDUAL_LABEL = {"zd": "zd = penrose2"}
 _DRAWN = frozenset(
     {"t", "q", "qdot", "f", "r_d", "eps", "error_norm", "sigma_min", "manipulability", "scale", "damped"}
     | {"nullspace_norm", "rdot_d"}
-)
-_SCALAR_SERIES = (
-    "error/log10_norm",
-    "error/eps",
-    "joints/q",
-    "joints/qdot",
-    "diagnostics/residuals",
-    "diagnostics/conditioning",
-    "diagnostics/command",
 )
 
 
@@ -252,6 +244,7 @@ class Recorder(Sink):
             if s.name not in _DRAWN and (not s.optional or info.settings.get(s.name) is not None)
         ]
         self._signal_entities = tuple(f"signals/{name}" for name in self._other_series)
+        self._plots = [name for name in PLOTS if name != MARGINS or self._limited]
         self._label = run_label(self._P)
         # pinv_error is only computed on request (an SVD per step); penrose2 is zd, ‖X J X − X‖, recorded once
         self._residual_names = [
@@ -356,8 +349,11 @@ class Recorder(Sink):
                 positions = columns.positions(data[points][keep])
                 rec.send_columns(f"{P}/{name}", indexes=[_times(data["t"][keep])], columns=[positions])
             sent.add(name)
-        scalars = (*_SCALAR_SERIES, *((MARGINS,) if self._limited else ()), *self._signal_entities)
-        for name in scalars:
+        if SERIES not in sent:  # the plotted series: one entity, a component each
+            plots = [columns.scalars(data[name], columns.series(name)) for name in self._plots]
+            rec.send_columns(f"{P}/{SERIES}", indexes=idx, columns=plots)
+            sent.add(SERIES)
+        for name in self._signal_entities:
             if name not in sent:
                 rec.send_columns(f"{P}/{name}", indexes=idx, columns=[columns.scalars(data[name])])
                 sent.add(name)
@@ -452,13 +448,12 @@ class Recorder(Sink):
         }
         if self._limited:
             styles[MARGINS] = [f"{j} margin" for j in self._limited]
-        for name, names in styles.items():
-            single = len(names) == 1
-            rec.log(
-                f"{P}/{name}",
-                rr.SeriesLines(names=names, colors=[color] if single else None),
-                static=True,
-            )
+        # the legends, and the run's colour for log10 ‖ε‖ (the plot every run shares; the others
+        # colour each series apart); the blueprint's views map them onto their lines
+        rgba = (color[0] << 24) | (color[1] << 16) | (color[2] << 8) | 0xFF
+        style = [rr.AnyBatchValue(columns.series(name, "names"), names) for name, names in styles.items()]
+        style.append(rr.AnyBatchValue(columns.series("error/log10_norm", "colors"), pa.array([rgba], pa.uint32())))
+        rec.log(f"{P}/{SERIES}", style, static=True)
 
     # -- per block --------------------------------------------------------------------------------
 

@@ -25,9 +25,10 @@ from typing import Any
 
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.encodings import ComponentSourceKind, VisualizerComponentMapping
 
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.recording._common import APPLICATION_ID, MARGINS, TIME, View, check_prefix, run_label
+from zdpin.recording._common import APPLICATION_ID, MARGINS, SERIES, TIME, View, check_prefix, run_label, series_component
 
 _DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
 # runs recorded into each recording (by recording id) and their cameras, for the default blueprint
@@ -393,8 +394,11 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
     if not runs:
         raise ConfigError("default_blueprint needs at least one run prefix")
 
-    def plot(name: str, entity: str, **kwargs: Any) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/{p}/{entity}" for p in runs], **kwargs)
+    def plot(name: str, series: str, of: Sequence[str] = runs) -> rrb.TimeSeriesView:
+        """A plot of one of the series of ``P/series`` for the runs ``of``: its values, legends (and colour)."""
+        return rrb.TimeSeriesView(
+            name=name, origin="/", contents=[f"/{p}/{SERIES}" for p in of], overrides=_mapped(series, of)
+        )
 
     trace_range = rrb.VisibleTimeRanges(
         [
@@ -421,9 +425,9 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
             view
             for p in runs
             for view in (
-                rrb.TimeSeriesView(name=f"q · {run_label(p)}", origin=f"/{p}/joints/q"),
-                rrb.TimeSeriesView(name=f"dq/dt · {run_label(p)}", origin=f"/{p}/joints/qdot"),
-                rrb.TimeSeriesView(name=f"limit margins · {run_label(p)}", origin=f"/{p}/{MARGINS}"),
+                plot(f"q · {run_label(p)}", "joints/q", [p]),
+                plot(f"dq/dt · {run_label(p)}", "joints/qdot", [p]),
+                plot(f"limit margins · {run_label(p)}", MARGINS, [p]),
             )
         ),
         name="joints",
@@ -449,6 +453,25 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
         rrb.TimePanel(timeline=TIME),
         collapse_panels=False,
     )
+
+
+def _mapped(series: str, runs: Sequence[str]) -> dict[str, Any]:
+    """Overrides that draw the plot ``series`` of each run's ``P/series`` entity as its lines.
+
+    Rerun's time series view draws an entity's ``Scalars``; the series of a run share one entity,
+    each a component of its own, so each view maps its own onto the lines, with its legends (and
+    the run's colour for log10 ‖ε‖, the plot that has one line a run).
+    """
+    mapping = [("Scalars:scalars", series_component(series)), ("SeriesLines:names", series_component(series, "names"))]
+    if series == "error/log10_norm":
+        mapping.append(("SeriesLines:colors", series_component(series, "colors")))
+    lines = rr.SeriesLines().visualizer(
+        mappings=[
+            VisualizerComponentMapping(target=target, source_kind=ComponentSourceKind.SourceComponent, source_component=c)
+            for target, c in mapping
+        ]
+    )
+    return {f"/{p}/{SERIES}": lines for p in runs}
 
 
 def _eye(view: View | None, farther: float = 1.0) -> rrb.EyeControls3D | None:
