@@ -6,6 +6,7 @@ import atexit
 import contextlib
 import ctypes
 import errno
+import functools
 import importlib.util
 import ipaddress
 import os
@@ -462,16 +463,22 @@ def _mapped(series: str, runs: Sequence[str]) -> dict[str, Any]:
     each a component of its own, so each view maps its own onto the lines, with its legends (and
     the run's colour for log10 ‖ε‖, the plot that has one line a run).
     """
+    lines = _lines(series)
+    return {f"/{p}/{SERIES}": lines for p in runs}
+
+
+@functools.lru_cache(maxsize=None)
+def _lines(series: str) -> Any:
+    """The visualizer of the plot ``series`` with its mappings (the same for every run: made once)."""
     mapping = [("Scalars:scalars", series_component(series)), ("SeriesLines:names", series_component(series, "names"))]
     if series == "error/log10_norm":
         mapping.append(("SeriesLines:colors", series_component(series, "colors")))
-    lines = rr.SeriesLines().visualizer(
+    return rr.SeriesLines().visualizer(
         mappings=[
             VisualizerComponentMapping(target=target, source_kind=ComponentSourceKind.SourceComponent, source_component=c)
             for target, c in mapping
         ]
     )
-    return {f"/{p}/{SERIES}": lines for p in runs}
 
 
 def _eye(view: View | None, farther: float = 1.0) -> rrb.EyeControls3D | None:
