@@ -136,7 +136,7 @@ class Recorder(Sink):
             keeps every step.
         robot_tolerance: The drawn robot's joint transforms are logged once the joints have moved
             this much [rad or m] since the last logged pose, and at the end of every send, so the
-            drawing is never further than this from any step (``P/joints/q`` has every step); 0
+            drawing is never further than this from any step (the q plot has every step); 0
             logs every step.
 
     Example:
