@@ -8,6 +8,7 @@ nav:
   - Home: index.md
   - User guide: guide.md
   - Theory: theory.md
+  - Performance, change by change: performance.md
   - API reference:
       - Solvers: api/solvers.md
       - Control: api/control.md
