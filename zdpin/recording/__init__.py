@@ -28,9 +28,11 @@ Entities of one run, under its prefix ``P`` (``runs/<solver>`` by default)::
     P/settings, P/summary     text documents (also sent as recording properties)
 
 One entity for the plots costs one row id and one time a step for all of them (an entity each made
-planar5's S1 recording 394 B a step, against 325 B); the default blueprint maps each view onto its
+planar5's S1 recording 394 B a step, against 326 B); the default blueprint maps each view onto its
 component. :func:`read_scalars` reads a plot by its name, ``P/error/eps``, ``P/joints/q``, ...
-(the entity each had of its own before). Every plotted series has every step. The 3-D drawings (robot, trace, tip, target) are logged once
+(the entity each had of its own before).
+
+Every plotted series has every step. The 3-D drawings (robot, trace, tip, target) are logged once
 they have moved a visible amount (``robot_tolerance`` 1 mrad, ``trace_spacing`` 1 mm; the robot and
 the two markers also at the end of every send), so no drawing is ever further than that from the
 run; 0 logs every step.

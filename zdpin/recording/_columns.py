@@ -57,6 +57,11 @@ def series(name: str, what: str = "") -> rr.ComponentDescriptor:
     )
 
 
+def static(descriptor: rr.ComponentDescriptor, array: pa.Array) -> rr.DescribedComponentBatch:
+    """A ready Arrow array as a batch for ``log`` under ``descriptor`` (a legend, a colour)."""
+    return rr.DescribedComponentBatch(_Arrow(descriptor, array), descriptor)
+
+
 def scalars(values: Array, descriptor: rr.ComponentDescriptor = _SCALARS) -> rr.ComponentColumn:
     """Scalar rows from values (n,) or (n, k): one row of k scalars per step (``Scalars`` by default)."""
     v = np.ascontiguousarray(values, dtype=np.float64)

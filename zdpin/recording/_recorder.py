@@ -451,8 +451,8 @@ class Recorder(Sink):
         # the legends, and the run's colour for log10 ‖ε‖ (the plot every run shares; the others
         # colour each series apart); the blueprint's views map them onto their lines
         rgba = (color[0] << 24) | (color[1] << 16) | (color[2] << 8) | 0xFF
-        style = [rr.AnyBatchValue(columns.series(name, "names"), names) for name, names in styles.items()]
-        style.append(rr.AnyBatchValue(columns.series("error/log10_norm", "colors"), pa.array([rgba], pa.uint32())))
+        style = [columns.static(columns.series(name, "names"), pa.array(n, pa.string())) for name, n in styles.items()]
+        style.append(columns.static(columns.series("error/log10_norm", "colors"), pa.array([rgba], pa.uint32())))
         rec.log(f"{P}/{SERIES}", style, static=True)
 
     # -- per block --------------------------------------------------------------------------------

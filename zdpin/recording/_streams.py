@@ -29,7 +29,16 @@ import rerun.blueprint as rrb
 from rerun.blueprint.encodings import ComponentSourceKind, VisualizerComponentMapping
 
 from zdpin.errors import ConfigError, ZdpinWarning
-from zdpin.recording._common import APPLICATION_ID, MARGINS, SERIES, TIME, View, check_prefix, run_label, series_component
+from zdpin.recording._common import (
+    APPLICATION_ID,
+    MARGINS,
+    SERIES,
+    TIME,
+    View,
+    check_prefix,
+    run_label,
+    series_component,
+)
 
 _DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
 # runs recorded into each recording (by recording id) and their cameras, for the default blueprint
@@ -456,7 +465,7 @@ def default_blueprint(prefixes: Sequence[str], views: Mapping[str, View | None] 
     )
 
 
-def _mapped(series: str, runs: Sequence[str]) -> dict[str, Any]:
+def _mapped(series: str, runs: Sequence[str]) -> dict[Any, rrb.Visualizer]:
     """Overrides that draw the plot ``series`` of each run's ``P/series`` entity as its lines.
 
     Rerun's time series view draws an entity's ``Scalars``; the series of a run share one entity,
@@ -467,16 +476,21 @@ def _mapped(series: str, runs: Sequence[str]) -> dict[str, Any]:
     return {f"/{p}/{SERIES}": lines for p in runs}
 
 
-@functools.lru_cache(maxsize=None)
-def _lines(series: str) -> Any:
+_SOURCE = ComponentSourceKind.SourceComponent
+
+
+@functools.cache
+def _lines(series: str) -> rrb.Visualizer:
     """The visualizer of the plot ``series`` with its mappings (the same for every run: made once)."""
-    mapping = [("Scalars:scalars", series_component(series)), ("SeriesLines:names", series_component(series, "names"))]
+    mapping = [
+        ("Scalars:scalars", series_component(series)),
+        ("SeriesLines:names", series_component(series, "names")),
+    ]
     if series == "error/log10_norm":
         mapping.append(("SeriesLines:colors", series_component(series, "colors")))
     return rr.SeriesLines().visualizer(
         mappings=[
-            VisualizerComponentMapping(target=target, source_kind=ComponentSourceKind.SourceComponent, source_component=c)
-            for target, c in mapping
+            VisualizerComponentMapping(target=target, source_kind=_SOURCE, source_component=c) for target, c in mapping
         ]
     )
 
