@@ -38,6 +38,8 @@ SERIES_ARCHETYPE = "zdpin.Series"
 def series_component(name: str, what: str = "") -> str:
     """The ``P/series`` component of the plot ``name`` (:data:`PLOTS`): its values, or its ``names`` or ``colors``."""
     return f"{SERIES_ARCHETYPE}:{PLOTS[name]}" + (f"_{what}" if what else "")
+
+
 _PREFIX_PART = re.compile(r"^[A-Za-z0-9_.\-]+$")
 #: A 3-D view's camera: eye position and look target [m].
 View = tuple[tuple[float, float, float], tuple[float, float, float]]

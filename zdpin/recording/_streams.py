@@ -6,7 +6,6 @@ import atexit
 import contextlib
 import ctypes
 import errno
-import functools
 import importlib.util
 import ipaddress
 import os
@@ -472,27 +471,19 @@ def _mapped(series: str, runs: Sequence[str]) -> dict[Any, rrb.Visualizer]:
     each a component of its own, so each view maps its own onto the lines, with its legends (and
     the run's colour for log10 ‖ε‖, the plot that has one line a run).
     """
-    lines = _lines(series)
-    return {f"/{p}/{SERIES}": lines for p in runs}
-
-
-_SOURCE = ComponentSourceKind.SourceComponent
-
-
-@functools.cache
-def _lines(series: str) -> rrb.Visualizer:
-    """The visualizer of the plot ``series`` with its mappings (the same for every run: made once)."""
     mapping = [
         ("Scalars:scalars", series_component(series)),
         ("SeriesLines:names", series_component(series, "names")),
     ]
     if series == "error/log10_norm":
         mapping.append(("SeriesLines:colors", series_component(series, "colors")))
-    return rr.SeriesLines().visualizer(
-        mappings=[
-            VisualizerComponentMapping(target=target, source_kind=_SOURCE, source_component=c) for target, c in mapping
-        ]
-    )
+    source = ComponentSourceKind.SourceComponent
+    return {  # a visualizer each (each has its own id in the blueprint)
+        f"/{p}/{SERIES}": rr.SeriesLines().visualizer(
+            mappings=[VisualizerComponentMapping(target=t, source_kind=source, source_component=c) for t, c in mapping]
+        )
+        for p in runs
+    }
 
 
 def _eye(view: View | None, farther: float = 1.0) -> rrb.EyeControls3D | None:
