@@ -36,6 +36,7 @@ from zdpin.recording import (
     runs_in,
     show_notebook,
 )
+from zdpin.recording._columns import scalars as scalar_column
 from zdpin.recording._common import series_component
 from zdpin.recording._read import _runs_and_views
 from zdpin.recording._recorder import _Thinning
@@ -771,6 +772,35 @@ def test_read_scalars_gives_a_series_by_step(planar5: Robot, tmp_path: Path) -> 
     np.testing.assert_array_equal(values, result.eps)
     assert read_scalar_rows(path, "/run/joints/q") == 301
     assert read_scalar_rows(path, "run/nothing") == 0
+
+
+def test_read_scalars_reads_a_file_with_an_entity_per_plot(
+    planar5: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Files of earlier zdpin versions gave each plot an entity of its own (``P/error/eps``, Scalars)."""
+    path = tmp_path / "old.rrd"
+    recorder = Recorder.to_file(path, "run")
+    send = recorder.recording.send_columns
+
+    def per_plot(entity: str, indexes: Any, columns: Any) -> None:
+        if not entity.endswith("/series"):
+            return send(entity, indexes=indexes, columns=columns)
+        steps = len(indexes[0].as_arrow_array())
+        names = {series_component(name): name for name in SERIES}
+        for column in columns:
+            name = names[column.component_descriptor().component]
+            values = np.asarray(column.as_arrow_array().flatten()).reshape(steps, -1)  # type: ignore[attr-defined]
+            send(entity[: -len("series")] + name, indexes=indexes, columns=[scalar_column(values)])
+        return None
+
+    monkeypatch.setattr(recorder.recording, "send_columns", per_plot)
+    result = _run(planar5, _square(planar5), [recorder])
+    rrd = Rrd(path)
+    assert "/run/series" not in rrd.temporal and "/run/error/eps" in rrd.temporal  # the old layout
+    steps, values = read_scalars(path, "run/error/eps")
+    np.testing.assert_array_equal(steps, np.arange(301))
+    np.testing.assert_array_equal(values, result.eps)
+    np.testing.assert_array_equal(read_scalars(path, "run/joints/q")[1], planar5.joint_angles(result.q))
 
 
 def test_read_scalars_needs_the_run_that_holds_the_series(tmp_path: Path) -> None:

@@ -33,18 +33,19 @@ def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, 
     Args:
         rrd_path: An ``.rrd`` file.
         entity: A plotted series by its run's prefix and name, e.g. ``runs/tdtzd-u/error/eps`` (the
-            ``P/series`` component it is recorded in, see :mod:`zdpin.recording`), or the path of an
-            entity with ``Scalars`` (``runs/tdtzd-u/signals/noise``).
+            ``P/series`` component it is recorded in, see :mod:`zdpin.recording`; in a file of an
+            earlier zdpin, which gave each plot an entity of its own, that entity), or the path of
+            an entity with ``Scalars`` (``runs/tdtzd-u/signals/noise``).
 
     Raises:
         ConfigError: the series has rows but no run of the file holds it (no τ to count steps with).
     """
-    target, column = "/" + entity.strip("/"), "Scalars:scalars"
+    target = "/" + entity.strip("/")
+    sources = {target: "Scalars:scalars"}  # entity → the column of its values
     for name in PLOTS:
         if target.endswith(f"/{name}"):
-            target, column = target[: -len(name)] + SERIES, series_component(name)
-    times: list[int] = []
-    values: list[list[float]] = []
+            sources = {target[: -len(name)] + SERIES: series_component(name), **sources}
+    found: dict[str, tuple[list[int], list[list[float]]]] = {e: ([], []) for e in sources}
     taus: dict[str, float] = {}  # run prefix → τ [s]
     for chunk in rr.chunk.RrdReader(Path(rrd_path)).stream():
         path = chunk.entity_path
@@ -53,13 +54,14 @@ def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, 
                 row = chunk.to_record_batch().to_pylist()[-1]
                 taus[str(row["prefix"][0])] = float(row["tau"][0])
             continue
-        if path != target or chunk.is_static:
+        if path not in sources or chunk.is_static:
             continue
         batch = chunk.to_record_batch()
-        if column not in batch.schema.names or TIME not in batch.schema.names:
+        if sources[path] not in batch.schema.names or TIME not in batch.schema.names:
             continue
-        times.extend(batch.column(TIME).cast(pa.int64()).to_pylist())
-        values.extend(batch.column(column).to_pylist())
+        found[path][0].extend(batch.column(TIME).cast(pa.int64()).to_pylist())
+        found[path][1].extend(batch.column(sources[path]).to_pylist())
+    times, values = next((rows for rows in found.values() if rows[0]), ([], []))  # P/series first
     if not times:
         return np.zeros(0, dtype=np.int64), np.zeros((0, 0))
     runs = [p for p in taus if target.startswith(f"/{p}/")]
