@@ -757,6 +757,8 @@ def test_show_notebook_replays_a_saved_run(
     _run(planar5, _square(planar5), [Recorder.to_file(path)], duration=0.05)
     monkeypatch.delenv("RERUN_NOTEBOOK_ASSET", raising=False)
     viewer = show_notebook(path, width=800, height=500, display=False)
+    plotted: set[str] = set()
+    assert list(_runs_and_views(path, plotted)) == [PREFIX] and plotted == {PREFIX}  # shown with our blueprint
     assert os.environ["RERUN_NOTEBOOK_ASSET"] == "inline"  # offline unless told otherwise
     assert type(viewer).__name__ == "Viewer"
     assert sum(len(b) for b in notebook_viewer) > 0.5 * path.stat().st_size
@@ -775,7 +777,7 @@ def test_read_scalars_gives_a_series_by_step(planar5: Robot, tmp_path: Path) -> 
 
 
 def test_read_scalars_reads_a_file_with_an_entity_per_plot(
-    planar5: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    planar5: Robot, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, notebook_viewer: list[bytes]
 ) -> None:
     """Files of earlier zdpin versions gave each plot an entity of its own (``P/error/eps``, Scalars)."""
     path = tmp_path / "old.rrd"
@@ -793,10 +795,21 @@ def test_read_scalars_reads_a_file_with_an_entity_per_plot(
             send(entity[: -len("series")] + name, indexes=indexes, columns=[scalar_column(values)])
         return None
 
+    log = recorder.recording.log
+
+    def no_series(entity: str, *args: Any, **kwargs: Any) -> None:  # the legends were on each plot's entity
+        if not entity.endswith("/series"):
+            log(entity, *args, **kwargs)
+
     monkeypatch.setattr(recorder.recording, "send_columns", per_plot)
+    monkeypatch.setattr(recorder.recording, "log", no_series)
     result = _run(planar5, _square(planar5), [recorder])
     rrd = Rrd(path)
     assert "/run/series" not in rrd.temporal and "/run/error/eps" in rrd.temporal  # the old layout
+    plotted: set[str] = set()
+    assert list(_runs_and_views(path, plotted)) == ["run"] and not plotted  # shown without our blueprint
+    show_notebook(path, display=False)
+    assert sum(len(b) for b in notebook_viewer) > 0.5 * path.stat().st_size
     steps, values = read_scalars(path, "run/error/eps")
     np.testing.assert_array_equal(steps, np.arange(301))
     np.testing.assert_array_equal(values, result.eps)

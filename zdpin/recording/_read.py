@@ -79,11 +79,16 @@ def read_scalar_rows(rrd_path: str | os.PathLike[str], entity: str) -> int:
     return int(read_scalars(rrd_path, entity)[0].size)
 
 
-def _runs_and_views(rrd_path: str | os.PathLike[str]) -> dict[str, View | None]:
-    """Prefix → camera of its 3-D view (as recorded), for each run of a file."""
+def _runs_and_views(rrd_path: str | os.PathLike[str], plotted: set[str] | None = None) -> dict[str, View | None]:
+    """Prefix → camera of its 3-D view (as recorded), for each run of a file.
+
+    ``plotted``, if given, receives the prefixes whose plots are one ``P/series`` entity.
+    """
     settings, views = [], {}
     for chunk in rr.chunk.RrdReader(Path(rrd_path)).stream():
         path = chunk.entity_path
+        if plotted is not None and path.endswith(f"/{SERIES}"):
+            plotted.add(path.strip("/")[: -len(SERIES) - 1])
         if path.endswith("/settings") and not path.startswith("/__properties"):
             if "TextDocument:text" in chunk.to_record_batch().schema.names:
                 settings.append(path.strip("/")[: -len("/settings")])
@@ -125,8 +130,10 @@ def show_notebook(
 
     reader = rr.chunk.RrdReader(path)
     viewer = Viewer(width=width, height=height, use_global_recording=False)
-    runs = _runs_and_views(path)
-    blueprint = default_blueprint(list(runs), views=runs) if runs else None
+    plotted: set[str] = set()
+    runs = _runs_and_views(path, plotted)
+    # a file of an earlier zdpin (an entity per plot) is shown with the viewer's own layout
+    blueprint = default_blueprint(list(runs), views=runs) if runs and plotted >= set(runs) else None
     for entry in reader.recordings():
         rec = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
         viewer.add_recording(rec, blueprint=blueprint)
