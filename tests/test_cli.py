@@ -190,6 +190,9 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert all(keys <= set(r) for r in records) and len(records) == 16
     assert [r["joint_update"] for r in records] == ["euler"] * 8 + ["second-order"] * 8  # then beyond the chapter
     assert len(runs_in(out_dir / "S1.rrd")) == 4 and len(runs_in(out_dir / "S2.rrd")) == 4
+    for name in ("S1", "S2"):  # the first run's layout, then every run's
+        first, last = blueprint_views(out_dir / f"{name}.rrd")
+        assert len(first) == 1 and len(last) == 4 and first < last
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
     assert pngs == [
         "S1_fig1.3_joints.png",
@@ -199,6 +202,45 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
         "S2_motion.png",
     ]
     assert "chapter" in out and "S2" in out
+
+
+def blueprint_views(rrd: Path) -> list[set[str]]:
+    """The 3-D views' names ("robot · <run>") of each blueprint a recording file holds, fewest first.
+
+    (The reader gives the blueprints in no particular order; each has the views of the runs so far.)
+    """
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(rrd)
+    views = []
+    for store in reader.blueprints():
+        names = set()
+        for chunk in reader.stream(store=store):
+            batch = chunk.to_record_batch()
+            if "ViewBlueprint:display_name" in batch.schema.names:
+                names |= {n[0] for n in batch.column("ViewBlueprint:display_name").to_pylist() if n}
+        views.append({n for n in names if n.startswith("robot · ")})
+    return sorted(views, key=len)
+
+
+def test_a_file_of_several_runs_gets_the_layout_twice(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The first run's layout, and one with every run at the end: not one per run (each has every run's views)."""
+    rrd = tmp_path / "three.rrd"
+    code, _, err = _run(["compare", "--solvers", "tdtzd-u,pinv,newton", "--save", str(rrd), *SHORT], capsys)
+    assert code == 0, err
+    assert blueprint_views(rrd) == [{"robot · tdtzd-u"}, {"robot · tdtzd-u", "robot · pinv", "robot · newton"}]
+    code, _, err = _run(["run", "--save", str(tmp_path / "one.rrd"), *SHORT], capsys)
+    assert code == 0, err
+    assert blueprint_views(tmp_path / "one.rrd") == [{"robot · run"}]  # one run: one layout
+
+
+def test_send_default_blueprint_without_runs_sends_nothing(tmp_path: Path) -> None:
+    from zdpin.recording import close_recording, open_recording, send_default_blueprint
+
+    rec = open_recording(save=tmp_path / "empty.rrd")
+    send_default_blueprint(rec)
+    close_recording(rec)
+    assert blueprint_views(tmp_path / "empty.rrd") == []
 
 
 def test_robots_and_solvers(capsys: pytest.CaptureFixture[str]) -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli import blueprint_views
 from test_recording import Rrd
 
 from zdpin.cli import main
@@ -194,6 +195,8 @@ def test_cli_noise_quick_writes_figures_table_and_one_recording(tmp_path: Path) 
     prefixes = {e.split("/signals")[0] for e in rrd.temporal if "/signals/" in e}
     assert prefixes == {"/runs/S2/S2-constant-plain", "/runs/S2/S2-constant-enhanced"}  # runs with noise
     assert {"/runs/S2/S2-none-plain/series", "/runs/S2/S2-none-enhanced/series"} <= set(rrd.temporal)
+    first, last = blueprint_views(out / "noise.rrd")  # the first run's layout, then every run's
+    assert first == {"robot · S2-none-plain"} and len(last) == 4
 
 
 def test_cli_noise_refuses_unknown_names(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -60,14 +60,16 @@ def cmd_noise(args: argparse.Namespace) -> int:
     rec = None
     sinks = None
     if not args.no_record:
-        from zdpin.recording import Recorder, open_recording
+        from zdpin.recording import Recorder, open_recording, recorded_runs
 
         rec = open_recording(application_id="zdpin", recording_name="noise", save=str(out / RECORDING))
 
         def sinks(job: Any) -> list[Any]:
             # the Panda's meshes (~7 MB) once per arm: drawn in its noise-free plain run only
             draw = job.case.robot.startswith("planar") or (job.noise == kinds[0] and not job.enhanced)
-            return [Recorder(rec, prefix=f"runs/{job.case.name}/{job.label}", robot=draw, path_samples=2000)]
+            prefix = f"runs/{job.case.name}/{job.label}"
+            first = not recorded_runs(rec)  # the layout at the first run and at the end (30 runs: 3 s of layouts)
+            return [Recorder(rec, prefix=prefix, robot=draw, path_samples=2000, blueprint=first)]
 
     outputs = OutputAttempts()
     try:
@@ -76,9 +78,11 @@ def cmd_noise(args: argparse.Namespace) -> int:
         )
     finally:
         if rec is not None:
-            from zdpin.recording import close_recording
+            from zdpin.recording import close_recording, send_default_blueprint
 
             with outputs.attempt("recording", out / RECORDING):
+                if len(recorded_runs(rec)) > 1:
+                    send_default_blueprint(rec)
                 close_recording(rec)
     table = experiment.noise_table(runs)
     with outputs.attempt("table", out / TABLE_MD):

@@ -95,14 +95,14 @@ def _paper_tables(
     for name in SCENARIOS:
         rec = None
         if save_dir is not None:
-            from zdpin.recording import Recorder, open_recording
+            from zdpin.recording import Recorder, open_recording, recorded_runs
 
             rec = open_recording(
                 application_id="zdpin", recording_name=f"paper {name}", save=str(save_dir / f"{name}.rrd")
             )
 
-            def sinks(spec: Any, rec: Any = rec) -> list[Any]:
-                return [Recorder(rec, prefix=f"{spec.solver}_tau{spec.tau:g}")]
+            def sinks(spec: Any, rec: Any = rec) -> list[Any]:  # the layout at the first run and at the end
+                return [Recorder(rec, prefix=f"{spec.solver}_tau{spec.tau:g}", blueprint=not recorded_runs(rec))]
 
         try:
             results = run_scenario(
@@ -110,9 +110,11 @@ def _paper_tables(
             )
         finally:
             if rec is not None:
-                from zdpin.recording import close_recording
+                from zdpin.recording import close_recording, send_default_blueprint
 
                 with outputs.attempt("--save", save_dir / f"{name}.rrd" if save_dir else None):
+                    if len(recorded_runs(rec)) > 1:
+                        send_default_blueprint(rec)
                     close_recording(rec)
         all_results.extend(results)
         if plot_dir is not None:

@@ -154,6 +154,11 @@ def _open_viewer(args: argparse.Namespace, name: str) -> Any:
     )
 
 
+def _live(args: argparse.Namespace) -> bool:
+    """Whether the recording goes to a viewer as it is made (not only to ``--save``)."""
+    return bool(args.spawn or args.connect or args.serve or args.stdout)
+
+
 def _choice_lines(robot: Any, q0: Any) -> list[str]:
     """What the run starts from and why: the tool frame, the reference configuration, q0 in joint terms."""
     from zdpin.control.records import joint_record
@@ -246,7 +251,9 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
             if rec is not None:
                 from zdpin.recording import Recorder
 
-                sinks.append(Recorder(rec, prefix=f"runs/{solver.name}" if len(made) > 1 else "run"))
+                prefix = f"runs/{solver.name}" if len(made) > 1 else "run"
+                # a viewer gets the layout at each run's start; a file once more at the end
+                sinks.append(Recorder(rec, prefix=prefix, blueprint=_live(args) or not results))
             job = Run(robot, path, solver, q0=q, options=opts, sinks=sinks, nullspace=nullspace)
             results.append((solver.name, job.result))  # before it can fail: it holds whatever happens
             try:
@@ -316,9 +323,11 @@ def _write_outputs(
             res.status, res.error = "interrupted", res.error or "stopped before the first step"
     outputs = OutputAttempts()
     if rec is not None:
-        from zdpin.recording import close_recording
+        from zdpin.recording import close_recording, recorded_runs, send_default_blueprint
 
         with outputs.attempt("--save", args.save):
+            if not _live(args) and len(recorded_runs(rec)) > 1:
+                send_default_blueprint(rec)  # every run's views (the runs after the first sent none)
             close_recording(rec)
             if args.save:
                 os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link

@@ -54,7 +54,7 @@ os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_st
 from zdpin.recording._common import APPLICATION_ID, TIME, View, run_label
 from zdpin.recording._meshes import Triangles, collada_triangles, mesh3d, mesh_cache_dir
 from zdpin.recording._read import read_scalar_rows, read_scalars, runs_in, show_notebook
-from zdpin.recording._recorder import Recorder
+from zdpin.recording._recorder import Recorder, send_default_blueprint
 from zdpin.recording._runs import close as close_recording
 from zdpin.recording._runs import is_closed, recorded_runs
 from zdpin.recording._streams import (
@@ -85,5 +85,6 @@ __all__ = [
     "recorded_runs",
     "run_label",
     "runs_in",
+    "send_default_blueprint",
     "show_notebook",
 ]

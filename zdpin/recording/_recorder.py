@@ -114,6 +114,20 @@ class _Thinning:
         return np.flatnonzero(keep)
 
 
+def send_default_blueprint(recording: rr.RecordingStream) -> None:
+    """Send the default blueprint of every run recorded into ``recording`` so far (active and default).
+
+    A :class:`Recorder` sends it when its run starts (``blueprint=True``), so that a viewer shows
+    each run as it comes. Each blueprint has views for every run so far, so a file of many runs
+    pays for them again and again (a 30-run blueprint costs ~0.2 s): record the runs after the
+    first with ``blueprint=False`` and send it once when the last has ended, as ``zdpin compare``,
+    ``paper`` and ``noise`` do for a file.
+    """
+    runs = recorded_runs(recording)
+    if runs:
+        recording.send_blueprint(default_blueprint(list(runs), views=runs), make_active=True, make_default=True)
+
+
 class Recorder(Sink):
     """A sink that streams one run into a Rerun recording, block by block.
 
@@ -122,7 +136,8 @@ class Recorder(Sink):
         prefix: Entity prefix of the run, e.g. ``runs/tdtzd-u``; ``runs/<solver name>`` by default.
             Recorders sharing a recording need distinct prefixes.
         robot: Log the robot's URDF visuals and animate its joints.
-        blueprint: Send the default blueprint (covering every run of the recording) at the start.
+        blueprint: Send the default blueprint (covering every run of the recording) at the start
+            (see :func:`send_default_blueprint` for many runs into one file).
         close: Close the recording's sinks (file, connection) when the run ends; set by
             :meth:`to_file`. Leave it ``False`` when several runs share the recording.
         path_samples: Most points of the static desired-path line strip (one per step up to this).
@@ -269,9 +284,7 @@ class Recorder(Sink):
         self.recording.send_property(self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1]))
         self._last_send = time.perf_counter()
         if self.send_blueprint:
-            self.recording.send_blueprint(
-                default_blueprint(list(runs), views=runs), make_active=True, make_default=True
-            )
+            send_default_blueprint(self.recording)
 
     def on_block(self, block: StepBlock) -> None:
         """Take one block of steps.
