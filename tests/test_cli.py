@@ -235,12 +235,23 @@ def test_a_file_of_several_runs_gets_the_layout_twice(tmp_path: Path, capsys: py
 
 
 def test_send_default_blueprint_without_runs_sends_nothing(tmp_path: Path) -> None:
-    from zdpin.recording import close_recording, open_recording, send_default_blueprint
+    from zdpin.recording import Recorder, close_recording, open_recording, send_default_blueprint
 
     rec = open_recording(save=tmp_path / "empty.rrd")
     send_default_blueprint(rec)
     close_recording(rec)
     assert blueprint_views(tmp_path / "empty.rrd") == []
+    path = tmp_path / "again.rrd"  # nor when the last one sent shows the runs already
+    rec = open_recording(save=path)
+    from test_recording import _run, _square
+
+    from zdpin.robot import load_robot
+
+    robot = load_robot("planar5")
+    _run(robot, _square(robot), [Recorder(rec, "a")], duration=0.01)
+    send_default_blueprint(rec)
+    close_recording(rec)
+    assert blueprint_views(path) == [{"robot · a"}]
 
 
 def test_robots_and_solvers(capsys: pytest.CaptureFixture[str]) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_recording import Rrd
 
 from zdpin.cli import main
 from zdpin.control import Run, RunInfo, RunOptions, RunResult, Sink, StepBlock, run
@@ -410,21 +411,10 @@ def test_a_failing_recorder_send_loses_no_step(planar3: Robot, tmp_path: Path) -
     assert result.status == "interrupted"
     # the plots once each (the send resumed at them), the drawings sent before them not twice
     assert read_scalar_rows(tmp_path / "r.rrd", "runs/pinv/error/eps") == result.steps_done == 200
+    recording = Rrd(tmp_path / "r.rrd")
     for entity in ("trace", "robot/joints/joint1"):
-        steps = _steps_of(tmp_path / "r.rrd", f"/runs/pinv/{entity}")
+        steps = recording.steps(f"runs/pinv/{entity}")
         assert steps.size == np.unique(steps).size > 0, entity
-
-
-def _steps_of(rrd: Path, entity: str) -> np.ndarray:
-    """The times [ns] of an entity's rows in a saved recording."""
-    import pyarrow as pa
-    import rerun as rr
-
-    times = []
-    for chunk in rr.chunk.RrdReader(rrd).stream():
-        if chunk.entity_path == entity and not chunk.is_static:
-            times.extend(chunk.to_record_batch().column("time").cast(pa.int64()).to_pylist())
-    return np.array(times, dtype=np.int64)
 
 
 # -- properties -----------------------------------------------------------------------------------------

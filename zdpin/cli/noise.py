@@ -81,8 +81,7 @@ def cmd_noise(args: argparse.Namespace) -> int:
             from zdpin.recording import close_recording, send_default_blueprint
 
             with outputs.attempt("recording", out / RECORDING):
-                if len(recorded_runs(rec)) > 1:
-                    send_default_blueprint(rec)
+                send_default_blueprint(rec)  # every run's views, unless the first run's layout has them
                 close_recording(rec)
     table = experiment.noise_table(runs)
     with outputs.attempt("table", out / TABLE_MD):

@@ -113,8 +113,7 @@ def _paper_tables(
                 from zdpin.recording import close_recording, send_default_blueprint
 
                 with outputs.attempt("--save", save_dir / f"{name}.rrd" if save_dir else None):
-                    if len(recorded_runs(rec)) > 1:
-                        send_default_blueprint(rec)
+                    send_default_blueprint(rec)  # every run's views, unless the first run's layout has them
                     close_recording(rec)
         all_results.extend(results)
         if plot_dir is not None:

@@ -323,11 +323,10 @@ def _write_outputs(
             res.status, res.error = "interrupted", res.error or "stopped before the first step"
     outputs = OutputAttempts()
     if rec is not None:
-        from zdpin.recording import close_recording, recorded_runs, send_default_blueprint
+        from zdpin.recording import close_recording, send_default_blueprint
 
         with outputs.attempt("--save", args.save):
-            if not _live(args) and len(recorded_runs(rec)) > 1:
-                send_default_blueprint(rec)  # every run's views (the runs after the first sent none)
+            send_default_blueprint(rec)  # every run's views, unless the last layout sent has them
             close_recording(rec)
             if args.save:
                 os.replace(_partial_name(args.save), Path(args.save).resolve())  # a symlink stays a link

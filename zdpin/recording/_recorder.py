@@ -19,7 +19,7 @@ from zdpin.checks import check_count, check_nonneg
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.recording._common import APPLICATION_ID, MARGINS, PLOTS, SERIES, TIME, Array, check_prefix, run_label
-from zdpin.recording._runs import close, is_closed, recorded_runs
+from zdpin.recording._runs import blueprint_runs, close, is_closed, recorded_runs, set_blueprint_runs
 from zdpin.recording._streams import default_blueprint, flush_recording, open_recording
 from zdpin.recording._urdf import JointSet, log_robot
 from zdpin.recording._values import camera, flat, jsonable, nullspace_norm, task_positions
@@ -121,11 +121,12 @@ def send_default_blueprint(recording: rr.RecordingStream) -> None:
     each run as it comes. Each blueprint has views for every run so far, so a file of many runs
     pays for them again and again (a 30-run blueprint costs ~0.2 s): record the runs after the
     first with ``blueprint=False`` and send it once when the last has ended, as ``zdpin compare``,
-    ``paper`` and ``noise`` do for a file.
+    ``paper`` and ``noise`` do for a file. Sends nothing when the last one sent showed these runs.
     """
     runs = recorded_runs(recording)
-    if runs:
+    if runs and blueprint_runs(recording) != runs:
         recording.send_blueprint(default_blueprint(list(runs), views=runs), make_active=True, make_default=True)
+        set_blueprint_runs(recording, runs)
 
 
 class Recorder(Sink):

@@ -16,6 +16,7 @@ from zdpin.recording._common import View
 
 _RUNS_ATTR = "_zdpin_runs"
 _CLOSED_ATTR = "_zdpin_closed"
+_BLUEPRINT_ATTR = "_zdpin_blueprint"  # the runs (and cameras) of the last default blueprint sent
 
 
 _FALLBACK: weakref.WeakKeyDictionary[Any, dict[str, Any]] = weakref.WeakKeyDictionary()
@@ -45,6 +46,16 @@ def recorded_runs(recording: rr.RecordingStream) -> dict[str, View | None]:
         runs = {}
         _set(recording, _RUNS_ATTR, runs)
     return cast("dict[str, View | None]", runs)
+
+
+def blueprint_runs(recording: rr.RecordingStream) -> dict[str, View | None] | None:
+    """The runs (and cameras) the last default blueprint sent into ``recording`` showed (None: none sent)."""
+    return cast("dict[str, View | None] | None", _get(recording, _BLUEPRINT_ATTR))
+
+
+def set_blueprint_runs(recording: rr.RecordingStream, runs: dict[str, View | None]) -> None:
+    """Note that the default blueprint of ``runs`` was sent into ``recording``."""
+    _set(recording, _BLUEPRINT_ATTR, dict(runs))
 
 
 def is_closed(recording: rr.RecordingStream) -> bool:
