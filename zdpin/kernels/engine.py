@@ -17,6 +17,7 @@ import pinocchio as pin
 
 from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
+from zdpin.kernels.chain import pack, run_block
 from zdpin.kernels.diagnostics import COLUMNS, block_diagnostics
 from zdpin.kernels.models import model_for
 from zdpin.kernels.tick import TickSettings, advance, allocate, buffer, correct, start, tick, tick_at, view
@@ -110,6 +111,12 @@ class CompiledTick:
         self._position = self._data.oMf[self._fid].translation  # live views, refreshed by every Jacobian
         self._rotation = self._data.oMf[self._fid].rotation
         self._tick: Callable[..., int] | None = None  # tick's entry point for run_ticks' argument types
+        # the chain for the in-kernel frame Jacobian (kernels.chain): position tasks without a
+        # null-space objective run whole blocks in one call where q + v is Pinocchio's integrate
+        self._chain = pack(robot.model, robot.frame_id) if self.integrates and not self._pose else None
+        self._J6 = np.zeros((6, nv))
+        self._fe = np.zeros(12)
+        self._block: Callable[..., tuple[int, int]] | None = None  # run_block's entry point
 
     def load(self) -> None:
         """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``) now.
@@ -120,7 +127,9 @@ class CompiledTick:
         """
         from zdpin.kernels.warmup import compile_entry_points
 
-        compile_entry_points(("tick", "block_diagnostics"))
+        compile_entry_points(
+            ("tick", "block_diagnostics", "run_block") if self._chain is not None else ("tick", "block_diagnostics")
+        )
 
     @property
     def rows(self) -> int:
@@ -223,7 +232,10 @@ class CompiledTick:
         qk[:] = q
         S[L.INTEG] = 1.0  # the tick adds τθ̇ to qk after its update
         try:
-            _, k, code, before = self._run_ticks(qk, i, count, t, False, z)
+            if z is None and self._chain is not None:
+                k, code, before = self._run_block(i, count)
+            else:
+                _, k, code, before = self._run_ticks(qk, i, count, t, False, z)
         finally:
             S[L.INTEG] = 0.0
         if (k < count and code == L.OK) or (k == count and not integrate_last):  # undo the tick's own step
@@ -231,6 +243,31 @@ class CompiledTick:
             row = int(S[L.ROW]) - 1
             qk[:] = self.buf[row, first : first + self.robot.nq]
         return qk.copy(), k, code, before
+
+    def _run_block(self, i: int, count: int) -> tuple[int, int, float]:
+        """:meth:`run_ticks` from tick i on in one compiled call (:func:`~zdpin.kernels.chain.run_block`).
+
+        q is S's "q" region, stepped by the tick. Returns (the tick it stopped at, its code, the
+        damping flag before it), or (count, 0, 0.0). The J̇ hand-offs come back here, and the block
+        goes on after them.
+        """
+        S, C, qk, J6, fe = self.S, self._chain, self._q, self._J6, self._fe
+        assert C is not None
+        block = self._block
+        if block is None:
+            block = self._block = entry_point(run_block, S, C, qk, np.int64(i), np.int64(count), J6, fe)
+        flags = S.data
+        k = i
+        while True:
+            damping = flags[L.DAMPING]
+            k, code = block(S, C, qk, k, count, J6, fe)
+            if k == count:
+                return count, 0, 0.0
+            if code:
+                code = self._finish(code, qk)
+            if code or flags[L.DAMPING] != damping or flags[L.REANCHORED]:
+                return k, int(code), float(damping)
+            k += 1
 
     def _run_ticks(
         self,

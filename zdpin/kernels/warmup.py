@@ -32,10 +32,11 @@ _STARTED: list[subprocess.Popen[bytes]] = []
 
 def entry_points() -> dict[str, Any]:
     """The kernels that Python calls, by name (numba dispatchers; each is cached with its callees in it)."""
+    from zdpin.kernels.chain import run_block
     from zdpin.kernels.diagnostics import block_diagnostics
     from zdpin.kernels.tick import advance, correct, tick, tick_at
 
-    functions: tuple[Any, ...] = (tick, tick_at, correct, advance, block_diagnostics)
+    functions: tuple[Any, ...] = (tick, tick_at, correct, advance, block_diagnostics, run_block)
     return {fn.py_func.__name__: fn for fn in functions}
 
 
@@ -54,6 +55,7 @@ def signatures() -> dict[str, tuple[Any, ...]]:
         "correct": (vec, mat, vec),
         "advance": (vec, mat, vec),
         "block_diagnostics": (vec, types.int64, types.boolean, mat),
+        "run_block": (vec, vec, vec, types.int64, types.int64, mat, vec),
     }
 
 
