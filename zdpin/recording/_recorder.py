@@ -19,8 +19,9 @@ from zdpin.checks import check_count, check_nonneg
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.recording._common import APPLICATION_ID, MARGINS, PLOTS, SERIES, TIME, Array, check_prefix, run_label
+from zdpin.recording._layouts import send_layout
 from zdpin.recording._runs import blueprint_runs, close, is_closed, recorded_runs, set_blueprint_runs
-from zdpin.recording._streams import default_blueprint, flush_recording, open_recording
+from zdpin.recording._streams import flush_recording, open_recording
 from zdpin.recording._urdf import JointSet, log_robot
 from zdpin.recording._values import camera, flat, jsonable, nullspace_norm, task_positions
 
@@ -122,10 +123,12 @@ def send_default_blueprint(recording: rr.RecordingStream) -> None:
     pays for them again and again (a 30-run blueprint costs ~0.2 s): record the runs after the
     first with ``blueprint=False`` and send it once when the last has ended, as ``zdpin compare``,
     ``paper`` and ``noise`` do for a file. Sends nothing when the last one sent showed these runs.
+    A layout sent before (in this process or an earlier one) is sent again from its chunks, at a
+    third of the cost of building it (:mod:`zdpin.recording._layouts`).
     """
     runs = recorded_runs(recording)
     if runs and blueprint_runs(recording) != runs:
-        recording.send_blueprint(default_blueprint(list(runs), views=runs), make_active=True, make_default=True)
+        send_layout(recording, runs)  # kept from an earlier run where the layout is the same
         set_blueprint_runs(recording, runs)
 
 

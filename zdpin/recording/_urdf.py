@@ -31,6 +31,7 @@ import rerun as rr
 
 from zdpin.errors import ZdpinWarning
 from zdpin.recording._common import Array
+from zdpin.recording._layouts import forget_layouts
 from zdpin.recording._meshes import FORMAT as MESH_FORMAT
 from zdpin.recording._meshes import (
     Triangles,
@@ -290,11 +291,13 @@ _LOADED_MAX = 2
 
 
 def clear_caches() -> None:
-    """Forget the robots read and the mesh files checked: the next run reads and checks them again,
-    as the first run of a new process does (from the mesh and robot caches on disk, which stay)."""
+    """Forget the robots read, the mesh files checked and the layouts kept: the next run reads and
+    checks them again, as the first run of a new process does (from the mesh, robot and layout
+    caches on disk, which stay)."""
     _LOADED.clear()
     _MESH_CHECKED.clear()
     forget_cache_names()
+    forget_layouts()
 
 
 def _load(robot: Robot, frame_prefix: str, progress: bool | None = False) -> _Loaded:
