@@ -202,10 +202,10 @@ class BlockDiagnostics:
             kind = "velocity-scaled" if scaled[i] else "velocity-unscaled"
             events.append(Event(k0 + i, float(t[i]), kind, f"joint velocity command scaled by {scale[i]:.3g}"))
         self.scaling = bool(scaled[-1])
-        # joint limits left / re-entered
-        excess = self.robot.limit_violations(Q)
-        out = excess > 0
-        if np.any(out) or np.any(self.outside):
+        # joint limits left / re-entered (the common case, every joint inside before and now, in 3 passes)
+        if np.any(self.outside) or not np.all((Q >= self.lower) & (Q <= self.upper)):
+            excess = self.robot.limit_violations(Q)
+            out = excess > 0
             self.count += np.count_nonzero(out, axis=0)
             self.worst = np.maximum(self.worst, excess.max(axis=0))
             for j in np.flatnonzero(np.any(out, axis=0) | self.outside):

@@ -265,12 +265,12 @@ class Robot:
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower position limits (nq) [rad or m]; −inf where a coordinate has none (continuous joints)."""
+        """Lower position limits (nq) [rad or m]; −inf where a coordinate has none (continuous joints). Read-only."""
         return self._limits()[0]
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper position limits (nq) [rad or m]; +inf where a coordinate has none."""
+        """Upper position limits (nq) [rad or m]; +inf where a coordinate has none. Read-only."""
         return self._limits()[1]
 
     @property
@@ -280,15 +280,20 @@ class Robot:
         return np.where(v > 0, v, np.inf)
 
     def _limits(self) -> tuple[np.ndarray, np.ndarray]:
-        lo = np.full(self.nq, -np.inf)
-        hi = np.full(self.nq, np.inf)
-        for j in range(1, self.model.njoints):
-            joint = self.model.joints[j]
-            if joint.nq == 1 and joint.nv == 1:  # revolute or prismatic with limits
-                i = joint.idx_q
-                lo[i] = self.model.lowerPositionLimit[i]
-                hi[i] = self.model.upperPositionLimit[i]
-        return lo, hi
+        """(lower, upper), computed once (read-only arrays: every run's limit checks read them)."""
+        found = self.__dict__.get("_limit_arrays")
+        if found is None:
+            lo = np.full(self.nq, -np.inf)
+            hi = np.full(self.nq, np.inf)
+            lower, upper = self.model.lowerPositionLimit, self.model.upperPositionLimit
+            for j in range(1, self.model.njoints):
+                joint = self.model.joints[j]
+                if joint.nq == 1 and joint.nv == 1:  # revolute or prismatic with limits
+                    i = joint.idx_q
+                    lo[i], hi[i] = lower[i], upper[i]
+            lo.flags.writeable = hi.flags.writeable = False
+            found = self.__dict__["_limit_arrays"] = (lo, hi)
+        return found
 
     def neutral(self) -> np.ndarray:
         """Pinocchio's neutral configuration (nq)."""
