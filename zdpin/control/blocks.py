@@ -203,7 +203,7 @@ class BlockDiagnostics:
             events.append(Event(k0 + i, float(t[i]), kind, f"joint velocity command scaled by {scale[i]:.3g}"))
         self.scaling = bool(scaled[-1])
         # joint limits left / re-entered (the common case, every joint inside before and now, in 3 passes)
-        if np.any(self.outside) or not np.all((Q >= self.lower) & (Q <= self.upper)):
+        if np.any(self.outside) or not np.all((self.lower <= Q) & (self.upper >= Q)):
             excess = self.robot.limit_violations(Q)
             out = excess > 0
             self.count += np.count_nonzero(out, axis=0)

@@ -48,7 +48,6 @@ def block_diagnostics(S: np.ndarray, n: int, pinv_error: bool, out: np.ndarray) 
     J = np.empty((m, nv))
     X = np.empty((nv, m))
     JX = np.empty((m, m))
-    XJ = np.empty((nv, nv))
     A = np.empty((m, m))
     W = np.empty(m * nv + m * m + m)  # Jacobi: B (m×n), Q (m×m), σ (m)
     oQ, osig = m * nv, m * nv + m * m
@@ -86,16 +85,15 @@ def block_diagnostics(S: np.ndarray, n: int, pinv_error: bool, out: np.ndarray) 
                 for p in range(m):
                     acc += JX[i, p] * J[p, j]
                 p1 += acc * acc
-        for i in range(nv):
-            for j in range(nv):
-                acc = 0.0
-                for p in range(m):
-                    acc += X[i, p] * J[p, j]
-                XJ[i, j] = acc
-        p4 = 0.0
+        p4 = 0.0  # ‖(XJ)ᵀ − XJ‖: the entries off the diagonal, a pair at a time
         for i in range(nv):
             for j in range(i + 1, nv):
-                d = XJ[j, i] - XJ[i, j]
+                upper = 0.0
+                lower = 0.0
+                for p in range(m):
+                    upper += X[i, p] * J[p, j]
+                    lower += X[j, p] * J[p, i]
+                d = lower - upper
                 p4 += 2.0 * d * d
         for i in range(m):  # A = J Jᵀ, then X J Jᵀ − Jᵀ = X A − Jᵀ (m-term sums instead of n-term)
             for j in range(i, m):

@@ -1,10 +1,12 @@
-""":class:`CompiledTick`: the kernel's tick with its state, one call per control period.
+""":class:`CompiledTick`: the kernel's tick with its state, one call per control period (or per block).
 
 This is what a controller holds for ``engine="numba"``: built from a robot, a solver and the
 tick's settings, with ``reset(q)`` and ``step(q, r_d, rdot_d)`` at a measured configuration. It
 hides the state vector, Pinocchio's calls and the J̇ hand-offs of :mod:`zdpin.kernels.tick`; the
 command is :attr:`qdot` (a view, valid until the next step) and each step's row of the block
 buffer holds the rest (``row()``); :meth:`diagnostics` gives the block's residuals and σ.
+:meth:`run_ticks` runs a block of a run, in one call where the kernels compute the Jacobian
+(:mod:`zdpin.kernels.chain`).
 """
 
 from __future__ import annotations
@@ -119,7 +121,7 @@ class CompiledTick:
         self._block: Callable[..., tuple[int, int]] | None = None  # run_block's entry point
 
     def load(self) -> None:
-        """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``) now.
+        """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``, ``run_block``) now.
 
         Numba loads it from its cache on the first call (about 0.5 s in a new process: numba's own
         set-up, then each kernel) or compiles it (about 20 s) where the cache has none; a run calls
