@@ -692,6 +692,7 @@ def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_noth
     assert names["0"] == []
     shipped = {Path(n).name.split("-")[0] for n in names["1"] if n.startswith("zdpin/kernels/__pycache__/")}
     assert {"tick.tick", "tick.tick_at", "tick.correct", "tick.advance", "diagnostics.block_diagnostics"} <= shipped
+    assert "chain.run_block" in shipped
     code = (
         "import zdpin, zdpin.kernels as k\n"
         "from zdpin.kernels import warmup\n"
@@ -724,6 +725,25 @@ def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_noth
     assert proc.stdout.split()[1:] == ["True", "0"], proc.stdout
     copied = {f.name for f in (tmp_path / "user-cache" / "numba").rglob("*.nb[ic]")}
     assert {Path(n).name for n in names["1"]} <= copied
+
+
+def test_the_kernels_compile_with_numpy_and_numba_alone() -> None:
+    """The build hook's environment has numba and numpy only (pyproject.toml).
+
+    So the entry points, and everything they import, must not need Pinocchio, Rerun or any other
+    dependency (a kernel module that imported Pinocchio left the wheel without its kernels).
+    """
+    code = (
+        "import sys\n"
+        "for name in ('pinocchio', 'rerun', 'scipy', 'trimesh', 'yourdfpy', 'example_robot_data'):\n"
+        "    sys.modules[name] = None  # importing it raises ImportError\n"
+        "from zdpin.kernels.warmup import entry_points, signatures\n"
+        "assert set(entry_points()) == set(signatures())\n"
+        "print(sorted(entry_points()))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], env=_child_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "run_block" in proc.stdout
 
 
 def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore[no-untyped-def]

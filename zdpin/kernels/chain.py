@@ -23,9 +23,9 @@ parent's position in the support (−1: the world), its kind, its velocity index
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
@@ -50,8 +50,11 @@ _JOINT = 18  # parent, kind, v index, R (9), p (3), axis (3)
 _SE3 = 12  # R (9), p (3)
 
 
-def pack(model: pin.Model, frame_id: int) -> np.ndarray:
-    """The chain from the world to frame ``frame_id`` as the vector :func:`frame_jacobian` reads.
+def pack(model: Any, frame_id: int) -> np.ndarray:
+    """The chain from the world to frame ``frame_id`` of the Pinocchio ``model``, as :func:`frame_jacobian` reads it.
+
+    (This module imports neither Pinocchio nor anything beyond numpy and numba: the wheel's build
+    hook compiles the kernels with those alone.)
 
     Raises:
         ConfigError: A joint of the frame's support that is not revolute or prismatic about one axis.
@@ -71,7 +74,7 @@ def pack(model: pin.Model, frame_id: int) -> np.ndarray:
                 f"revolute and prismatic joints about one axis"
             )
         data = joint.createData()
-        joint.calc(data, pin.neutral(model)[joint.idx_q : joint.idx_q + joint.nq])
+        joint.calc(data, np.zeros(joint.nq))  # a revolute or prismatic joint's axis at q = 0
         motion = np.asarray(data.S).ravel()  # (linear, angular) of the joint's one axis
         axis = motion[3:] if kind <= RU else motion[:3]
         placement = model.jointPlacements[j]
