@@ -1,6 +1,6 @@
-"""The kernels' own frame Jacobian (:mod:`zdpin.kernels.chain`) against Pinocchio's.
+"""The kernels' own frame Jacobian and its time variation (:mod:`zdpin.kernels.chain`) against Pinocchio's.
 
-And the block of ticks it runs in one call against the tick-by-tick loop with Pinocchio's Jacobian.
+And the block of ticks they run in one call against the tick-by-tick loop with Pinocchio's J and J̇.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ pytest.importorskip("numba")
 from zdpin.control import RunOptions, RunResult, run
 from zdpin.errors import ConfigError
 from zdpin.kernels import CompiledTick
-from zdpin.kernels.chain import frame_jacobian, pack
+from zdpin.kernels.chain import frame_jacobian, frame_jacobian_dot, pack
 from zdpin.paths import Circle, Line
 from zdpin.robot import Robot, load_robot
 
@@ -82,6 +82,22 @@ def test_the_chain_jacobian_is_pinocchios_for_prismatic_and_unaligned_joints(mix
     assert {"JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"} <= set(kinds)
     worst_j, worst_p = _worst(mixed)
     assert worst_j <= 1e-14 and worst_p <= 1e-14, (worst_j, worst_p)
+
+
+@pytest.mark.parametrize("name", ["planar5", "panda", "ur5", "xarm7", "mixed"])
+def test_the_chain_jacobian_time_variation_is_pinocchios(name: str, mixed: Robot) -> None:
+    robot = mixed if name == "mixed" else load_robot(name)
+    C = pack(robot.model, robot.frame_id)
+    J6, fe, Jd6 = np.zeros((6, robot.nv)), np.zeros(12), np.zeros((6, robot.nv))
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q, v = rng.uniform(-2.0, 2.0, robot.nq), rng.uniform(-2.0, 2.0, robot.nv)
+        frame_jacobian(C, q, J6, fe)
+        frame_jacobian_dot(C, v, J6, fe, Jd6)
+        pin.computeJointJacobiansTimeVariation(robot.model, robot.data, q, v)
+        pin.updateFramePlacement(robot.model, robot.data, robot.frame_id)
+        expected = pin.getFrameJacobianTimeVariation(robot.model, robot.data, robot.frame_id, LWA)
+        np.testing.assert_allclose(Jd6, expected, rtol=0, atol=1e-14 * max(1.0, float(np.abs(expected).max())))
 
 
 def test_the_chain_refuses_other_joints(kinova: Robot) -> None:

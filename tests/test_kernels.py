@@ -7,12 +7,15 @@ own pieces (the update, the block diagnostics, SO(3), :class:`CompiledTick`) and
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import subprocess
 import sys
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -369,13 +372,35 @@ def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None
 # -- CompiledTick: the controller's handle ------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def _tick_by_tick(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Runs whose CompiledTick calls Pinocchio for J (and J̇) every tick, as without kernels.chain."""
+    init = CompiledTick.__init__
+
+    def without_chain(self: CompiledTick, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        self._chain = None
+
+    with monkeypatch.context() as m:
+        m.setattr(CompiledTick, "__init__", without_chain)
+        yield
+
+
 @pytest.mark.parametrize(
     ("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "euler"), ("edtzd-k", "second-order")]
 )
-def test_compiled_tick_driven_as_a_loop_is_the_numba_run(solver: str, joint_update: str, panda: Robot) -> None:
+def test_compiled_tick_driven_as_a_loop_is_the_numba_run(
+    solver: str, joint_update: str, panda: Robot, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The loop a user writes around ``CompiledTick.step`` is the run's tick-by-tick loop, bit for bit.
+
+    Both take Pinocchio's J and J̇. (The run's blocks in one call, with the kernel's own J and J̇, are
+    held to that loop in tests/test_chain.py.)
+    """
     path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
     options = _options(duration=0.25, kappa=10.0, block=1000, joint_update=joint_update)
-    ref = _numba(panda, path, solver, options)
+    with _tick_by_tick(monkeypatch):
+        ref = _numba(panda, path, solver, options)
     N = options.steps
     settings = TickSettings(tau=TAU, steps=N, kappa=10.0, second_order=joint_update == "second-order")
     ct = CompiledTick(panda, make_solver(solver, tau=TAU), settings, block=N + 1)
@@ -482,13 +507,18 @@ def test_entry_point_skips_numbas_dispatch_only_for_c_contiguous_arguments() -> 
 
 
 @pytest.mark.parametrize("solver", ["tdtzd-u", "edtzd-k"])
-def test_integrate_in_the_tick_is_pinocchios_bit_for_bit(solver: str, planar5: Robot, panda: Robot) -> None:
-    # a 0.25 m circle on the Panda re-anchors: run_ticks stops after an integrated tick and undoes it
+def test_integrate_in_the_tick_is_pinocchios_bit_for_bit(
+    solver: str, planar5: Robot, panda: Robot, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a 0.25 m circle on the Panda re-anchors: run_ticks stops after an integrated tick and undoes it.
+    # Both tick by tick with Pinocchio's J and J̇, so that only the integrate differs (the kernel's own
+    # J and J̇ of the integrating run's blocks are held to this loop in tests/test_chain.py)
     for robot, radius in ((planar5, 0.1), (panda, 0.25)):
         path = Circle(robot.fk(robot.q_reference), radius, 3.0)
         settings = TickSettings(tau=TAU, steps=1500, kappa=10.0, reanchor_every=50)
-        a, stops_a, in_a = _drive(robot, path, solver, settings, 1500, integrate=False)
-        b, stops_b, in_b = _drive(robot, path, solver, settings, 1500, integrate=None)
+        with _tick_by_tick(monkeypatch):
+            a, stops_a, in_a = _drive(robot, path, solver, settings, 1500, integrate=False)
+            b, stops_b, in_b = _drive(robot, path, solver, settings, 1500, integrate=None)
         assert (in_a, in_b) == (False, True) and len(a) == 1501
         np.testing.assert_array_equal(a, b)
         assert stops_a == stops_b and stops_a[-1][1] == L.LAST_STEP

@@ -4,9 +4,8 @@ Pinocchio computes f, J, J̇ and ``integrate``; one compiled call per step does 
 estimate of every model (``docs/theory.md#models``), the command θ̇ = X(ṙ_d + κε) + (I − XJ)z,
 velocity scaling, the divergence and singularity screens, the damped fallback, the buffer row
 and the model's update; one call per block computes the diagnostics. For a position task on a
-chain of revolute and prismatic joints without a null-space objective, the kernels compute f and J
-as well (:mod:`zdpin.kernels.chain`, Pinocchio's arithmetic) and q + τθ̇, and a block of ticks is
-one call.
+chain of revolute and prismatic joints without a null-space objective, the kernels compute f, J
+and J̇ as well (:mod:`zdpin.kernels.chain`) and q + τθ̇, and a block of ticks is one call.
 
 Runs use them through ``zdpin.run(..., options=RunOptions(engine="numba"))`` (or ``"auto"``), a
 controller through ``Controller(..., engine="numba")``; this package is their implementation:

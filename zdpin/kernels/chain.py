@@ -1,23 +1,26 @@
-"""The frame Jacobian of a revolute/prismatic chain inside the kernels, as Pinocchio computes it.
+"""The frame Jacobian of a revolute/prismatic chain and its time variation inside the kernels.
 
 For a chain whose joints all integrate as q + v (:func:`~zdpin.kernels.engine.additive_chain`), the
-tick's Pinocchio call ``computeFrameJacobian(model, data, q, frame, LOCAL_WORLD_ALIGNED)`` is done
+tick's Pinocchio calls ``computeFrameJacobian(model, data, q, frame, LOCAL_WORLD_ALIGNED)`` and
+(for the J̇-known models and the second-order update) ``getFrameJacobianTimeVariation`` are done
 here instead, so that a whole block of ticks runs in one compiled call (:func:`run_block`, used by
 :meth:`~zdpin.kernels.CompiledTick.run_ticks` for position tasks without a null-space objective).
 
-The arithmetic follows Pinocchio's, operation by operation: per joint of the frame's support,
-``liMi = jointPlacement · M(q)`` (an axis-aligned joint's rotation from cos and sin alone, an
-unaligned axis by Pinocchio's ``toRotationMatrix``), ``oMi = oMparent · liMi`` (``R₁R₂``,
-``R₁p₂ + p₁``), then the frame ``oMf = oMi · placement`` and each joint's column in the frame's origin (ω = R a,
-v = (p − p_f) × ω; a prismatic joint v = R a, ω = 0). The rotation products sum in the order
-Eigen's vectorised product does (rows 0 and 1 left to right, row 2 the last two first). Measured
-against pin 4.1 here: bit for bit on the Panda, UR3/5/10, z1, TALOS's arm and the planar arms;
-within a few units in the last place on the xArm7 and SO-101 (a joint placement of Pinocchio's
-there rounds otherwise; the tests hold every arm to 1e-14).
+The Jacobian's arithmetic follows Pinocchio's, operation by operation: per joint of the frame's
+support, ``liMi = jointPlacement · M(q)`` (an axis-aligned joint's rotation from cos and sin alone,
+an unaligned axis by Pinocchio's ``toRotationMatrix``), ``oMi = oMparent · liMi`` (``R₁R₂``,
+``R₁p₂ + p₁``), then the frame ``oMf = oMi · placement`` and each joint's column in the frame's
+origin (ω = R a, v = (p − p_f) × ω; a prismatic joint v = R a, ω = 0). The rotation products sum
+in the order Eigen's vectorised product does (rows 0 and 1 left to right, row 2 the last two
+first). Measured against pin 4.1 here: bit for bit on the Panda, UR3/5/10, z1, TALOS's arm and the
+planar arms; within a few units in the last place on the xArm7 and SO-101 (Pinocchio's liMi of a
+joint there rounds otherwise). J̇ (:func:`frame_jacobian_dot`) is the time derivative of those
+columns, to rounding (Pinocchio computes it by another recursion); the tests hold both to 1e-14.
 
-The chain is packed into one float64 vector (:func:`pack`): a header, then per support joint its
-parent's position in the support (−1: the world), its kind, its velocity index, its placement
-(R row-major, p) and its axis; then the frame's placement; then room for each joint's oMi.
+This module imports nothing beyond numpy and numba (the wheel's build hook compiles the kernels
+with those alone). The chain is packed into one float64 vector (:func:`pack`): a header, then per
+support joint its parent's position in the support (−1: the world), its kind, its velocity index,
+its placement (R row-major, p) and its axis; then the frame's placement; then room for each joint's oMi.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 from zdpin.errors import ConfigError
 from zdpin.kernels import layout as L  # noqa: N812 (the index constants read as L.NAME)
 from zdpin.kernels._jit import inner, njit
-from zdpin.kernels.tick import tick
+from zdpin.kernels.tick import advance, correct, tick
 
 #: Joint kinds: revolute about x, y, z, about another axis; prismatic along x, y, z, another axis.
 RX, RY, RZ, RU, PX, PY, PZ, PU = range(8)
@@ -52,9 +55,6 @@ _SE3 = 12  # R (9), p (3)
 
 def pack(model: Any, frame_id: int) -> np.ndarray:
     """The chain from the world to frame ``frame_id`` of the Pinocchio ``model``, as :func:`frame_jacobian` reads it.
-
-    (This module imports neither Pinocchio nor anything beyond numpy and numba: the wheel's build
-    hook compiles the kernels with those alone.)
 
     Raises:
         ConfigError: A joint of the frame's support that is not revolute or prismatic about one axis.
@@ -210,19 +210,100 @@ def frame_jacobian(C: np.ndarray, q: np.ndarray, J6: np.ndarray, fe: np.ndarray)
     fe[0], fe[1], fe[2] = pf0, pf1, pf2
 
 
+@inner
+def _axis(C: np.ndarray, oj: int, col: int, J6: np.ndarray) -> tuple[float, float, float]:
+    """A support joint's axis in the world, from :func:`frame_jacobian`'s J6 (ω, or v of a prismatic column)."""
+    r = 0 if int(C[oj + 1]) >= PX else 3
+    return J6[r, col], J6[r + 1, col], J6[r + 2, col]
+
+
+@inner
+def _velocity(
+    C: np.ndarray, v: np.ndarray, J6: np.ndarray, upto: int, x: float, y: float, z: float
+) -> tuple[float, float, float]:
+    """The velocity of the point (x, y, z) carried by the link after the first ``upto`` support joints.
+
+    Σ over those joints of ω_t × (point − p_t) q̇_t (revolute) or a_t q̇_t (prismatic).
+    """
+    ow = _HEAD + int(C[0]) * _JOINT + _SE3
+    vx = vy = vz = 0.0
+    for t in range(upto):
+        oj = _HEAD + t * _JOINT
+        col = int(C[oj + 2])
+        a0, a1, a2 = _axis(C, oj, col, J6)
+        qd = v[col]
+        if int(C[oj + 1]) >= PX:
+            vx, vy, vz = vx + a0 * qd, vy + a1 * qd, vz + a2 * qd
+            continue
+        om = ow + t * _SE3
+        d0, d1, d2 = x - C[om + 9], y - C[om + 10], z - C[om + 11]
+        vx += (a1 * d2 - a2 * d1) * qd
+        vy += (a2 * d0 - a0 * d2) * qd
+        vz += (a0 * d1 - a1 * d0) * qd
+    return vx, vy, vz
+
+
+@njit
+def frame_jacobian_dot(C: np.ndarray, v: np.ndarray, J6: np.ndarray, fe: np.ndarray, Jd6: np.ndarray) -> None:
+    """Jd6 (6 × nv) = dJ/dt of the frame's LOCAL_WORLD_ALIGNED Jacobian at joint velocity v.
+
+    Reads what :func:`frame_jacobian` left at this configuration (J6, the frame's position in fe,
+    the joints' oMi in C). Per column: ω̇ = Ω × ω, with Ω the angular velocity of the joint's link,
+    and the linear row d/dt[(p − p_f) × ω] = (ṗ − ṗ_f) × ω + (p − p_f) × ω̇ (a prismatic column: Ω × a).
+    """
+    n, nv = int(C[0]), int(C[1])
+    ow = _HEAD + n * _JOINT + _SE3
+    for r in range(6):
+        for j in range(nv):
+            Jd6[r, j] = 0.0
+    pf0, pf1, pf2 = fe[0], fe[1], fe[2]
+    vf0, vf1, vf2 = _velocity(C, v, J6, n, pf0, pf1, pf2)
+    o0 = o1 = o2 = 0.0  # Ω of the link before joint s
+    for s in range(n):
+        oj = _HEAD + s * _JOINT
+        col = int(C[oj + 2])
+        a0, a1, a2 = _axis(C, oj, col, J6)
+        e0, e1, e2 = o1 * a2 - o2 * a1, o2 * a0 - o0 * a2, o0 * a1 - o1 * a0  # Ω × a
+        if int(C[oj + 1]) >= PX:
+            Jd6[0, col], Jd6[1, col], Jd6[2, col] = e0, e1, e2
+            continue
+        om = ow + s * _SE3
+        p0, p1, p2 = C[om + 9], C[om + 10], C[om + 11]
+        u0, u1, u2 = _velocity(C, v, J6, s, p0, p1, p2)
+        u0, u1, u2 = u0 - vf0, u1 - vf1, u2 - vf2
+        r0, r1, r2 = p0 - pf0, p1 - pf1, p2 - pf2
+        Jd6[0, col] = (u1 * a2 - u2 * a1) + (r1 * e2 - r2 * e1)
+        Jd6[1, col] = (u2 * a0 - u0 * a2) + (r2 * e0 - r0 * e2)
+        Jd6[2, col] = (u0 * a1 - u1 * a0) + (r0 * e1 - r1 * e0)
+        Jd6[3, col], Jd6[4, col], Jd6[5, col] = e0, e1, e2
+        qd = v[col]
+        o0, o1, o2 = o0 + a0 * qd, o1 + a1 * qd, o2 + a2 * qd
+
+
 @njit
 def run_block(
-    S: np.ndarray, C: np.ndarray, q: np.ndarray, i: int, count: int, J6: np.ndarray, fe: np.ndarray
+    S: np.ndarray, C: np.ndarray, q: np.ndarray, i: int, count: int, J6: np.ndarray, fe: np.ndarray, Jd6: np.ndarray
 ) -> tuple[int, int]:
-    """Ticks i … count − 1 with the chain's Jacobian, q stepped in the tick (``S[INTEG]`` set).
+    """Ticks i … count − 1 with the chain's Jacobian (and J̇), q stepped in the tick (``S[INTEG]`` set).
 
-    Stops at the first tick whose code is not OK, that changed the damping flag or that re-anchored:
-    returns (its index, its code); else (count, OK). ``fe`` holds 12 floats (the frame's oMf).
+    The J̇ hand-offs (the second-order correction, the J̇-known models' update) are done here with
+    :func:`frame_jacobian_dot`, as the caller's loop does them with Pinocchio's. Stops at the first
+    tick whose code is not OK, that changed the damping flag or that re-anchored: returns (its
+    index, its code); else (count, OK). ``fe`` holds 12 floats (the frame's oMf), ``Jd6`` is 6 × nv.
     """
     damping = S[L.DAMPING]
+    ov, nv = int(S[L.O_V]), int(S[L.NV])
+    v = S[ov : ov + nv]  # θ̇⁰ for the correction, θ̇_k for the update (written by the tick)
     for k in range(i, count):
         frame_jacobian(C, q, J6, fe)
         code = tick(S, J6, fe, q)
+        while code == L.NEED_CORRECTION:
+            frame_jacobian_dot(C, v, J6, fe, Jd6)
+            code = correct(S, Jd6, q)
+        if code == L.NEED_JDOT:
+            frame_jacobian_dot(C, v, J6, fe, Jd6)
+            advance(S, Jd6, q)
+            code = L.OK
         if code != L.OK or S[L.DAMPING] != damping or S[L.REANCHORED] != 0.0:
             return k, code
     return count, L.OK

@@ -117,6 +117,7 @@ class CompiledTick:
         # null-space objective run whole blocks in one call where q + v is Pinocchio's integrate
         self._chain = pack(robot.model, robot.frame_id) if self.integrates and not self._pose else None
         self._J6 = np.zeros((6, nv))
+        self._Jd6 = np.zeros((6, nv))
         self._fe = np.zeros(12)
         self._block: Callable[..., tuple[int, int]] | None = None  # run_block's entry point
 
@@ -249,20 +250,19 @@ class CompiledTick:
     def _run_block(self, i: int, count: int) -> tuple[int, int, float]:
         """:meth:`run_ticks` from tick i on in one compiled call (:func:`~zdpin.kernels.chain.run_block`).
 
-        q is S's "q" region, stepped by the tick. Returns (the tick it stopped at, its code, the
-        damping flag before it), or (count, 0, 0.0). The J̇ hand-offs come back here, and the block
-        goes on after them.
+        q is S's "q" region, stepped by the tick; the kernel does the J̇ hand-offs too. Returns
+        (the tick it stopped at, its code, the damping flag before it), or (count, 0, 0.0).
         """
-        S, C, qk, J6, fe = self.S, self._chain, self._q, self._J6, self._fe
+        S, C, qk, J6, fe, Jd6 = self.S, self._chain, self._q, self._J6, self._fe, self._Jd6
         assert C is not None
         block = self._block
         if block is None:
-            block = self._block = entry_point(run_block, S, C, qk, np.int64(i), np.int64(count), J6, fe)
+            block = self._block = entry_point(run_block, S, C, qk, np.int64(i), np.int64(count), J6, fe, Jd6)
         flags = S.data
         k = i
         while True:
             damping = flags[L.DAMPING]
-            k, code = block(S, C, qk, k, count, J6, fe)
+            k, code = block(S, C, qk, k, count, J6, fe, Jd6)
             if k == count:
                 return count, 0, 0.0
             if code:

@@ -11,8 +11,8 @@ Per step the caller (the loop or a controller) does only what Pinocchio must do:
     q = pin.integrate(model, q, dq)        # dq = τθ̇_k, S's "dq" region (or in the kernel: settings.integrate)
 
 :func:`zdpin.kernels.chain.run_block` runs this loop itself for a block of ticks where the kernels
-compute J6 and f too (a position task on a revolute/prismatic chain, no null-space objective),
-returning to the caller only for the J̇ hand-offs and the ticks that report something.
+compute J6, f and J̇ too (a position task on a revolute/prismatic chain, no null-space objective),
+returning to the caller only at the ticks that report something.
 
 ``tick`` and ``correct`` return :data:`~zdpin.kernels.layout.OK`, ``NEED_JDOT``,
 ``NEED_CORRECTION`` (at most twice a step: the command, and the damped one if the fallback starts),

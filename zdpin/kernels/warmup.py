@@ -55,7 +55,7 @@ def signatures() -> dict[str, tuple[Any, ...]]:
         "correct": (vec, mat, vec),
         "advance": (vec, mat, vec),
         "block_diagnostics": (vec, types.int64, types.boolean, mat),
-        "run_block": (vec, vec, vec, types.int64, types.int64, mat, vec),
+        "run_block": (vec, vec, vec, types.int64, types.int64, mat, vec, mat),
     }
 
 
