@@ -13,7 +13,7 @@ medians (time = start + per step × steps) gives the per-process start, the cost
 run length beyond which numba's process is the shorter one.
 
 The same process's start is then taken apart: importing numba, the first kernel loaded from the
-cache (numba's own setup comes with it), the other four.
+cache (numba's own setup comes with it), the other entry points.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ for name in order:
     fns[name].compile(sig[name])
     times.append(time.perf_counter() - t)
 misses = sum(sum(fn.stats.cache_misses.values()) for fn in fns.values())
-print(json.dumps({"import numba": t1 - t0, "first kernel": times[0], "other four": sum(times[1:]), "misses": misses}))
+print(json.dumps({"import numba": t1 - t0, "first kernel": times[0], "the others": sum(times[1:]), "misses": misses}))
 """
 
 
@@ -150,7 +150,7 @@ def main() -> None:
     if any(p["misses"] for p in parts):
         print("\n(the parts' process compiled the kernels: the cache is not filled, so these are not loads)")
     print("\nThe numba engine's start in a new process (wall [s], median [min-max]):")
-    for key in ("import numba", "first kernel", "other four"):
+    for key in ("import numba", "first kernel", "the others"):
         print(f"  {key:13s} {spread([p[key] for p in parts])}")
 
 
