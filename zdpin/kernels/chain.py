@@ -57,7 +57,8 @@ def pack(model: Any, frame_id: int) -> np.ndarray:
     """The chain from the world to frame ``frame_id`` of the Pinocchio ``model``, as :func:`frame_jacobian` reads it.
 
     Raises:
-        ConfigError: A joint of the frame's support that is not revolute or prismatic about one axis.
+        ConfigError: A joint of the frame's support that is not revolute or prismatic about one axis,
+            or whose q and v indices differ (other joints in the model).
     """
     parent = int(model.frames[frame_id].parentJoint)
     support = [int(j) for j in model.supports[parent] if int(j) > 0]
@@ -72,6 +73,11 @@ def pack(model: Any, frame_id: int) -> np.ndarray:
             raise ConfigError(
                 f"joint {model.names[j]!r} is a {joint.shortname()}: the kernel's chain takes only "
                 f"revolute and prismatic joints about one axis"
+            )
+        if joint.idx_q != joint.idx_v:  # a joint of more coordinates (continuous, ...) comes before it
+            raise ConfigError(
+                f"joint {model.names[j]!r} has q index {joint.idx_q} and v index {joint.idx_v}: the kernel's "
+                f"chain needs a model whose joints are all revolute or prismatic about one axis"
             )
         data = joint.createData()
         joint.calc(data, np.zeros(joint.nq))  # a revolute or prismatic joint's axis at q = 0
