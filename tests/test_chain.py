@@ -5,6 +5,8 @@ And the block of ticks they run in one call against the tick-by-tick loop with P
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,32 +26,32 @@ from zdpin.robot import Robot, load_robot
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 #: Prismatic joints along z and along another axis, revolute joints about x, y and another axis,
-#: each behind a placement with a rotation of its own.
-MIXED_URDF = """<robot name="mixed">
-  <link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="tool"/>
-  <joint name="j1" type="prismatic"><parent link="base"/><child link="a"/>
-    <origin xyz="0.1 0.2 0.3" rpy="0.3 -0.2 0.5"/><axis xyz="0 0 1"/>
-    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
-  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/>
-    <origin xyz="0.3 0 0.1" rpy="1.0 0.2 -0.4"/><axis xyz="0.3 0.5 0.8"/>
-    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-  <joint name="j3" type="prismatic"><parent link="b"/><child link="c"/>
-    <origin xyz="0 0.2 0.1" rpy="0 0.7 0"/><axis xyz="0.6 -0.8 0"/>
-    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
-  <joint name="j4" type="revolute"><parent link="c"/><child link="d"/>
-    <origin xyz="0.2 0.1 0" rpy="-0.5 0 1.2"/><axis xyz="1 0 0"/>
-    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-  <joint name="j5" type="revolute"><parent link="d"/><child link="tool"/>
-    <origin xyz="0.1 0.1 0.1" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-</robot>
-"""
+#: each behind a placement with a rotation of its own: (type, origin xyz, origin rpy, axis).
+MIXED_JOINTS = [
+    ("prismatic", "0.1 0.2 0.3", "0.3 -0.2 0.5", "0 0 1"),
+    ("revolute", "0.3 0 0.1", "1.0 0.2 -0.4", "0.3 0.5 0.8"),
+    ("prismatic", "0 0.2 0.1", "0 0.7 0", "0.6 -0.8 0"),
+    ("revolute", "0.2 0.1 0", "-0.5 0 1.2", "1 0 0"),
+    ("revolute", "0.1 0.1 0.1", "0 0 0", "0 1 0"),
+]
+
+
+def _mixed_urdf() -> str:
+    links = ["base", *(f"l{i}" for i in range(1, len(MIXED_JOINTS))), "tool"]
+    joints = [
+        f'<joint name="j{i + 1}" type="{kind}"><parent link="{links[i]}"/><child link="{links[i + 1]}"/>'
+        f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>'
+        f'<limit lower="{-1 if kind == "prismatic" else -3}" upper="{1 if kind == "prismatic" else 3}" '
+        'effort="1" velocity="1"/></joint>'
+        for i, (kind, xyz, rpy, axis) in enumerate(MIXED_JOINTS)
+    ]
+    return '<robot name="mixed">' + "".join(f'<link name="{n}"/>' for n in links) + "".join(joints) + "</robot>\n"
 
 
 @pytest.fixture(scope="module")
 def mixed(tmp_path_factory: pytest.TempPathFactory) -> Robot:
     path = Path(tmp_path_factory.mktemp("mixed")) / "mixed.urdf"
-    path.write_text(MIXED_URDF, encoding="utf-8")
+    path.write_text(_mixed_urdf(), encoding="utf-8")
     return load_robot(str(path))
 
 
@@ -117,6 +119,20 @@ def test_the_chain_runs_position_tasks_of_additive_chains_only(panda: Robot, kin
     assert CompiledTick(panda, solver, TickSettings(tau=1e-3, steps=10), integrate=False)._chain is None
 
 
+@contextlib.contextmanager
+def tick_by_tick(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """CompiledTicks made inside it call Pinocchio for J (and J̇) every tick, as without this module."""
+    init = CompiledTick.__init__
+
+    def without_chain(self: CompiledTick, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        self._chain = None
+
+    with monkeypatch.context() as m:
+        m.setattr(CompiledTick, "__init__", without_chain)
+        yield
+
+
 def _run(robot: Robot, path: Any, solver: str, chain: bool, monkeypatch: pytest.MonkeyPatch, **kw: Any) -> RunResult:
     """A numba run, the block of ticks in one call (``chain``) or tick by tick with Pinocchio's Jacobian."""
     calls = []
@@ -126,16 +142,10 @@ def _run(robot: Robot, path: Any, solver: str, chain: bool, monkeypatch: pytest.
         calls.append(i)
         return block(self, i, count)
 
-    init = CompiledTick.__init__
-
-    def without(self: CompiledTick, *args: Any, **kwargs: Any) -> None:
-        init(self, *args, **kwargs)
-        self._chain = None
-
-    with monkeypatch.context() as m:
+    with monkeypatch.context() as m, contextlib.ExitStack() as stack:
         m.setattr(CompiledTick, "_run_block", counted)
         if not chain:
-            m.setattr(CompiledTick, "__init__", without)
+            stack.enter_context(tick_by_tick(monkeypatch))
         result = run(robot, path, solver, options=RunOptions(progress=False, engine="numba", **kw))
     assert bool(calls) == chain
     return result

@@ -7,20 +7,19 @@ own pieces (the update, the block diagnostics, SO(3), :class:`CompiledTick`) and
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import subprocess
 import sys
 import warnings
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
 pytest.importorskip("numba")
+
+from test_chain import tick_by_tick
 
 from zdpin import diagnostics
 from zdpin.control import RunOptions, RunResult, run
@@ -372,20 +371,6 @@ def test_second_order_update_through_the_damped_fallback(planar3: Robot) -> None
 # -- CompiledTick: the controller's handle ------------------------------------------------------------
 
 
-@contextlib.contextmanager
-def _tick_by_tick(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """Runs whose CompiledTick calls Pinocchio for J (and J̇) every tick, as without kernels.chain."""
-    init = CompiledTick.__init__
-
-    def without_chain(self: CompiledTick, *args: Any, **kwargs: Any) -> None:
-        init(self, *args, **kwargs)
-        self._chain = None
-
-    with monkeypatch.context() as m:
-        m.setattr(CompiledTick, "__init__", without_chain)
-        yield
-
-
 @pytest.mark.parametrize(
     ("solver", "joint_update"), [("tdtzd-u", "euler"), ("edtzd-k", "euler"), ("edtzd-k", "second-order")]
 )
@@ -399,7 +384,7 @@ def test_compiled_tick_driven_as_a_loop_is_the_numba_run(
     """
     path = Circle(panda.fk(panda.q_reference), 0.1, 2.0)
     options = _options(duration=0.25, kappa=10.0, block=1000, joint_update=joint_update)
-    with _tick_by_tick(monkeypatch):
+    with tick_by_tick(monkeypatch):
         ref = _numba(panda, path, solver, options)
     N = options.steps
     settings = TickSettings(tau=TAU, steps=N, kappa=10.0, second_order=joint_update == "second-order")
@@ -516,7 +501,7 @@ def test_integrate_in_the_tick_is_pinocchios_bit_for_bit(
     for robot, radius in ((planar5, 0.1), (panda, 0.25)):
         path = Circle(robot.fk(robot.q_reference), radius, 3.0)
         settings = TickSettings(tau=TAU, steps=1500, kappa=10.0, reanchor_every=50)
-        with _tick_by_tick(monkeypatch):
+        with tick_by_tick(monkeypatch):
             a, stops_a, in_a = _drive(robot, path, solver, settings, 1500, integrate=False)
             b, stops_b, in_b = _drive(robot, path, solver, settings, 1500, integrate=None)
         assert (in_a, in_b) == (False, True) and len(a) == 1501
