@@ -293,6 +293,7 @@ def test_the_robot_cache_keeps_the_most_recently_used_files(tmp_path: Path) -> N
     import os
 
     from zdpin.recording import _urdf
+    from zdpin.recording._cachefiles import prune
 
     n = _urdf.ROBOT_FILES + 4
     for i in range(n):
@@ -301,7 +302,7 @@ def test_the_robot_cache_keeps_the_most_recently_used_files(tmp_path: Path) -> N
             f.write_text("x")
             os.utime(f, ns=(i * 10**9, i * 10**9))
     (tmp_path / ".robot00.123.tmp.rrd").write_text("being written")
-    _urdf._prune(tmp_path)
+    prune(tmp_path, ".rrd", _urdf.ROBOT_FILES)  # as _write_robot_file calls it
     left = sorted(f.name for f in tmp_path.glob("robot*.rrd"))
     assert left == [f"robot{i:02d}.rrd" for i in range(4, n)]
     assert sorted(f.stem for f in tmp_path.glob("robot*.json")) == [f.removesuffix(".rrd") for f in left]

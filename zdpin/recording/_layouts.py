@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
 import tempfile
 import warnings
@@ -30,6 +29,7 @@ from typing import Any
 
 import rerun as rr
 
+from zdpin.recording._cachefiles import mark_used, prune, recorded_chunks, write_record
 from zdpin.recording._common import View
 from zdpin.recording._meshes import mesh_cache_dir
 
@@ -98,20 +98,18 @@ def _chunks_of(data: bytes, folder: Path | None = None) -> list[rr.chunk.Chunk]:
             os.unlink(name)
 
 
-def _read(file: Path, record: dict[str, int] | None = None) -> list[rr.chunk.Chunk]:
-    """The blueprint chunks of ``file``; with ``record`` (its bytes and chunks), only if it has them all.
+def _read(file: Path, expected: int | None = None) -> list[rr.chunk.Chunk]:
+    """The blueprint chunks of ``file``; with ``expected`` (its recorded number), only if it has them all.
 
     Raises:
-        ValueError: Not the recorded size or number of chunks (a file cut short, say).
+        ValueError: Not the recorded number of chunks (a file cut short, say).
     """
-    if record is not None and file.stat().st_size != record["bytes"]:
-        raise ValueError(f"{file} is not whole")
     with warnings.catch_warnings():  # a damaged file (no footer) is built again, not warned about
         warnings.simplefilter("ignore")
         reader = rr.chunk.RrdReader(file)
         (store,) = reader.blueprints()
         chunks = list(reader.stream(store=store))
-    if record is not None and len(chunks) != record["chunks"]:
+    if expected is not None and len(chunks) != expected:
         raise ValueError(f"{file} is not whole")
     return chunks
 
@@ -135,31 +133,26 @@ def _keep(key: str, chunks: list[rr.chunk.Chunk]) -> None:
 
 
 def _write(file: Path, data: bytes, chunks: int) -> None:
-    """Keep ``data`` in ``file``, and its size and number of chunks beside it (``.json``).
+    """Keep ``data`` in ``file``, and its record beside it (:mod:`._cachefiles`).
 
     Each is written whole or not at all; a folder that cannot be written is left alone.
     """
-    record = json.dumps({"bytes": len(data), "chunks": chunks}).encode()
-    for target, content in ((file, data), (file.with_suffix(".json"), record)):
-        try:
-            file.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=file.parent, suffix=".tmp")
-        except OSError:
-            return
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(content)
-            os.replace(tmp, target)
-        except OSError:
-            return
-        finally:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-    with contextlib.suppress(OSError):
-        kept = sorted(file.parent.glob("*.rbl"), key=lambda f: f.stat().st_mtime_ns, reverse=True)
-        for old in kept[LAYOUT_FILES:]:
-            for f in (old, old.with_suffix(".json")):
-                f.unlink(missing_ok=True)
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=".", suffix=".tmp")
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, file)
+        write_record(file, chunks)
+    except OSError:
+        return
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    prune(file.parent, ".rbl", LAYOUT_FILES)
 
 
 def _layout(runs: Mapping[str, View | None], app: str) -> list[rr.chunk.Chunk]:
@@ -169,9 +162,8 @@ def _layout(runs: Mapping[str, View | None], app: str) -> list[rr.chunk.Chunk]:
     if chunks is None:
         file = layout_file(key)
         try:
-            chunks = _read(file, json.loads(file.with_suffix(".json").read_text(encoding="utf-8")))
-            with contextlib.suppress(OSError):
-                os.utime(file)  # used now: the last to be pruned
+            chunks = _read(file, recorded_chunks(file))
+            mark_used(file)
         except Exception:  # missing, damaged, of another format
             chunks, data = _build(runs, app)
             _write(file, data, len(chunks))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import math
 import os
 import re
@@ -30,6 +29,7 @@ import numpy as np
 import rerun as rr
 
 from zdpin.errors import ZdpinWarning
+from zdpin.recording._cachefiles import mark_used, prune, recorded_chunks, write_record
 from zdpin.recording._common import Array
 from zdpin.recording._layouts import forget_layouts
 from zdpin.recording._meshes import FORMAT as MESH_FORMAT
@@ -391,33 +391,19 @@ def _robot_file(text: str, meshes: tuple[tuple[str, int, int], ...]) -> Path:
 
 
 def _write_robot_file(file: Path, chunks: list[rr.chunk.Chunk]) -> None:
-    """Keep ``chunks`` in ``file`` and its count beside it (``.json``), each written whole or not at
-    all. A folder that cannot be written is left alone: the mesh cache beside it warns about it."""
+    """Keep ``chunks`` in ``file`` and its record beside it (:mod:`._cachefiles`), each written whole
+    or not at all. A folder that cannot be written is left alone: the mesh cache beside it warns about it."""
     tmp = file.with_name(f".{file.stem}.{os.getpid()}.tmp.rrd")
     try:
         file.parent.mkdir(parents=True, exist_ok=True)
         rr.chunk.ChunkStore.from_chunks(chunks).write_rrd(tmp, application_id="zdpin", recording_id=file.stem)
-        record = json.dumps({"chunks": len(chunks), "bytes": tmp.stat().st_size})
         os.replace(tmp, file)
-        side = file.with_suffix(".json.tmp")
-        side.write_text(record, encoding="utf-8")
-        os.replace(side, file.with_suffix(".json"))
+        write_record(file, len(chunks))
     except Exception:  # a full disk or a Rerun that cannot write it: the next process reads the URDF
         with contextlib.suppress(OSError):
             tmp.unlink()
         return
-    _prune(file.parent)
-
-
-def _prune(folder: Path) -> None:
-    """Remove all but the :data:`ROBOT_FILES` most recently used robot files (and their records)."""
-    with contextlib.suppress(OSError):
-        kept = [f for f in folder.glob("*.rrd") if not f.name.startswith(".")]  # not a writer's temporary file
-        files = sorted(kept, key=lambda f: f.stat().st_mtime_ns, reverse=True)
-        for old in files[ROBOT_FILES:]:
-            for f in (old, old.with_suffix(".json")):
-                with contextlib.suppress(OSError):
-                    f.unlink()
+    prune(file.parent, ".rrd", ROBOT_FILES)
 
 
 def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]) -> _Loaded | None:
@@ -425,14 +411,11 @@ def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]
     whole (its size or number of chunks is not the recorded one), or it cannot be read."""
     file = _robot_file(text, meshes)
     try:
-        record = json.loads(file.with_suffix(".json").read_text(encoding="utf-8"))
-        if file.stat().st_size != record["bytes"]:
-            return None
+        expected = recorded_chunks(file)
         chunks = list(rr.chunk.RrdReader(file).stream())
-        if len(chunks) != record["chunks"]:
+        if len(chunks) != expected:
             return None
-        with contextlib.suppress(OSError):
-            os.utime(file)  # used now: the last to be pruned
+        mark_used(file)
         with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
             tree = _tree(robot, text, Path(tmp))  # for the joints and the root link
     except Exception:  # missing, damaged, of another format
