@@ -18,10 +18,10 @@ import statistics
 import time
 from typing import Any
 
-import numpy as np
 from zdpin_bench.machine import cpu_model
 
 from zdpin.control import RunOptions, run
+from zdpin.errors import ZdpinError
 from zdpin.kernels.engine import CompiledTick
 from zdpin.paths import Circle
 from zdpin.robot import load_robot
@@ -37,7 +37,10 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
-    robot = load_robot(args.robot)
+    try:
+        robot = load_robot(args.robot)
+    except ZdpinError as exc:  # an unknown robot or a URDF that does not load: one line
+        raise SystemExit(f"compiled_step.py: {exc}") from None
     path = Circle(robot.fk(robot.q_reference), 0.1, 10.0)
 
     def options(update: str, steps: int) -> RunOptions:
@@ -92,8 +95,6 @@ def main() -> None:
     print("\n| `tdtzd-u`, Euler: a step's part | wall per step, median [min–max] |\n|---|---|")
     for key, values in parts.items():
         print(f"| {key} | {statistics.median(values):.2f} µs [{min(values):.2f}–{max(values):.2f}] |")
-    if not np.isfinite(sum(parts["the rest"])):
-        raise SystemExit("a timing was not finite")
 
 
 if __name__ == "__main__":
