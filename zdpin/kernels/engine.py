@@ -258,18 +258,9 @@ class CompiledTick:
         block = self._block
         if block is None:
             block = self._block = entry_point(run_block, S, C, qk, np.int64(i), np.int64(count), J6, fe, Jd6)
-        flags = S.data
-        k = i
-        while True:
-            damping = flags[L.DAMPING]
-            k, code = block(S, C, qk, k, count, J6, fe, Jd6)
-            if k == count:
-                return count, 0, 0.0
-            if code:
-                code = self._finish(code, qk)
-            if code or flags[L.DAMPING] != damping or flags[L.REANCHORED]:
-                return k, int(code), float(damping)
-            k += 1
+        damping = float(S[L.DAMPING])  # the flag before the tick it stops at: no tick before it changed it
+        k, code = block(S, C, qk, i, count, J6, fe, Jd6)
+        return (count, 0, 0.0) if k == count else (k, int(code), damping)
 
     def _run_ticks(
         self,
