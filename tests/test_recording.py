@@ -36,6 +36,7 @@ from zdpin.recording import (
     runs_in,
     show_notebook,
 )
+from zdpin.recording._columns import properties
 from zdpin.recording._columns import scalars as scalar_column
 from zdpin.recording._common import series_component
 from zdpin.recording._read import _runs_and_views
@@ -237,6 +238,17 @@ def test_static_path_settings_and_planar_geometry(planar5: Robot, planar_run: tu
         assert any(f"/visual_geometries/{link}/" in e for e in geometry), link
     kinds = {c.split(":")[0] for e in geometry for b in rrd.static[e] for c in b.schema.names}
     assert {"Cylinders3D", "Ellipsoids3D"} <= kinds
+
+
+def test_properties_are_the_batches_any_values_makes() -> None:
+    values = {"prefix": "runs/a", "tau": 1e-3, "h": float("nan"), "limits": True, "solver": "tdtzd-u"}
+    view = {"position": (1.0, -2.0, 0.5), "look_target": (0.0, 0.25, 0.0)}
+    for given in (values, view):
+        ours = [(b.component_descriptor(), b.as_arrow_array()) for b in properties(given)]
+        theirs = [(b.component_descriptor(), b.as_arrow_array()) for b in rr.AnyValues(**given).as_component_batches()]
+        assert [d for d, _ in ours] == [d for d, _ in theirs]
+        for (_, a), (_, b) in zip(ours, theirs, strict=True):
+            assert a.type == b.type and str(a.to_pylist()) == str(b.to_pylist())  # str: nan == nan
 
 
 def _lag(logged: np.ndarray, values: np.ndarray, euclidean: bool) -> np.ndarray:

@@ -62,6 +62,27 @@ def static(descriptor: rr.ComponentDescriptor, array: pa.Array) -> rr.DescribedC
     return rr.DescribedComponentBatch(_Arrow(descriptor, array), descriptor)
 
 
+#: The Arrow type of each kind of property value (what ``rr.AnyValues`` infers for it).
+_PROPERTY_TYPES = {bool: pa.bool_(), float: pa.float64(), str: pa.utf8()}
+
+
+def properties(values: dict[str, bool | float | str | tuple[float, ...]]) -> list[rr.DescribedComponentBatch]:
+    """Property values as the batches ``rr.AnyValues(**values)`` makes, their Arrow types given.
+
+    The values are :func:`~zdpin.recording._values.flat`'s (a bool, float or text each), or a tuple
+    of floats. ``AnyValues`` infers each value's type through numpy and pyarrow: about 1 ms a property, and
+    5–7 ms for the first in a process (a recording's settings, view and summary are three).
+    """
+    out = []
+    for key, value in values.items():
+        if isinstance(value, tuple):
+            array = pa.array(value, type=pa.float64())
+        else:
+            array = pa.array([value], type=_PROPERTY_TYPES[type(value)])
+        out.append(static(rr.ComponentDescriptor(key), array))
+    return out
+
+
 def scalars(values: Array, descriptor: rr.ComponentDescriptor = _SCALARS) -> rr.ComponentColumn:
     """Scalar rows from values (n,) or (n, k): one row of k scalars per step (``Scalars`` by default)."""
     v = np.ascontiguousarray(values, dtype=np.float64)

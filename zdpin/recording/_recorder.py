@@ -285,7 +285,9 @@ class Recorder(Sink):
         path_points = self._log_path(info)
         self._log_styles(info.robot)
         runs[self._P] = view = camera(info.robot, info.q0, path_points)
-        self.recording.send_property(self._property_name("view"), rr.AnyValues(position=view[0], look_target=view[1]))
+        self.recording.send_property(
+            self._property_name("view"), columns.properties({"position": view[0], "look_target": view[1]})
+        )
         self._last_send = time.perf_counter()
         if self.send_blueprint:
             send_default_blueprint(self.recording)
@@ -414,7 +416,7 @@ class Recorder(Sink):
             static=True,
         )
         values = {"prefix": self._P, **flat(info.settings)}
-        self.recording.send_property(self._property_name("settings"), rr.AnyValues(**values))
+        self.recording.send_property(self._property_name("settings"), columns.properties(values))
 
     def _property_name(self, what: str) -> str:
         return f"{self._P.replace('/', '.')}.{what}"
@@ -519,4 +521,4 @@ class Recorder(Sink):
         body = json.dumps(summary, indent=2)
         doc = f"# Run `{self._P}`: {result.status}\n\n```json\n{body}\n```\n"
         self.recording.log(f"{self._P}/summary", rr.TextDocument(doc, media_type="text/markdown"), static=True)
-        self.recording.send_property(self._property_name("summary"), rr.AnyValues(**flat(raw)))
+        self.recording.send_property(self._property_name("summary"), columns.properties(flat(raw)))
