@@ -163,10 +163,13 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
             "--plots",
             str(tmp_path / "fig"),
             "--no-progress",
+            "--record-precision",
+            "float32",
         ],
         capsys,
     )
     assert code == 0, err
+    assert _series_types(out_dir / "S1.rrd") == {"float"} == _series_types(out_dir / "S2.rrd")
     records = json.loads((out_dir / "p.json").read_text())
     assert [(r["scenario"], r["solver"]) for r in records][:4] == [
         ("S1", "tdtzd-u"),
@@ -232,6 +235,33 @@ def test_a_file_of_several_runs_gets_the_layout_twice(tmp_path: Path, capsys: py
     code, _, err = _run(["run", "--save", str(tmp_path / "one.rrd"), *SHORT], capsys)
     assert code == 0, err
     assert blueprint_views(tmp_path / "one.rrd") == [{"robot · run"}]  # one run: one layout
+
+
+def _series_types(rrd: Path) -> set[str]:
+    """The value types of the plotted series (``P/series`` components) in a file."""
+    import rerun as rr
+
+    return {
+        str(field.type.value_type)
+        for chunk in rr.chunk.RrdReader(rrd).stream()
+        if chunk.entity_path.endswith("/series") and not chunk.is_static
+        for field in chunk.to_record_batch().schema
+        if field.name.startswith("zdpin.Series:")
+    }
+
+
+def test_record_precision_reaches_every_recorder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    for argv, file in (
+        (["run", "--record-precision", "float32"], "run32.rrd"),
+        (["compare", "--solvers", "tdtzd-u,pinv", "--record-precision", "float32"], "compare32.rrd"),
+        (["run"], "run64.rrd"),
+    ):
+        code, _, err = _run([*argv, "--save", str(tmp_path / file), *SHORT], capsys)
+        assert code == 0, err
+    assert _series_types(tmp_path / "run32.rrd") == {"float"} == _series_types(tmp_path / "compare32.rrd")
+    assert _series_types(tmp_path / "run64.rrd") == {"double"}
+    for command in (["paper"], ["noise"]):  # their recorders take it too (test_paper_writes_everything, noise's)
+        assert build_parser().parse_args(command).record_precision == "float64"
 
 
 def test_send_default_blueprint_without_runs_sends_nothing(tmp_path: Path) -> None:

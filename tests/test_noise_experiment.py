@@ -185,7 +185,7 @@ def test_bounded_noise_stays_bounded(s2_runs: list[experiment.NoiseRun]) -> None
 def test_cli_noise_quick_writes_figures_table_and_one_recording(tmp_path: Path) -> None:
     out = tmp_path / "out"
     argv = ["noise", "--quick", "--cases", "S2", "--noises", "none,constant", "--out", str(out), "--no-progress"]
-    assert main(argv) == 0
+    assert main([*argv, "--record-precision", "float32"]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"residual_S2.png", "tracking_S2.png", "table.md", "table.json", "noise.rrd"} <= names
     rows = json.loads((out / "table.json").read_text())
@@ -195,6 +195,8 @@ def test_cli_noise_quick_writes_figures_table_and_one_recording(tmp_path: Path) 
     prefixes = {e.split("/signals")[0] for e in rrd.temporal if "/signals/" in e}
     assert prefixes == {"/runs/S2/S2-constant-plain", "/runs/S2/S2-constant-enhanced"}  # runs with noise
     assert {"/runs/S2/S2-none-plain/series", "/runs/S2/S2-none-enhanced/series"} <= set(rrd.temporal)
+    series = rrd.temporal["/runs/S2/S2-none-plain/series"].schema
+    assert {str(f.type.value_type) for f in series if f.name.startswith("zdpin.Series:")} == {"float"}
     first, last = blueprint_views(out / "noise.rrd")  # the first run's layout, then every run's
     assert first == {"robot · S2-none-plain"} and len(last) == 4
 

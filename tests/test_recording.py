@@ -240,6 +240,34 @@ def test_static_path_settings_and_planar_geometry(planar5: Robot, planar_run: tu
     assert {"Cylinders3D", "Ellipsoids3D"} <= kinds
 
 
+def test_float32_series_are_the_float64_ones_rounded(
+    planar5: Robot, planar_run: tuple[RunResult, Rrd], tmp_path: Path
+) -> None:
+    """``precision="float32"``: every plotted series is the float64 recording's, each value rounded to float32."""
+    result64, rrd64 = planar_run
+    path, path64 = tmp_path / "f32.rrd", tmp_path / "f64.rrd"
+    result32 = _run(planar5, _square(planar5), [Recorder.to_file(path, precision="float32")])
+    _run(planar5, _square(planar5), [Recorder.to_file(path64)])
+    np.testing.assert_array_equal(result32.q, result64.q)  # the run itself is the same
+    rrd32 = Rrd(path)
+    for name in SERIES:
+        column = series_component(name)
+        assert rrd64.entity(f"{PREFIX}/series").schema.field(column).type.value_type == pa.float64(), name
+        assert rrd32.entity(f"{PREFIX}/series").schema.field(column).type.value_type == pa.float32(), name
+        wide, narrow = rrd64.plot(PREFIX, name), rrd32.plot(PREFIX, name)
+        np.testing.assert_array_equal(narrow, wide.astype(np.float32).astype(float), err_msg=name)
+    # 28 values a step on planar5: 112 B fewer a step before compression
+    saved = (path64.stat().st_size - path.stat().st_size) / result32.steps
+    assert saved > 60, saved
+
+
+@pytest.mark.parametrize("precision", ["float16", "double", 32, None])
+def test_recorder_precision_names_what_is_allowed(precision: Any) -> None:
+    rec = rr.RecordingStream("zdpin-test")
+    with pytest.raises(ConfigError, match=r"precision must be one of 'float64', 'float32', got"):
+        Recorder(rec, precision=precision)
+
+
 def test_properties_are_the_batches_any_values_makes() -> None:
     values = {"prefix": "runs/a", "tau": 1e-3, "h": float("nan"), "limits": True, "solver": "tdtzd-u"}
     view = {"position": (1.0, -2.0, 0.5), "look_target": (0.0, 0.25, 0.0)}

@@ -16,7 +16,7 @@ TABLE_MD, TABLE_JSON, RECORDING = "table.md", "table.json", "noise.rrd"
 
 def add_noise_parser(sub: Any) -> None:
     """The ``noise`` subcommand's arguments."""
-    from zdpin.cli.parser import folder_arg
+    from zdpin.cli.parser import add_precision_arg, folder_arg
     from zdpin.experiments.kinds import CASE_NAMES, NOISES
 
     p = sub.add_parser(
@@ -35,6 +35,7 @@ def add_noise_parser(sub: Any) -> None:
     p.add_argument("--noises", default=",".join(NOISES), metavar="A,B", help="noise kinds to run (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="1 s runs instead of one lap (a smoke test)")
     p.add_argument("--no-record", action="store_true", help="no Rerun recording")
+    add_precision_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -69,7 +70,11 @@ def cmd_noise(args: argparse.Namespace) -> int:
             draw = job.case.robot.startswith("planar") or (job.noise == kinds[0] and not job.enhanced)
             prefix = f"runs/{job.case.name}/{job.label}"
             first = not recorded_runs(rec)  # the layout at the first run and at the end (30 runs: 3 s of layouts)
-            return [Recorder(rec, prefix=prefix, robot=draw, path_samples=2000, blueprint=first)]
+            return [
+                Recorder(
+                    rec, prefix=prefix, robot=draw, path_samples=2000, blueprint=first, precision=args.record_precision
+                )
+            ]
 
     outputs = OutputAttempts()
     try:

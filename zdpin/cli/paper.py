@@ -102,7 +102,9 @@ def _paper_tables(
             )
 
             def sinks(spec: Any, rec: Any = rec) -> list[Any]:  # the layout at the first run and at the end
-                return [Recorder(rec, prefix=f"{spec.solver}_tau{spec.tau:g}", blueprint=not recorded_runs(rec))]
+                first = not recorded_runs(rec)
+                prefix = f"{spec.solver}_tau{spec.tau:g}"
+                return [Recorder(rec, prefix=prefix, blueprint=first, precision=args.record_precision)]
 
         try:
             results = run_scenario(

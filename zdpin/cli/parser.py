@@ -129,12 +129,24 @@ def add_viewer_args(p: argparse.ArgumentParser, save_help: str = "save the Rerun
         help="write the recording to standard output, e.g. `| rerun -` (the text goes to stderr)",
     )
     g.add_argument("--headless", action="store_true", help="open no viewer (zdpin's default; Rerun's flag accepted)")
+    add_precision_arg(g)
     g.add_argument(
         "--bind",
         default="127.0.0.1",
         action=_Given,
         metavar="ADDR",
         help="address the web viewer and gRPC proxy listen on (default %(default)s; others warn)",
+    )
+
+
+def add_precision_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--record-precision float64|float32``: the plotted series' values in a recording."""
+    p.add_argument(
+        "--record-precision",
+        choices=["float64", "float32"],
+        default="float64",
+        help="the plotted series' values in the recording: float64, the run's to the last bit (default), or "
+        "float32, rounded to 7 digits, a third fewer bytes a step and a cheaper recording",
     )
 
 
@@ -364,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("paper", help="reproduce the chapter's scenarios S1 and S2")
     p.add_argument("--json", metavar="FILE", type=_file, help="write the records as JSON")
     p.add_argument("--save", metavar="DIR", type=folder_arg, help="write one .rrd per scenario into DIR")
+    add_precision_arg(p)
     p.add_argument("--plots", metavar="DIR", type=folder_arg, help="write the chapter-style PNG figures into DIR")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument(

@@ -253,7 +253,8 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
 
                 prefix = f"runs/{solver.name}" if len(made) > 1 else "run"
                 # a viewer gets the layout at each run's start; a file once more at the end
-                sinks.append(Recorder(rec, prefix=prefix, blueprint=_live(args) or not results))
+                live = _live(args) or not results
+                sinks.append(Recorder(rec, prefix=prefix, blueprint=live, precision=args.record_precision))
             job = Run(robot, path, solver, q0=q, options=opts, sinks=sinks, nullspace=nullspace)
             results.append((solver.name, job.result))  # before it can fail: it holds whatever happens
             try:

@@ -83,9 +83,15 @@ def properties(values: dict[str, bool | float | str | tuple[float, ...]]) -> lis
     return out
 
 
-def scalars(values: Array, descriptor: rr.ComponentDescriptor = _SCALARS) -> rr.ComponentColumn:
-    """Scalar rows from values (n,) or (n, k): one row of k scalars per step (``Scalars`` by default)."""
-    v = np.ascontiguousarray(values, dtype=np.float64)
+def scalars(
+    values: Array, descriptor: rr.ComponentDescriptor = _SCALARS, dtype: type[np.floating] = np.float64
+) -> rr.ComponentColumn:
+    """Scalar rows from values (n,) or (n, k): one row of k scalars per step (``Scalars`` by default).
+
+    ``dtype``: float64, or float32 for a plotted series recorded at :class:`Recorder`'s
+    ``precision="float32"`` (Rerun's own ``Scalars`` component is float64).
+    """
+    v = np.ascontiguousarray(values, dtype=dtype)
     n = v.shape[0]
     width = v.size // n if n else 1
     return rr.ComponentColumn(descriptor, _Arrow(descriptor, pa.array(v.reshape(-1))), offsets=_offsets(n, width))

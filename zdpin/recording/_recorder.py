@@ -132,6 +132,10 @@ def send_default_blueprint(recording: rr.RecordingStream) -> None:
         set_blueprint_runs(recording, runs)
 
 
+#: The plotted series' values in the file, by :class:`Recorder`'s ``precision``.
+_PRECISIONS: dict[str, type[np.floating]] = {"float64": np.float64, "float32": np.float32}
+
+
 class Recorder(Sink):
     """A sink that streams one run into a Rerun recording, block by block.
 
@@ -157,6 +161,11 @@ class Recorder(Sink):
             this much [rad or m] since the last logged pose, and at the end of every send, so the
             drawing is never further than this from any step (the q plot has every step); 0
             logs every step.
+        precision: The plotted series' values in the file (``P/series``, every step):
+            ``"float64"``, the run's values to the last bit, as :func:`read_scalars` gives them
+            back; ``"float32"``, each rounded to float32 (7 significant digits, as the 3-D
+            drawings are), a third fewer bytes a step and a cheaper recording (docs/performance.md,
+            "Stop 27"). The run's result keeps float64 either way.
 
     Example:
         >>> rec = Recorder.to_file("run.rrd")  # doctest: +SKIP
@@ -176,6 +185,7 @@ class Recorder(Sink):
         flush_seconds: float = 0.2,
         trace_spacing: float = 1e-3,
         robot_tolerance: float = 1e-3,
+        precision: str = "float64",
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
             raise ConfigError(f"recording must be a rerun.RecordingStream, got {type(recording).__name__}")
@@ -188,6 +198,8 @@ class Recorder(Sink):
         check_nonneg("flush_seconds", flush_seconds, " [s]")
         check_nonneg("trace_spacing", trace_spacing, " [m]")
         check_nonneg("robot_tolerance", robot_tolerance, " [rad or m]")
+        if not isinstance(precision, str) or precision not in _PRECISIONS:
+            raise ConfigError(f"precision must be one of {', '.join(map(repr, _PRECISIONS))}, got {precision!r}")
         self.recording = recording
         self.prefix = check_prefix(prefix) if prefix is not None else None
         self.log_robot = robot
@@ -198,6 +210,8 @@ class Recorder(Sink):
         self.flush_seconds = float(flush_seconds)
         self.trace_spacing = float(trace_spacing)
         self.robot_tolerance = float(robot_tolerance)
+        self.precision = precision
+        self._dtype = _PRECISIONS[precision]
         self.steps_logged = 0  #: steps sent to the recording so far
         self._pending: list[dict[str, Array]] = []
         self._pending_k0 = 0
@@ -369,7 +383,7 @@ class Recorder(Sink):
                 rec.send_columns(f"{P}/{name}", indexes=[_times(data["t"][keep])], columns=[positions])
             sent.add(name)
         if SERIES not in sent:  # the plotted series: one entity, a component each
-            plots = [columns.scalars(data[name], columns.series(name)) for name in self._plots]
+            plots = [columns.scalars(data[name], columns.series(name), self._dtype) for name in self._plots]
             rec.send_columns(f"{P}/{SERIES}", indexes=idx, columns=plots)
             sent.add(SERIES)
         for name in self._signal_entities:
