@@ -81,6 +81,19 @@ def test_paths_start_at_the_start(name: str) -> None:
     np.testing.assert_allclose(r0[: start.size], start, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", list(PATHS))
+def test_a_period_is_one_the_path_repeats_with(name: str) -> None:
+    """r_d(t + period) = r_d(t) where a path names a period; the others name none."""
+    path = PATHS[name]
+    periodic = {"square", "circle2d", "circle3d", "lissajous", "figure8"}
+    assert (path.period is not None) == (name in periodic)
+    if path.period is not None:
+        t = np.linspace(0.0, 3 * path.period, 777)
+        np.testing.assert_allclose(path.evaluate(t + path.period)[0], path.evaluate(t)[0], atol=1e-12)
+    held = PosePath(Circle([0.3, 0.1, 0.5], 0.1, 10.0), np.eye(3))  # a held orientation repeats with the position
+    assert held.period == 10.0 and PATHS["pose"].period is None
+
+
 def test_waypoints_rest_at_each_waypoint() -> None:
     wp = PATHS["waypoints"]
     for t in (0.0, 1.0, 2.5, 3.0, 4.0):

@@ -279,6 +279,18 @@ def test_properties_are_the_batches_any_values_makes() -> None:
             assert a.type == b.type and str(a.to_pylist()) == str(b.to_pylist())  # str: nan == nan
 
 
+def test_a_periodic_path_is_drawn_over_its_first_lap(planar5: Robot, tmp_path: Path) -> None:
+    """2.5 laps of a 0.2 s square: the strip is r_d at each t_k of the first lap, which holds every r_d of the run."""
+    square = Square(planar5.fk(np.asarray(planar5.q_reference)), 0.05, 0.2)
+    result = _run(planar5, square, [Recorder.to_file(tmp_path / "laps.rrd")], duration=0.5)
+    strip = np.array(Rrd(tmp_path / "laps.rrd").static_columns(f"{PREFIX}/path")["LineStrips3D:strips"][0])
+    assert strip.shape == (201, 3)
+    assert_f32(strip, square.polyline(0.2, samples=201))
+    z = planar5.placement(result.q[0]).translation[2]
+    gaps = np.linalg.norm(strip[None, :, :2] - result.r_d[:, None, :], axis=2).min(axis=1)
+    assert gaps.max() < 1e-6 and np.allclose(strip[:, 2], z)  # each step's r_d is a vertex (float32)
+
+
 def _lag(logged: np.ndarray, values: np.ndarray, euclidean: bool) -> np.ndarray:
     """Per step, how far the drawing (its last logged value at or before the step) is from the run."""
     held = values[logged][np.searchsorted(logged, np.arange(len(values)), side="right") - 1]

@@ -62,10 +62,13 @@ class DesiredPath(ABC):
     Attributes:
         dim: Dimension of r_d (2, 3 or 6).
         name: Short name used in records and plots.
+        period: r_d(t + period) = r_d(t) for every t ≥ 0 [s], or None for a path that does not
+            repeat (a recording draws a periodic path's first lap only: the later ones retrace it).
     """
 
     dim: int
     name: str = "path"
+    period: float | None = None
 
     @abstractmethod
     def evaluate(self, t: Array) -> tuple[Array, Array]:
@@ -88,7 +91,9 @@ class DesiredPath(ABC):
 
 
 class PlanarShape(DesiredPath):
-    """A shape s(t) = (s_u, s_w) with s(0) = 0, embedded as r_d = start + s_u u + s_w w."""
+    """A shape s(t) = (s_u, s_w) with s(0) = 0, embedded as r_d = start + s_u u + s_w w, repeating with ``period``."""
+
+    period: float
 
     def __init__(self, start: Sequence[float] | Array, plane: Any = "xy") -> None:
         self.start = _vector("start", start)
@@ -337,6 +342,7 @@ class PosePath(DesiredPath):
         self.omega = _vector("omega", omega, 3)
         self.dim = 6
         self.name = f"{position.name}+pose"
+        self.period = None if np.any(self.omega) else position.period  # a turning orientation does not repeat
 
     def evaluate(self, t: Array) -> tuple[Array, Array]:
         import pinocchio as pin

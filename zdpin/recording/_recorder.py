@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import time
@@ -149,6 +150,8 @@ class Recorder(Sink):
         close: Close the recording's sinks (file, connection) when the run ends; set by
             :meth:`to_file`. Leave it ``False`` when several runs share the recording.
         path_samples: Most points of the static desired-path line strip (one per step up to this).
+            A periodic path (:attr:`~zdpin.paths.DesiredPath.period`) is drawn over its first lap,
+            which the later laps retrace: a 60 s run of a 10 s circle draws 10,001 points, not 60,001.
         flush_steps, flush_seconds: Blocks are gathered and sent once this many steps have come
             or this long [s] after the last send, whichever first (fewer, larger ``send_columns``
             calls: each costs ~0.15 ms whatever its length; a connected viewer still fills in
@@ -439,8 +442,12 @@ class Recorder(Sink):
         self._joints, self._joint_columns = log_robot(self.recording, robot, self._P, progress)
 
     def _log_path(self, info: RunInfo) -> Array:
-        duration = info.steps * info.options.period
-        samples = min(info.steps + 1, self.path_samples) if info.steps >= 1 else 2
+        tau, steps = info.options.period, info.steps
+        lap = info.path.period
+        if lap is not None and steps >= 1:  # one lap at every t_k of it: the later laps retrace it
+            steps = min(steps, math.ceil(lap / tau - 1e-9))
+        duration = steps * tau
+        samples = min(steps + 1, self.path_samples) if steps >= 1 else 2
         pts = np.asarray(info.path.polyline(duration, samples=samples), dtype=float).copy()
         if info.robot.task == "planar":
             pts[:, 2] = self._coords.z

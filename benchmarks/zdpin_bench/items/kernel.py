@@ -240,7 +240,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
     def recorded_run(duration: float, engine: str = "numba", robot: Any = robot, path: Any = path,
                      q0: Any = q0, kappa: float = 10.0, cold: bool = False,
-                     new_prefix: bool = False) -> Loop:  # fmt: skip
+                     new_prefix: bool = False, precision: str = "float64") -> Loop:  # fmt: skip
         opts = cases.options(duration, kappa, engine=engine)
 
         def go() -> float:
@@ -252,7 +252,8 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
                 t0 = now()
                 rec = open_recording(recording_name="bench", save=str(file))
                 try:
-                    res = run(robot, path, "tdtzd-u", q0=q0, options=opts, sinks=[Recorder(rec, prefix=prefix)], h=0.3)
+                    sinks = [Recorder(rec, prefix=prefix, precision=precision)]
+                    res = run(robot, path, "tdtzd-u", q0=q0, options=opts, sinks=sinks, h=0.3)
                 finally:
                     close_recording(rec)
                 elapsed = now() - t0
@@ -325,6 +326,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
             "recorded long": recorded_run(long),
+            "recorded long, float32": recorded_run(long, precision="float32"),
             "plain long": plain_run(long),
             "recorded short": recorded_run(0.002),
             "recorded short, new prefix": recorded_run(0.002, new_prefix=True),  # before the cold one
@@ -354,6 +356,9 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
     s1()
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
+    s1_32 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0, precision="float32")
+    s1_32()
+    bps32 = s1_32.bytes_per_step  # type: ignore[attr-defined]
     tmp.rmdir()
     mb = files_alone.bytes / 1e6  # type: ignore[attr-defined]
     mb_tri = triangles_alone.bytes / 1e6  # type: ignore[attr-defined]
@@ -372,6 +377,16 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "13 recording",
             f"Panda circle {round(long / cases.TAU)} steps, engine=numba: recorded vs unrecorded (CPU)",
             t["recorded long"],
+            t["plain long"],
+            "≤ 2×",
+            2.0,
+            unit="s",
+            scale=1.0,
+        ),
+        ratio_row(
+            "13 recording",
+            f"Panda circle {round(long / cases.TAU)} steps: the same, the series as float32 (not the default)",
+            t["recorded long, float32"],
             t["plain long"],
             "≤ 2×",
             2.0,
@@ -465,6 +480,16 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             bps / 690.0,
             "≤ 345 B (half of 690)",
             bps <= 345.0,
+        ),
+        Row(
+            "13 recording",
+            "planar5 S1: the same, the series as float32 (precision='float32', not the default)",
+            bps32,
+            690.0,
+            "B",
+            bps32 / 690.0,
+            "—",
+            None,
         ),
     ]
 
