@@ -19,8 +19,11 @@ from hypothesis import strategies as st
 
 from zdpin.cli import build_parser, check_args, main
 from zdpin.recording import runs_in
+from zdpin.recording._recorder import FLOAT32_RERUN, rerun_version
 
 SHORT = ["--duration", "0.5", "--no-progress"]
+#: The recordings' precision where the installed Rerun's viewer draws float32 series right, and its value type.
+PRECISION, PRECISION_TYPE = ("float32", "float") if rerun_version() >= FLOAT32_RERUN else ("float64", "double")
 
 
 def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -164,12 +167,12 @@ def test_paper_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
             str(tmp_path / "fig"),
             "--no-progress",
             "--record-precision",
-            "float32",
+            PRECISION,
         ],
         capsys,
     )
     assert code == 0, err
-    assert _series_types(out_dir / "S1.rrd") == {"float"} == _series_types(out_dir / "S2.rrd")
+    assert _series_types(out_dir / "S1.rrd") == {PRECISION_TYPE} == _series_types(out_dir / "S2.rrd")
     records = json.loads((out_dir / "p.json").read_text())
     assert [(r["scenario"], r["solver"]) for r in records][:4] == [
         ("S1", "tdtzd-u"),
@@ -250,6 +253,7 @@ def _series_types(rrd: Path) -> set[str]:
     }
 
 
+@pytest.mark.skipif(rerun_version() < FLOAT32_RERUN, reason="this Rerun's viewer draws float32 series wrong")
 def test_record_precision_reaches_every_recorder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for argv, file in (
         (["run", "--record-precision", "float32"], "run32.rrd"),

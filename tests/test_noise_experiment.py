@@ -19,6 +19,7 @@ from zdpin.experiments import noise as experiment
 from zdpin.io import export_timeseries
 from zdpin.paths import Circle
 from zdpin.recording import Recorder
+from zdpin.recording._recorder import FLOAT32_RERUN, rerun_version
 from zdpin.robot import Robot
 
 
@@ -185,7 +186,8 @@ def test_bounded_noise_stays_bounded(s2_runs: list[experiment.NoiseRun]) -> None
 def test_cli_noise_quick_writes_figures_table_and_one_recording(tmp_path: Path) -> None:
     out = tmp_path / "out"
     argv = ["noise", "--quick", "--cases", "S2", "--noises", "none,constant", "--out", str(out), "--no-progress"]
-    assert main([*argv, "--record-precision", "float32"]) == 0
+    precision, value_type = ("float32", "float") if rerun_version() >= FLOAT32_RERUN else ("float64", "double")
+    assert main([*argv, "--record-precision", precision]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"residual_S2.png", "tracking_S2.png", "table.md", "table.json", "noise.rrd"} <= names
     rows = json.loads((out / "table.json").read_text())
@@ -196,7 +198,7 @@ def test_cli_noise_quick_writes_figures_table_and_one_recording(tmp_path: Path) 
     assert prefixes == {"/runs/S2/S2-constant-plain", "/runs/S2/S2-constant-enhanced"}  # runs with noise
     assert {"/runs/S2/S2-none-plain/series", "/runs/S2/S2-none-enhanced/series"} <= set(rrd.temporal)
     series = rrd.temporal["/runs/S2/S2-none-plain/series"].schema
-    assert {str(f.type.value_type) for f in series if f.name.startswith("zdpin.Series:")} == {"float"}
+    assert {str(f.type.value_type) for f in series if f.name.startswith("zdpin.Series:")} == {value_type}
     first, last = blueprint_views(out / "noise.rrd")  # the first run's layout, then every run's
     assert first == {"robot · S2-none-plain"} and len(last) == 4
 

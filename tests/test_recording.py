@@ -40,7 +40,7 @@ from zdpin.recording._columns import properties
 from zdpin.recording._columns import scalars as scalar_column
 from zdpin.recording._common import series_component
 from zdpin.recording._read import _runs_and_views
-from zdpin.recording._recorder import _Thinning
+from zdpin.recording._recorder import FLOAT32_RERUN, _Thinning, rerun_version
 from zdpin.recording._urdf import JointSet, _urdf_joints
 from zdpin.robot import Robot
 
@@ -240,6 +240,12 @@ def test_static_path_settings_and_planar_geometry(planar5: Robot, planar_run: tu
     assert {"Cylinders3D", "Ellipsoids3D"} <= kinds
 
 
+needs_float32_viewer = pytest.mark.skipif(
+    rerun_version() < FLOAT32_RERUN, reason=f"rerun-sdk {rr.__version__}'s viewer draws float32 series wrong"
+)
+
+
+@needs_float32_viewer
 def test_float32_series_are_the_float64_ones_rounded(
     planar5: Robot, planar_run: tuple[RunResult, Rrd], tmp_path: Path
 ) -> None:
@@ -266,6 +272,17 @@ def test_recorder_precision_names_what_is_allowed(precision: Any) -> None:
     rec = rr.RecordingStream("zdpin-test")
     with pytest.raises(ConfigError, match=r"precision must be one of 'float64', 'float32', got"):
         Recorder(rec, precision=precision)
+
+
+def test_float32_is_refused_where_the_viewer_draws_it_wrong(monkeypatch: pytest.MonkeyPatch) -> None:
+    rec = rr.RecordingStream("zdpin-test")
+    for version, refused in (("0.41.0", True), ("0.46.1", True), ("0.47.0", False), ("1.2.0", False)):
+        monkeypatch.setattr(rr, "__version__", version)
+        if refused:
+            with pytest.raises(ConfigError, match=rf"needs rerun-sdk >= 0.47, this is {version}"):
+                Recorder(rec, precision="float32")
+        else:
+            assert Recorder(rec, precision="float32").precision == "float32"
 
 
 def test_properties_are_the_batches_any_values_makes() -> None:

@@ -135,6 +135,15 @@ def send_default_blueprint(recording: rr.RecordingStream) -> None:
 
 #: The plotted series' values in the file, by :class:`Recorder`'s ``precision``.
 _PRECISIONS: dict[str, type[np.floating]] = {"float64": np.float64, "float32": np.float32}
+#: The first Rerun whose viewer draws float32 series where they are: 0.41's and 0.46's draw a
+#: float32 component mapped onto a plot's lines squeezed in time (seen in screenshots).
+FLOAT32_RERUN = (0, 47)
+
+
+def rerun_version() -> tuple[int, int]:
+    """The (major, minor) of the installed rerun-sdk."""
+    found = re.match(r"(\d+)\.(\d+)", rr.__version__)
+    return (int(found[1]), int(found[2])) if found else (0, 0)
 
 
 class Recorder(Sink):
@@ -168,7 +177,8 @@ class Recorder(Sink):
             ``"float64"``, the run's values to the last bit, as :func:`read_scalars` gives them
             back; ``"float32"``, each rounded to float32 (7 significant digits, as the 3-D
             drawings are), a third fewer bytes a step and a cheaper recording (docs/performance.md,
-            "Stop 27"). The run's result keeps float64 either way.
+            "Stop 27"); it needs rerun-sdk 0.47 or newer, whose viewer draws float32 series right.
+            The run's result keeps float64 either way.
 
     Example:
         >>> rec = Recorder.to_file("run.rrd")  # doctest: +SKIP
@@ -203,6 +213,11 @@ class Recorder(Sink):
         check_nonneg("robot_tolerance", robot_tolerance, " [rad or m]")
         if not isinstance(precision, str) or precision not in _PRECISIONS:
             raise ConfigError(f"precision must be one of {', '.join(map(repr, _PRECISIONS))}, got {precision!r}")
+        if precision == "float32" and rerun_version() < FLOAT32_RERUN:
+            raise ConfigError(
+                f"precision='float32' needs rerun-sdk >= {'.'.join(map(str, FLOAT32_RERUN))}, this is "
+                f"{rr.__version__}: its viewer draws float32 series at the wrong times; record float64"
+            )
         self.recording = recording
         self.prefix = check_prefix(prefix) if prefix is not None else None
         self.log_robot = robot

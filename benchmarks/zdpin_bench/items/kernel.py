@@ -228,6 +228,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     """
     from zdpin.control import run
     from zdpin.recording import Recorder, clear_caches, close_recording, open_recording
+    from zdpin.recording._recorder import FLOAT32_RERUN, rerun_version
 
     tmp = Path(tempfile.mkdtemp(prefix="zdpin-bench-"))
     robot, path = cases.panda_circle()
@@ -319,6 +320,8 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
     files_alone, triangles_alone = meshes_alone(False), meshes_alone(True)
     numba_run(bench, robot, path, q0, 0.01, 10.0)  # compile or load
+    # float32 series where this Rerun's viewer draws them right (Recorder refuses them otherwise)
+    float32 = rerun_version() >= FLOAT32_RERUN
     t = bench.interleaved(
         {
             "meshes alone": files_alone,
@@ -326,7 +329,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "recorded": recorded_run(duration),
             "plain": plain_run(duration),
             "recorded long": recorded_run(long),
-            "recorded long, float32": recorded_run(long, precision="float32"),
+            **({"recorded long, float32": recorded_run(long, precision="float32")} if float32 else {}),
             "plain long": plain_run(long),
             "recorded short": recorded_run(0.002),
             "recorded short, new prefix": recorded_run(0.002, new_prefix=True),  # before the cold one
@@ -356,13 +359,15 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
     s1()
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
-    s1_32 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0, precision="float32")
-    s1_32()
-    bps32 = s1_32.bytes_per_step  # type: ignore[attr-defined]
+    bps32: float | None = None
+    if float32:
+        s1_32 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0, precision="float32")
+        s1_32()
+        bps32 = s1_32.bytes_per_step  # type: ignore[attr-defined]
     tmp.rmdir()
     mb = files_alone.bytes / 1e6  # type: ignore[attr-defined]
     mb_tri = triangles_alone.bytes / 1e6  # type: ignore[attr-defined]
-    return [
+    rows = [
         ratio_row(
             "13 recording",
             f"Panda circle {steps} steps, engine=numba: recorded vs unrecorded (CPU)",
@@ -383,15 +388,21 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             unit="s",
             scale=1.0,
         ),
-        ratio_row(
-            "13 recording",
-            f"Panda circle {round(long / cases.TAU)} steps: the same, the series as float32 (not the default)",
-            t["recorded long, float32"],
-            t["plain long"],
-            "≤ 2×",
-            2.0,
-            unit="s",
-            scale=1.0,
+        *(
+            [
+                ratio_row(
+                    "13 recording",
+                    f"Panda circle {round(long / cases.TAU)} steps: the same, the series as float32 (not the default)",
+                    t["recorded long, float32"],
+                    t["plain long"],
+                    "≤ 2×",
+                    2.0,
+                    unit="s",
+                    scale=1.0,
+                )
+            ]
+            if float32
+            else []
         ),
         Row(
             "13 recording",
@@ -481,17 +492,21 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "≤ 345 B (half of 690)",
             bps <= 345.0,
         ),
-        Row(
-            "13 recording",
-            "planar5 S1: the same, the series as float32 (precision='float32', not the default)",
-            bps32,
-            690.0,
-            "B",
-            bps32 / 690.0,
-            "—",
-            None,
-        ),
     ]
+    if bps32 is not None:
+        rows.append(
+            Row(
+                "13 recording",
+                "planar5 S1: the same, the series as float32 (precision='float32', not the default)",
+                bps32,
+                690.0,
+                "B",
+                bps32 / 690.0,
+                "—",
+                None,
+            )
+        )
+    return rows
 
 
 def run(bench: Bench, quick: bool) -> list[Row]:
