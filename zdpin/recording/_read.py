@@ -28,7 +28,8 @@ def read_scalars(rrd_path: str | os.PathLike[str], entity: str) -> tuple[Array, 
     """A scalar series of a saved recording: the steps k (n,) and the values (n, series), by step.
 
     The steps are t / τ, with τ the time step recorded in the settings of the run the entity
-    belongs to.
+    belongs to. The values are float64: the run's own, or, from a recording made with
+    ``Recorder(precision="float32")``, the run's rounded to float32.
 
     Args:
         rrd_path: An ``.rrd`` file.
