@@ -458,7 +458,7 @@ class Recorder(Sink):
 
     def _log_path(self, info: RunInfo) -> Array:
         tau, steps = info.options.period, info.steps
-        lap = info.path.period
+        lap = getattr(info.path, "period", None)  # a path object of its own may not say
         if lap is not None and steps >= 1:  # one lap at every t_k of it: the later laps retrace it
             steps = min(steps, math.ceil(lap / tau - 1e-9))
         duration = steps * tau
