@@ -85,6 +85,25 @@ def test_kinova_has_continuous_joints(kinova: Robot) -> None:
     assert abs(cs @ cs - 1.0) < 1e-12
 
 
+@pytest.mark.parametrize("fixture", ["panda", "planar5", "kinova"])
+def test_joint_angles_are_one_value_per_velocity(fixture: str, request: pytest.FixtureRequest, rng) -> None:
+    """The angles are q where every joint has one coordinate per velocity; atan2(sin, cos) for continuous ones."""
+    robot: Robot = request.getfixturevalue(fixture)
+    Q = np.array([robot.integrate(robot.q_reference, rng.uniform(-3, 3, robot.nv), 1.0) for _ in range(50)])
+    angles = robot.joint_angles(Q)
+    assert angles.shape == (50, robot.nv)
+    np.testing.assert_array_equal(robot.joint_angles(Q[7]), angles[7])
+    if robot.nq == robot.nv:
+        np.testing.assert_array_equal(angles, Q)
+        assert not np.shares_memory(angles, Q)
+    for j in range(1, robot.model.njoints):  # each joint's angle turns it where its coordinates do
+        joint = robot.model.joints[j]
+        if joint.nq == 2:
+            iq, iv = joint.idx_q, joint.idx_v
+            np.testing.assert_allclose(np.cos(angles[:, iv]), Q[:, iq], atol=1e-12)
+            np.testing.assert_allclose(np.sin(angles[:, iv]), Q[:, iq + 1], atol=1e-12)
+
+
 def test_panda_fingers_locked(panda: Robot) -> None:
     assert panda.nv == 7
     assert set(panda.locked) == {"panda_finger_joint1", "panda_finger_joint2"}

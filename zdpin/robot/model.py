@@ -440,12 +440,25 @@ class Robot:
         """Configuration step q ⊕ v·dt (Pinocchio's ``integrate``: continuous joints stay on the circle)."""
         return pin.integrate(self.model, q, v * dt)
 
+    @property
+    def _angles_are_q(self) -> bool:
+        """Whether :meth:`joint_angles` is q itself: no joint with two coordinates per velocity (computed once)."""
+        found = self.__dict__.get("_angles_q")
+        if found is None:
+            joints = [self.model.joints[j] for j in range(1, self.model.njoints)]
+            found = self.nq == self.nv and all(j.idx_q == j.idx_v and j.nq == j.nv for j in joints)
+            self.__dict__["_angles_q"] = found
+        return bool(found)
+
     def joint_angles(self, q: np.ndarray) -> np.ndarray:
         """One scalar per moving joint (nv) [rad or m]: continuous joints as atan2(sin, cos).
 
         Accepts a single configuration (nq) or a stack (N, nq).
         """
         Q = np.atleast_2d(q)
+        if self._angles_are_q:  # every joint one coordinate per velocity, in the same place: a copy
+            out = np.array(Q[:, : self.nv], dtype=float)
+            return out[0] if np.ndim(q) == 1 else out
         out = np.empty((Q.shape[0], self.nv))
         for j in range(1, self.model.njoints):
             joint = self.model.joints[j]
