@@ -270,7 +270,7 @@ def test_float32_series_are_the_float64_ones_rounded(
 @pytest.mark.parametrize("precision", ["float16", "double", 32, None])
 def test_recorder_precision_names_what_is_allowed(precision: Any) -> None:
     rec = rr.RecordingStream("zdpin-test")
-    with pytest.raises(ConfigError, match=r"precision must be one of 'float64', 'float32', got"):
+    with pytest.raises(ConfigError, match=rf"precision must be one of float64, float32, got {precision!r}"):
         Recorder(rec, precision=precision)
 
 

@@ -16,7 +16,7 @@ import pyarrow as pa
 import rerun as rr
 
 import zdpin.recording._columns as columns
-from zdpin.checks import check_count, check_nonneg
+from zdpin.checks import check_choice, check_count, check_nonneg
 from zdpin.control import RESIDUAL_NAMES, Event, RunInfo, RunResult, Sink, StepBlock, records
 from zdpin.errors import ConfigError, StateError, ZdpinWarning
 from zdpin.recording._common import APPLICATION_ID, MARGINS, PLOTS, SERIES, TIME, Array, check_prefix, run_label
@@ -211,8 +211,7 @@ class Recorder(Sink):
         check_nonneg("flush_seconds", flush_seconds, " [s]")
         check_nonneg("trace_spacing", trace_spacing, " [m]")
         check_nonneg("robot_tolerance", robot_tolerance, " [rad or m]")
-        if not isinstance(precision, str) or precision not in _PRECISIONS:
-            raise ConfigError(f"precision must be one of {', '.join(map(repr, _PRECISIONS))}, got {precision!r}")
+        check_choice("precision", precision, tuple(_PRECISIONS))
         if precision == "float32" and rerun_version() < FLOAT32_RERUN:
             raise ConfigError(
                 f"precision='float32' needs rerun-sdk >= {'.'.join(map(str, FLOAT32_RERUN))}, this is "

@@ -359,7 +359,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     s1 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0)
     s1()
     bps = s1.bytes_per_step  # type: ignore[attr-defined]
-    bps32: float | None = None
+    bps32 = 0.0
     if float32:
         s1_32 = recorded_run(20.0, robot=r5, path=p5, q0=q05, kappa=0.0, precision="float32")
         s1_32()
@@ -387,22 +387,6 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             2.0,
             unit="s",
             scale=1.0,
-        ),
-        *(
-            [
-                ratio_row(
-                    "13 recording",
-                    f"Panda circle {round(long / cases.TAU)} steps: the same, the series as float32 (not the default)",
-                    t["recorded long, float32"],
-                    t["plain long"],
-                    "≤ 2×",
-                    2.0,
-                    unit="s",
-                    scale=1.0,
-                )
-            ]
-            if float32
-            else []
         ),
         Row(
             "13 recording",
@@ -493,7 +477,20 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             bps <= 345.0,
         ),
     ]
-    if bps32 is not None:
+    if float32:  # beside the float64 60 s row, and planar5's bytes at the end
+        rows.insert(
+            2,
+            ratio_row(
+                "13 recording",
+                f"Panda circle {round(long / cases.TAU)} steps: the same, the series as float32 (not the default)",
+                t["recorded long, float32"],
+                t["plain long"],
+                "≤ 2×",
+                2.0,
+                unit="s",
+                scale=1.0,
+            ),
+        )
         rows.append(
             Row(
                 "13 recording",
