@@ -88,6 +88,15 @@ def test_paper_on_the_compiled_engine_gives_the_same_figures(tmp_path: Path) -> 
         assert abs(b["max_error"] - a["max_error"]) < 1e-12 and abs(b["final_error"] - a["final_error"]) < 1e-12
 
 
+def test_paper_runs_auto_unless_told_and_run_numpy() -> None:
+    """`zdpin paper`: its 336,000 steps in one process gain from the kernels; a single run starts sooner on numpy."""
+    from zdpin.cli.parser import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["paper"]).engine == "auto" and parser.parse_args(["run"]).engine == "numpy"
+    assert parser.parse_args(["paper", "--engine", "numpy"]).engine == "numpy"
+
+
 def test_on_one_core_the_second_table_runs_in_this_process(monkeypatch: pytest.MonkeyPatch) -> None:
     from zdpin.cli import paper
 

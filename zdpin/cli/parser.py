@@ -150,12 +150,12 @@ def add_precision_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> N
     )
 
 
-def add_engine_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """``--engine numpy|numba|auto``."""
+def add_engine_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup, default: str = "numpy") -> None:
+    """``--engine numpy|numba|auto``, ``default`` when it is not given."""
     p.add_argument(
         "--engine",
         choices=["numpy", "numba", "auto"],
-        default="numpy",
+        default=default,
         help="the tick's engine: numpy (the reference), numba (compiled kernels, the same results to 1e-12, "
         "4-7x faster a step; a process spends ~0.5 s loading them, so a run gains from ~50,000 steps on; "
         "`pip install .` compiles them into the package, else the first use compiles for ~20 s, cached on "
@@ -385,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also run the studies that show where the errors come from (pinv, tau/10, kappa > 0)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_engine_arg(p)
+    add_engine_arg(p, default="auto")  # some 300,000 steps in one process: the compiled kernels pay for themselves
 
     from zdpin.cli.inspect import add_inspect_parser
 
