@@ -487,6 +487,7 @@ def test_no_option_is_silently_dropped(
         (["run", "--solver", "pinv", "--gamma", "10"], "--gamma does not apply to pinv"),
         (["run", "--path", "line", "--period", "2"], "--period does not apply to --path line"),
         (["run", "--bind", "0.0.0.0"], "--bind 0.0.0.0 applies to --serve only"),
+        (["compare", "--solvers", "tdtzd-u,newton", "--allow-unstable"], "--allow-unstable does not apply to tdtzd-u"),
         (["paper", "--save", ""], "argument --save: empty folder name"),
         (["sweep", "--param", "solver=pinv", "--backend", "inline", "--workers", "2"], "--workers does not apply"),
         (["sweep", "--param", "solver=pinv", "--out", ""], "argument --out: empty folder name"),
@@ -641,6 +642,21 @@ def test_a_gain_that_applies_to_some_solvers_warns(capsys: pytest.CaptureFixture
     )
     assert got == 0, err
     assert "warning: --h applies to tdtzd-u only: newton run without a ZD gain" in err, err
+
+
+def test_allow_unstable_runs_a_zead_model_outside_its_stable_interval(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Refused with the interval and the flag named; with the flag a warning, and the run ends diverged."""
+    argv = ["run", "--solver", "zead6-u", "--h", "0.9", "--duration", "0.2", "--no-progress"]
+    got, _, err = _run(argv, capsys)
+    assert got == 2 and "outside the stable interval 0 < h < 0.6667" in err and "--allow-unstable" in err, err
+    got, _, err = _run([*argv, "--allow-unstable", "--json", str(tmp_path / "r.json")], capsys)
+    assert "warning: h=0.9 is outside the stable interval" in err and "may diverge" in err, err
+    record = json.loads((tmp_path / "r.json").read_text())
+    assert got == 1 and record["status"] == "diverged" and record["h"] == 0.9, err
+    got, _, err = _run([*argv[:4], "0.5", *argv[5:], "--allow-unstable"], capsys)  # inside: as without the flag
+    assert got == 0 and "warning" not in err, err
 
 
 # -- Rerun's script flags ---------------------------------------------------------------------------

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from test_solvers import fro, run_loop, samples
 
-from zdpin.errors import ConfigError
+from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.solvers import (
     FORMULAS,
     ZeaDFormula,
@@ -104,7 +104,8 @@ def test_unstable_h_is_refused_with_the_interval(name: str) -> None:
     for h in (1.01 * hi, 3.0):
         with pytest.raises(ConfigError, match=rf"h={h:g} is outside the stable interval 0 < h < {hi:.4g}"):
             make_solver(name, tau=1e-3, h=h)
-    assert make_solver(name, tau=1e-3, h=1.01 * hi, check_h=False).h == pytest.approx(1.01 * hi)
+    with pytest.warns(ZdpinWarning, match=rf"h={1.01 * hi:g} is outside .* '{name}' .*; the estimate may diverge"):
+        assert make_solver(name, tau=1e-3, h=1.01 * hi, check_h=False).h == pytest.approx(1.01 * hi)
     assert make_solver(name, tau=1e-3, h=0.99 * hi).h == pytest.approx(0.99 * hi)
     with pytest.raises(ConfigError, match="has its own coefficients"):
         make_solver(name, tau=1e-3, coefficients=[1.0, -1.0])

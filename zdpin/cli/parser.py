@@ -204,6 +204,12 @@ def add_task_args(p: argparse.ArgumentParser) -> None:
     gg.add_argument("--h", type=positive_float, help="step size h = τγ (default: the solver's)")
     gg.add_argument("--gamma", type=positive_float, help="ZD gain γ [1/s]")
     g.add_argument(
+        "--allow-unstable",
+        action="store_true",
+        help="run a ZeaD model at an h (or an --integral h2) outside its stable interval: a warning instead of "
+        "the error (the divergence screen ends a run that diverges; the chapter's models only warn anyway)",
+    )
+    g.add_argument(
         "--kappa",
         type=nonneg_float,
         default=None,
@@ -307,6 +313,21 @@ def takes_option(name: str, option: str) -> bool:
     if getattr(getattr(cls, "traits", None), "zd_options", False):
         return True
     return option in inspect.signature(cls.__init__).parameters
+
+
+def checks_h(name: str) -> bool:
+    """Whether solver ``name`` refuses an h outside its stable interval unless told not to (``check_h``)."""
+    import inspect
+
+    from zdpin.solvers import solver_class
+
+    return "check_h" in inspect.signature(solver_class(name).__init__).parameters
+
+
+def _solver_names() -> list[str]:
+    from zdpin.solvers import solver_names
+
+    return list(solver_names())
 
 
 def _check_zd_options(args: argparse.Namespace, names: list[str]) -> None:
@@ -513,6 +534,11 @@ def _check_task_args(args: argparse.Namespace) -> None:
     _check_viewer_args(args)
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
     _check_zd_options(args, names)  # noise branch
+    if args.allow_unstable and not any(checks_h(n) for n in names):
+        raise UsageError(
+            f"--allow-unstable does not apply to {', '.join(names)}: only the ZeaD models refuse an unstable h "
+            f"({', '.join(n for n in _solver_names() if checks_h(n))}); the others warn and run"
+        )
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
     without = [n for n in names if not takes_gain(n)] if gain else []
     if gain and without and len(without) < len(names):

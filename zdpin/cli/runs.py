@@ -229,7 +229,7 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     path, q = path_from_args(args, robot, q0)
     opts = _options(args, robot)
     # -- robust branch: options that do not apply to this robot, and the task checked before any run
-    from zdpin.cli.parser import check_task_options
+    from zdpin.cli.parser import check_task_options, checks_h
     from zdpin.preflight import check_task
 
     check_task_options(args, robot)
@@ -237,7 +237,13 @@ def _run_all(args: argparse.Namespace, solvers: Sequence[str], pending: Any) -> 
     # --
     kw = _solver_kw(args)
     made = [
-        make_solver(name, tau=args.tau, **(kw if solver_class(name).traits.has_gain else {}), **_zd_kw(args, name))
+        make_solver(
+            name,
+            tau=args.tau,
+            **(kw if solver_class(name).traits.has_gain else {}),
+            **_zd_kw(args, name),
+            **({"check_h": False} if args.allow_unstable and checks_h(name) else {}),
+        )
         for name in solvers
     ]
     nullspace = _nullspace(args, robot)

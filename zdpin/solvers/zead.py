@@ -25,6 +25,7 @@ Registered: ``zead4-k/-u``, ``zead5-k/-u``, ``zead6-k/-u``, ``zead7-k/-u``. Any 
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import ClassVar
@@ -32,7 +33,7 @@ from typing import ClassVar
 import numpy as np
 
 from zdpin.activations import Activation
-from zdpin.errors import ConfigError
+from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.noise import Noise
 from zdpin.solvers.base import FloatArray, History, Solver, SolverTraits, register
 from zdpin.solvers.formulas import FORMULAS, ZeaDFormula, as_formula, backward_difference
@@ -156,11 +157,14 @@ class ZeaD(Solver):
 
     def _check_stability(self, h: float) -> None:
         lo, hi = self.zead.stable_h
-        if self.check_h and not lo < h < hi:
-            raise ConfigError(
-                f"h={h:g} is outside the stable interval {lo:g} < h < {hi:.4g} of solver '{self.name}' "
-                f"({self.zead.label}); pass check_h=False to run it anyway"
-            )
+        if lo < h < hi:
+            return
+        text = (
+            f"h={h:g} is outside the stable interval {lo:g} < h < {hi:.4g} of solver '{self.name}' ({self.zead.label})"
+        )
+        if self.check_h:
+            raise ConfigError(f"{text}; pass check_h=False (on the command line --allow-unstable) to run it anyway")
+        warnings.warn(f"{text}; the estimate may diverge", ZdpinWarning, stacklevel=4)
 
     def _reset_state(self, J0: FloatArray, X0: FloatArray) -> None:
         m, n = J0.shape
