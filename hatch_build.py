@@ -2,11 +2,11 @@
 
 ``pip install .`` builds a wheel on the machine it installs on. Before the wheel is packed, this
 hook compiles the kernels (``zdpin.kernels.warmup.compile_entry_points``: numpy and numba only, no
-robot; ~20 s of one core) into a temporary numba cache and puts its files into the wheel as
+robot; 20–50 s of one core) into a temporary numba cache and puts its files into the wheel as
 ``zdpin/kernels/__pycache__/``, the folder where numba looks for the cache of an installed package.
 Numba's key for a cached function is the source file's content hash, the signature, the CPU
 (target and features), numba's version and Python's: the first run of the fresh install loads the
-machine code (well under a second) instead of compiling it (~20 s). A wheel taken to another CPU,
+machine code (well under a second) instead of compiling it (20–50 s). A wheel taken to another CPU,
 Python or numba finds no entry of its own there and compiles on first use, as without the hook.
 
 This hook never fails the build: any error is shown and the wheel is built without the cache.
@@ -29,7 +29,7 @@ from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 
 #: Set to ``0`` to build the wheel without the compiled kernels.
 VARIABLE = "ZDPIN_PREBUILD_KERNELS"
-#: The longest the compilation may take [s] (it takes ~20 s of one core).
+#: The longest the compilation may take [s] (it takes 20–50 s of one core).
 TIMEOUT = 900.0
 COMPILE = "from zdpin.kernels.warmup import compile_entry_points; compile_entry_points()"
 

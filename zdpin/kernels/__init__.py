@@ -49,7 +49,7 @@ def ready() -> bool:
     """Whether every kernel entry point has machine code in numba's cache for this source and CPU.
 
     Imports numba (~0.3 s) but compiles nothing. A caller can use the numpy engine while this is
-    False (the first compilation takes ~20 s) and fill the cache with ``python -m zdpin.kernels``.
+    False (the first compilation takes 20–50 s) and fill the cache with ``python -m zdpin.kernels``.
     A wheel built by ``pip install .`` ships the cache filled for the machine that built it. It
     reads numba's cache index through private attributes: any surprise there gives False.
     """

@@ -1,6 +1,6 @@
 """``python -m zdpin.kernels``: compile the kernels now (or load them from numba's cache) and say how long it took.
 
-Useful where the cache is empty (an editable install, a new ``NUMBA_CACHE_DIR``: ~20 s of one core; later
+Useful where the cache is empty (an editable install, a new ``NUMBA_CACHE_DIR``: 20–50 s of one core; later
 processes load the machine code from the cache in well under a second). ``--background`` is
 what ``engine="auto"`` starts: the lowest priority, one at a time, no output.
 """

@@ -125,7 +125,7 @@ class CompiledTick:
         """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``, ``run_block``) now.
 
         Numba loads it from its cache on the first call (about 0.5 s in a new process: numba's own
-        set-up, then each kernel) or compiles it (about 20 s) where the cache has none; a run calls
+        set-up, then each kernel) or compiles it (20–50 s) where the cache has none; a run calls
         this before its first step so that the start-up is not counted in its steps.
         """
         from zdpin.kernels.warmup import compile_entry_points

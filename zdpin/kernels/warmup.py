@@ -1,6 +1,6 @@
 """Filling numba's on-disk cache: :func:`fill` (here and now) and :func:`fill_in_background`.
 
-The first compilation of the kernels takes ~20 s of one core (``pip install .`` does it while it builds
+The first compilation of the kernels takes 20–50 s of one core (``pip install .`` does it while it builds
 the wheel, see ``hatch_build.py``); numba keeps the machine code on disk (beside the sources, or in
 ``NUMBA_CACHE_DIR``) and later processes load it in well under a second. ``engine="auto"`` never waits
 for it: when the cache is not filled it runs the numpy engine and starts :func:`fill_in_background`, a
