@@ -761,6 +761,33 @@ def test_the_kernels_compile_with_numpy_and_numba_alone() -> None:
     assert "run_block" in proc.stdout
 
 
+def test_numbas_blas_check_does_not_import_scipy_linalg_and_blas_still_works() -> None:
+    """Loading the kernels leaves ``scipy.linalg`` unimported (0.16-0.19 s); numba still finds a BLAS.
+
+    A new process: numba as the kernels import it, a function compiled (numba's CPU target starts),
+    then ``np.dot`` in numba code and ``scipy.linalg`` imported as usual, with one ``cython_blas``.
+    """
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "from zdpin.kernels._jit import _numba\n"
+        "numba = _numba()\n"
+        "assert numba.njit(lambda x: x + 1)(1) == 2\n"
+        "import numba.np.arraymath\n"
+        "blas = 'scipy.linalg.cython_blas'\n"
+        "print(numba.np.arraymath._HAVE_BLAS, 'scipy.linalg' in sys.modules, blas in sys.modules)\n"
+        "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
+        "a = np.arange(9.0).reshape(3, 3)\n"
+        "assert np.array_equal(dot(a, a), a @ a)\n"
+        "import scipy.linalg\n"
+        "import scipy.linalg.cython_blas as cb\n"
+        "print(scipy.linalg.cython_blas is cb is sys.modules[blas], 'dgemm' in cb.__pyx_capi__)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], env=_child_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "False", "False", "True", "True"], proc.stdout
+
+
 def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore[no-untyped-def]
     pytest.importorskip("hatchling")
     root = Path(__file__).resolve().parents[1]

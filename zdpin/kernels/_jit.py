@@ -8,9 +8,11 @@ screen then sees, instead of raising inside the kernel).
 
 from __future__ import annotations
 
+import importlib.machinery
 import importlib.util
 import os
 import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -38,15 +40,64 @@ def require() -> None:
 def njit(fn: F) -> F:
     """Compile ``fn`` with the kernels' numba settings (see the module docstring)."""
     require()
-    import numba
-
-    compiled: F = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)  # type: ignore[assignment]
+    numba = _numba()
+    compiled: F = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)
     if not _seeded:
         seed_user_cache(compiled)
     return compiled
 
 
 _seeded = False  # whether seed_user_cache has run in this process
+
+#: SciPy's BLAS bindings, which numba looks for when its CPU target starts.
+CYTHON_BLAS = "scipy.linalg.cython_blas"
+
+
+def _numba() -> Any:
+    """``import numba``, and numba's check for a BLAS done without importing all of ``scipy.linalg``.
+
+    When its CPU target starts (the first kernel loaded), numba imports ``numba.np.arraymath``, which
+    imports ``scipy.linalg.cython_blas`` to see whether ``np.dot`` can work; that import runs
+    ``scipy.linalg``'s ``__init__`` first, 0.16-0.19 s, though the kernels call no BLAS. Here the
+    extension module alone (about 15 ms) stands in ``sys.modules`` while ``numba.np.arraymath``
+    is imported, and is taken out after: numba's check finds a BLAS as it would, and anything that
+    imports ``scipy.linalg`` later (numba code calling ``np.dot`` included) imports it as usual and
+    gets the same module. Any failure leaves numba to import SciPy itself.
+    """
+    import numba
+
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules or CYTHON_BLAS in sys.modules:
+        return numba
+    blas = _cython_blas_alone()
+    if blas is not None:
+        sys.modules[CYTHON_BLAS] = blas
+        try:
+            import numba.np.arraymath  # its module-level BLAS check
+        finally:
+            if sys.modules.get(CYTHON_BLAS) is blas and "scipy.linalg" not in sys.modules:
+                del sys.modules[CYTHON_BLAS]
+    return numba
+
+
+def _cython_blas_alone() -> Any:
+    """SciPy's ``cython_blas`` extension module loaded by itself, or None (no SciPy, another layout, an error)."""
+    try:
+        spec = importlib.util.find_spec("scipy")
+        if spec is None or not spec.submodule_search_locations:
+            return None
+        folder = Path(next(iter(spec.submodule_search_locations))) / "linalg"
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            file = folder / f"cython_blas{suffix}"
+            if file.is_file():
+                found = importlib.util.spec_from_file_location(CYTHON_BLAS, file)
+                if found is None or found.loader is None:
+                    return None
+                module = importlib.util.module_from_spec(found)
+                found.loader.exec_module(module)
+                return module
+    except Exception:  # numba imports SciPy as it would
+        return None
+    return None
 
 
 def seed_user_cache(dispatcher: Any) -> None:
@@ -85,8 +136,7 @@ def inner(fn: F) -> F:
     neither; leaving them out shortens the first compilation.
     """
     require()
-    import numba
-
+    numba = _numba()
     options: dict[str, Any] = {"fastmath": False, "error_model": "numpy", "no_cpython_wrapper": True}
     compiled: F = numba.njit(**options)(fn)
     return compiled
