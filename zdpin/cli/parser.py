@@ -157,7 +157,7 @@ def add_engine_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup, default
         choices=["numpy", "numba", "auto"],
         default=default,
         help="the tick's engine: numpy (the reference), numba (compiled kernels, the same results to 1e-12, "
-        "4-7x faster a step; a process spends ~0.5 s loading them, so a run gains from ~50,000 steps on; "
+        "7-14x faster a step; a process spends ~0.4 s loading them, so a run gains from ~30,000 steps on; "
         "`pip install .` compiles them into the package, else the first use compiles for 20-50 s, cached on "
         "disk), auto (numba once compiled, else numpy while a background process at the lowest priority "
         "compiles; default %(default)s)",
