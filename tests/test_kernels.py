@@ -756,8 +756,7 @@ def test_the_kernels_compile_with_numpy_and_numba_alone() -> None:
         "assert set(entry_points()) == set(signatures())\n"
         "print(sorted(entry_points()))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], env=_child_env(), capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    proc = _python(code)
     assert "run_block" in proc.stdout
 
 
@@ -783,8 +782,7 @@ def test_numbas_blas_check_does_not_import_scipy_linalg_and_blas_still_works() -
         "import scipy.linalg.cython_blas as cb\n"
         "print(scipy.linalg.cython_blas is cb is sys.modules[blas], 'dgemm' in cb.__pyx_capi__)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], env=_child_env(), capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    proc = _python(code)
     assert proc.stdout.split() == ["True", "False", "False", "True", "True"], proc.stdout
 
 
@@ -809,6 +807,13 @@ def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore
     assert files == []  # the wheel is built without the cache, the build goes on
     assert len(said) == 1 and "not compiled into the wheel" in said[0], said
     assert "RuntimeError: broken kernels" in said[0]  # the tree it was given, not an installed zdpin
+
+
+def _python(code: str) -> subprocess.CompletedProcess[str]:
+    """``code`` run by a new Python with this zdpin; asserts that it succeeded (its stderr shown if not)."""
+    proc = subprocess.run([sys.executable, "-c", code], env=_child_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return proc
 
 
 def _child_env(**extra: str) -> dict[str, str]:
