@@ -324,12 +324,6 @@ def checks_h(name: str) -> bool:
     return "check_h" in inspect.signature(solver_class(name).__init__).parameters
 
 
-def _solver_names() -> list[str]:
-    from zdpin.solvers import solver_names
-
-    return list(solver_names())
-
-
 def _check_zd_options(args: argparse.Namespace, names: list[str]) -> None:
     """--activation/--integral/--noise: an error when no solver takes one, a warning when some do not."""
     for dest in ZD_OPTIONS:
@@ -535,9 +529,11 @@ def _check_task_args(args: argparse.Namespace) -> None:
     names = [args.solver] if args.command == "run" else solver_list(args.solvers)
     _check_zd_options(args, names)  # noise branch
     if args.allow_unstable and not any(checks_h(n) for n in names):
+        from zdpin.solvers import solver_names
+
         raise UsageError(
             f"--allow-unstable does not apply to {', '.join(names)}: only the ZeaD models refuse an unstable h "
-            f"({', '.join(n for n in _solver_names() if checks_h(n))}); the others warn and run"
+            f"({', '.join(n for n in solver_names() if checks_h(n))}); the others warn and run"
         )
     gain = "h" if given(args, "h") else "gamma" if given(args, "gamma") else None
     without = [n for n in names if not takes_gain(n)] if gain else []
