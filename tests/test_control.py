@@ -490,3 +490,31 @@ def test_a_nan_measurement_is_named_not_blamed_on_the_solver(planar3: Robot) -> 
         ctrl.step(np.array([0.1, np.nan, 0.2]), f, np.zeros(2))
     with pytest.raises(ConfigError, match=r"rdot_d given at tick 2 is not finite"):
         ctrl.step(q, f, np.array([np.inf, 0.0]))
+
+
+def test_the_progress_bar_counts_from_the_first_block(
+    planar5: Robot, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The kernels' start-up (a first compilation shows its own bar) is not in the run's bar's time or rate."""
+    import time
+
+    from zdpin.kernels import CompiledTick
+
+    load = CompiledTick.load
+    monkeypatch.setattr(CompiledTick, "load", lambda self, progress=False: (time.sleep(1.5), load(self, progress)))
+
+    class Slow(Sink):
+        blocks = 0
+
+        def on_block(self, block: StepBlock) -> None:
+            self.blocks += 1
+            if self.blocks == 2:
+                time.sleep(1.1)  # the steps take over a second: the bar shows
+
+    path = Square(planar5.fk(planar5.q_reference), 0.2, 1.0)
+    opts = RunOptions(duration=0.3, progress=True, block=100, engine="numba")
+    run(planar5, path, "tdtzd-u", options=opts, sinks=[Slow()], h=0.3)
+    err = capsys.readouterr().err
+    shown = re.findall(r"tdtzd-u: .*?\[(\d\d):(\d\d)<", err)
+    assert shown, err
+    assert int(shown[-1][1]) == 1, err  # 1.1 s of steps, without the 1.5 s start-up before them

@@ -674,13 +674,41 @@ def test_ready_needs_machine_code_for_this_cpu(monkeypatch) -> None:  # type: ig
     from zdpin.kernels import warmup
 
     warmup.fill()
-    assert warmup.cached()
+    assert warmup.cached() and warmup.missing() == []
     # a cache filled on another CPU (a wheel built elsewhere, a venv shared over NFS) would compile on
     # first use: it is not ready
     codegen = warmup.entry_points()["tick"].targetctx.codegen()
     other = (*codegen.magic_tuple()[:1], "some-other-cpu", "")
     monkeypatch.setattr(codegen, "magic_tuple", lambda: other)
-    assert not warmup.cached()
+    assert not warmup.cached() and warmup.missing(["tick", "advance"]) == ["tick", "advance"]
+
+
+def test_a_compilation_shows_its_bar_from_the_start_and_a_cache_load_shows_none(monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    from zdpin.kernels import warmup
+
+    compiled: list[str] = []
+    shown_before: list[bool] = []  # whether the bar was on the screen when each kernel began
+
+    class Dispatcher:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def compile(self, argtypes: tuple[object, ...]) -> None:
+            shown_before.append(warmup.COMPILING in capsys.readouterr().err)
+            compiled.append(self.name)
+
+    monkeypatch.setattr(warmup, "entry_points", lambda: {n: Dispatcher(n) for n in ("tick", "advance")})
+    monkeypatch.setattr(warmup, "signatures", lambda: {"tick": (), "advance": ()})
+    lacking: list[str] = ["advance"]
+    monkeypatch.setattr(warmup, "missing", lambda names=None: [n for n in (names or ()) if n in lacking])
+    warmup.compile_entry_points(progress=True)
+    assert compiled == ["tick", "advance"] and shown_before[0]
+    for progress, lacks in ((False, ["advance"]), (True, [])):  # switched off; all in the cache
+        lacking[:] = lacks
+        compiled.clear()
+        capsys.readouterr()
+        warmup.compile_entry_points(["advance"], progress=progress)
+        assert compiled == ["advance"] and capsys.readouterr().err == ""
 
 
 def test_the_wheel_ships_the_kernels_compiled_and_an_install_of_it_compiles_nothing(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]

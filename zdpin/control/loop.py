@@ -36,18 +36,26 @@ from zdpin.solvers import Solver, make_solver
 
 
 class _Progress(Sink):
-    """A tqdm progress bar over steps, shown once a run has taken a second."""
+    """A tqdm progress bar over steps, shown once the steps have taken a second.
+
+    It starts with the first block, after the start-up (a first compilation of the kernels shows
+    its own bar then), so that its rate is the steps'.
+    """
 
     def on_start(self, info: RunInfo) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=info.steps + 1, delay=1.0, unit="step", desc=info.settings["solver"], leave=False)
+        self.total, self.desc = info.steps + 1, info.settings["solver"]
+        self.bar: Any = None  # a tqdm bar from the first block on
 
     def on_block(self, block: StepBlock) -> None:
+        if self.bar is None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total, delay=1.0, unit="step", desc=self.desc, leave=False)
         self.bar.update(len(block))
 
     def on_end(self, result: RunResult) -> None:
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 def run_settings(robot: Robot, path: DesiredPath, solver: Solver, opts: RunOptions, q0: Array) -> dict[str, Any]:
@@ -291,7 +299,7 @@ class Run:
         ctrl = self.controller
         self._start_events = ctrl.reset(self.q0)  # handed on with the first block
         if ctrl.compiled_tick is not None:  # (no measurement noise: refused above)
-            ctrl.compiled_tick.load()  # here, not in the first steps: the start-up is timed apart
+            ctrl.compiled_tick.load(self.options.progress)  # here, not in the first steps: timed apart
             self._t_steps = time.perf_counter()
             self._steps_compiled(pending)
             return

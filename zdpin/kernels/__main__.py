@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.background:
         return warmup.run_background(after_parent=args.after_parent)
-    seconds = warmup.fill()
+    seconds = warmup.fill(progress=None)  # a bar on a terminal while it compiles
     warmup.clear_failure()
     print(f"zdpin kernels ready: compile or cache load {seconds:.2f} s")
     return 0

@@ -121,18 +121,18 @@ class CompiledTick:
         self._fe = np.zeros(12)
         self._block: Callable[..., tuple[int, int]] | None = None  # run_block's entry point
 
-    def load(self) -> None:
+    def load(self, progress: bool | None = False) -> None:
         """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``, ``run_block``) now.
 
         Numba loads it from its cache on the first call (about 0.5 s in a new process: numba's own
-        set-up, then each kernel) or compiles it (20–50 s) where the cache has none; a run calls
-        this before its first step so that the start-up is not counted in its steps.
+        set-up, then each kernel) or compiles it (20–50 s) where the cache has none, with a progress
+        bar unless ``progress`` is False; a run calls this before its first step so that the
+        start-up is not counted in its steps.
         """
         from zdpin.kernels.warmup import compile_entry_points
 
-        compile_entry_points(
-            ("tick", "block_diagnostics", "run_block") if self._chain is not None else ("tick", "block_diagnostics")
-        )
+        names = ("tick", "block_diagnostics", "run_block") if self._chain is not None else ("tick", "block_diagnostics")
+        compile_entry_points(names, progress=progress)
 
     @property
     def rows(self) -> int:

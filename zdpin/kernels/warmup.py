@@ -59,43 +59,76 @@ def signatures() -> dict[str, tuple[Any, ...]]:
     }
 
 
-def compile_entry_points(names: Iterable[str] | None = None) -> float:
+#: What the bar says while the kernels compile (a cache without them: an editable install, another CPU).
+COMPILING = "compiling the numba kernels for this machine (once, 20-50 s; numba keeps them on disk)"
+
+
+def compile_entry_points(names: Iterable[str] | None = None, progress: bool | None = False) -> float:
     """Compile (or load from the cache) the entry points ``names`` (all by default) for :func:`signatures`.
 
     Returns the seconds it took. Needs numpy and numba only (no robot, no Pinocchio): what the
-    wheel's build runs to ship the kernels compiled (``hatch_build.py``).
+    wheel's build runs to ship the kernels compiled (``hatch_build.py``). When some of them are
+    not in numba's cache, a progress bar (``progress``: True, False or None for "on a terminal", as
+    :attr:`~zdpin.control.RunOptions.progress`) shows the compilation, kernel by kernel, from its start;
+    loading from the cache shows nothing.
     """
     t0 = time.perf_counter()
     functions, types = entry_points(), signatures()
-    for name in types if names is None else names:
-        functions[name].compile(types[name])
+    todo = list(types if names is None else names)
+    bar = None
+    if progress is not False and missing(todo):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=len(todo), desc=COMPILING, unit="kernel", leave=False, disable=None if progress is None else False
+        )
+        bar.refresh()  # shown now: the first kernel alone takes seconds
+    try:
+        for name in todo:
+            if bar is not None:
+                bar.set_postfix_str(name)
+            functions[name].compile(types[name])
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
     return time.perf_counter() - t0
 
 
-def cached() -> bool:
-    """Whether numba's cache holds machine code of every entry point for this source, numba and CPU.
+def missing(names: Iterable[str] | None = None) -> list[str]:
+    """The entry points (of ``names``, all by default) that numba's cache lacks for this source and CPU.
 
     It computes numba's own cache key (the signature, this machine's target and CPU features, the
     function's bytecode) and looks it up in the index, through private attributes: any surprise
-    there gives False.
+    there counts them all as missing.
     """
+    types = signatures()
+    todo = list(types if names is None else names)
     try:
         functions = entry_points()
         codegen = next(iter(functions.values())).targetctx.codegen()
-        for name, argtypes in signatures().items():
+        out = []
+        for name in todo:
             cache = functions[name]._cache
-            if cache._index_key(argtypes, codegen) not in cache._cache_file._load_index():
-                return False
-        return True
+            if cache._index_key(types[name], codegen) not in cache._cache_file._load_index():
+                out.append(name)
+        return out
     except Exception:
-        return False
+        return todo
 
 
-def fill() -> float:
+def cached() -> bool:
+    """Whether numba's cache holds machine code of every entry point for this source, numba and CPU."""
+    return not missing()
+
+
+def fill(progress: bool | None = False) -> float:
     """Compile (or load from the cache) every kernel entry point; returns the seconds it took.
 
-    One short run of the numba engine with the second-order update (``tick``, ``correct``,
-    ``advance``, ``block_diagnostics``) and one controller tick (``tick_at``) reach them all.
+    ``progress`` shows the compilation (:func:`compile_entry_points`), which comes first; one short
+    run of the numba engine with the second-order update (``tick``, ``correct``, ``advance``,
+    ``block_diagnostics``) and one controller tick (``tick_at``) then reach them all.
     """
     import numpy as np
 
@@ -108,6 +141,7 @@ def fill() -> float:
     from zdpin.solvers import make_solver
 
     t0 = time.perf_counter()
+    compile_entry_points(progress=progress)  # every signature, with a bar if it compiles; the run below finds them
     robot = load_robot("planar3")
     q0 = robot.check_q(robot.neutral()) + 0.3
     path = Circle(robot.fk(q0), 0.05, 1.0)
