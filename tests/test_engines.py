@@ -380,7 +380,9 @@ def test_the_start_up_is_timed_apart(planar5: Robot, engine: str, monkeypatch: p
 
     loads: list[float] = []
     load = CompiledTick.load
-    monkeypatch.setattr(CompiledTick, "load", lambda self: (loads.append(time.perf_counter()), load(self))[1])
+    monkeypatch.setattr(
+        CompiledTick, "load", lambda self, *a, **k: (loads.append(time.perf_counter()), load(self, *a))[1]
+    )
     path = get_scenario("S1").path(planar5)
     opts = RunOptions(tau=TAU, duration=0.05, progress=False, engine=engine)
     res = run(planar5, path, "tdtzd-u", options=opts, sinks=[_SlowStart(0.3)], h=0.3)

@@ -814,6 +814,22 @@ def test_numbas_blas_check_does_not_import_scipy_linalg_and_blas_still_works() -
     assert proc.stdout.split() == ["True", "False", "False", "True", "True"], proc.stdout
 
 
+def test_a_controllers_first_reset_loads_what_its_ticks_call() -> None:
+    """So that its first tick is on time: the kernels of a tick, and numpy.ma (numba's typeof looks at it)."""
+    code = (
+        "import sys\n"
+        "from zdpin import Controller, load_robot\n"
+        "from zdpin.kernels.tick import advance, correct, tick_at\n"
+        "robot = load_robot('planar3')\n"
+        "ctrl = Controller(robot, 'edtzd-k', tau=1e-3, kappa=1.0, engine='numba', joint_update='second-order')\n"
+        "before = [len(k.overloads) for k in (tick_at, correct, advance)] + ['numpy.ma' in sys.modules]\n"
+        "ctrl.reset(robot.q_reference)\n"
+        "after = [len(k.overloads) for k in (tick_at, correct, advance)] + ['numpy.ma' in sys.modules]\n"
+        "print(*before, *after)\n"
+    )
+    assert _python(code).stdout.split() == ["0", "0", "0", "False", "1", "1", "1", "True"]  # edtzd-k: J̇, 2nd order
+
+
 def test_the_build_hook_never_fails_the_build(tmp_path) -> None:  # type: ignore[no-untyped-def]
     pytest.importorskip("hatchling")
     root = Path(__file__).resolve().parents[1]

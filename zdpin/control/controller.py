@@ -369,6 +369,7 @@ class Controller:
             engine, solver, "measurement noise (jacobian_noise) is not in the kernels" if self._J_noise else None
         )
         self._tick: CompiledTick | None = None
+        self._loaded = False  # whether the compiled tick's kernels are loaded (at the first reset)
         if self.engine == "numba":
             self._compiled(block)
 
@@ -427,6 +428,9 @@ class Controller:
 
         A singular or near-singular start is handled by the singularity policy from the first
         tick: ``damp`` starts damped, ``stop`` raises, ``continue`` starts from J⁺ regardless.
+        With the numba engine the first reset also loads the kernels a tick calls (0.1–0.2 s in a
+        new process; 20–50 s where numba's cache lacks them, under a progress bar on a terminal),
+        so that the first :meth:`step` runs as fast as the others.
 
         Returns:
             The events of the start (``singular-start`` when it starts damped).
@@ -464,6 +468,9 @@ class Controller:
     def _reset_compiled(self, q: Array, damped: bool) -> None:
         tick = self._tick
         assert tick is not None
+        if not self._loaded:  # the kernels a tick calls, now: the first step is then on time
+            tick.load(None, stepping=True)  # a compilation shows its bar on a terminal
+            self._loaded = True
         tick.reset(q)
         tick.S[L.DAMPING] = 1.0 if damped else 0.0
 

@@ -213,6 +213,7 @@ class Run:
             else opts.engine,
             block=opts.block,
         )
+        self.controller._loaded = True  # a run loads the kernels of its blocks itself (before its first step)
         self._q_noise = parse_noise(measured.q) if measured else None  # a Noise: MeasurementNoise parsed it
         names = residual_names(opts.pinv_error)
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))

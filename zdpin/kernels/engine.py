@@ -121,17 +121,30 @@ class CompiledTick:
         self._fe = np.zeros(12)
         self._block: Callable[..., tuple[int, int]] | None = None  # run_block's entry point
 
-    def load(self, progress: bool | None = False) -> None:
-        """Load the machine code of the kernels a run calls (``tick``, ``block_diagnostics``, ``run_block``) now.
+    def load(self, progress: bool | None = False, *, stepping: bool = False) -> None:
+        """Load now the kernels a run calls, or with ``stepping`` those :meth:`step` calls.
 
-        Numba loads it from its cache on the first call (about 0.5 s in a new process: numba's own
-        set-up, then each kernel) or compiles it (20–50 s) where the cache has none, with a progress
-        bar unless ``progress`` is False; a run calls this before its first step so that the
-        start-up is not counted in its steps.
+        A run's: ``tick``, ``block_diagnostics`` and ``run_block`` (else ``correct`` and ``advance``
+        where its update needs them); :meth:`step`'s: ``tick_at``, and those two where needed.
+
+        Numba loads their machine code from its cache on the first call (about 0.5 s in a new
+        process: numba's own set-up, then each kernel) or compiles it (20–50 s) where the cache has
+        none, with a progress bar unless ``progress`` is False. A run calls this before its first
+        step so that the start-up is not counted in its steps, a controller at its first reset so
+        that its first tick is on time: numba's first typing of an array also imports ``numpy.ma``
+        (it checks for masked arrays), 50 ms of a controller's first tick until it was done here.
         """
+        import numpy.ma  # noqa: F401 (see above)
+
         from zdpin.kernels.warmup import compile_entry_points
 
-        names = ("tick", "block_diagnostics", "run_block") if self._chain is not None else ("tick", "block_diagnostics")
+        hand_offs = (("correct",) if self.settings.second_order else ()) + (
+            ("advance",) if self.solver.needs_jdot else ()
+        )  # what a tick's codes call for (run_block computes J̇ itself)
+        if stepping:
+            names = ("tick_at", *hand_offs)
+        else:
+            names = ("tick", "block_diagnostics", *(("run_block",) if self._chain is not None else hand_offs))
         compile_entry_points(names, progress=progress)
 
     @property
