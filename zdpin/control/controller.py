@@ -468,8 +468,9 @@ class Controller:
     def _reset_compiled(self, q: Array, damped: bool) -> None:
         tick = self._tick
         assert tick is not None
-        if not self._loaded:  # the kernels a tick calls, now: the first step is then on time
-            tick.load(None, stepping=True)  # a compilation shows its bar on a terminal
+        if not self._loaded:  # what the first step needs, now: it is then on time
+            tick.load(None, stepping=True)  # the kernels a tick calls; a compilation shows its bar on a terminal
+            self._rows = self._row_views(tick)  # 3 ms on the Panda
             self._loaded = True
         tick.reset(q)
         tick.S[L.DAMPING] = 1.0 if damped else 0.0
@@ -527,6 +528,11 @@ class Controller:
             cmd = cmd._replace(J_noise=np.diagonal(dJ).copy())
         return cmd
 
+    @staticmethod
+    def _row_views(tick: CompiledTick) -> tuple[list[Array], ...]:
+        """Views of every buffer row of the fields a :class:`Command` holds."""
+        return tuple(tick.rows_of(name) for name in ("qdot", "f", "J", "X", "eps"))
+
     def _step_compiled(self, q: Array, r_d: Array, rdot_d: Array, t: float) -> Command:
         """:meth:`step` on the compiled tick: the same command, events and errors as numpy's."""
         S, tick = self._S, self._tick
@@ -536,8 +542,8 @@ class Controller:
         before = S[L.DAMPING] != 0.0
         events = self.advance_compiled(q, r_d, rdot_d, t)
         i = int(S[L.ROW]) - 1
-        if self._rows is None:  # views of every buffer row, made once
-            self._rows = tuple(tick.rows_of(name) for name in ("qdot", "f", "J", "X", "eps"))
+        if self._rows is None:  # made at the first reset, unless a run loaded the kernels itself
+            self._rows = self._row_views(tick)
         qd, f, J, X, eps = self._rows
         sig = float(S[L.SIG]) if before or S[L.XX] > S[L.SCREEN] else math.nan
         damped = before or S[L.DAMPING] != 0.0
