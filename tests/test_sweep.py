@@ -195,6 +195,37 @@ def test_dask_cluster_gives_the_same_table(inline_rows: list[dict[str, Any]], tm
     assert table(res.rows) == table(inline_rows)
 
 
+def test_the_numba_engine_gives_the_same_table_and_says_so(inline_rows: list[dict[str, Any]], tmp_path: Path) -> None:
+    """Through a worker pool: every row as numpy's to rounding (σ_min to its stated 1e-8), engine "numba"."""
+    res = run_sweep(SMALL, tmp_path, backend="process", workers=2, engine="numba")
+    assert res.ran == 10 and res.failed == 4
+    assert {r["engine"] for r in inline_rows} == {"numpy"} and {r["engine"] for r in res.rows} == {"numba"}
+    for a, b in zip(table(inline_rows), table(res.rows), strict=True):
+        for name, kind in COLUMN_KINDS.items():
+            if name == "engine" or name in TIMING_COLUMNS:
+                continue
+            if kind == "float" and a[name] is not None:
+                assert math.isclose(a[name], b[name], rel_tol=1e-8, abs_tol=1e-12), (name, a, b)
+            else:
+                assert a[name] == b[name], (name, a, b)
+    with pytest.raises(ConfigError, match=r"engine must be one of numpy, numba, auto, got 'fast'"):
+        run_sweep(SMALL, backend="inline", engine="fast")  # type: ignore[arg-type]
+
+
+def test_a_stored_row_without_the_engine_column_is_kept(tmp_path: Path) -> None:
+    small = {"solver": ["newton"], "tau": [1e-2], "duration": 0.5}
+    first = run_sweep(small, tmp_path, backend="inline")
+    log = tmp_path / "results.jsonl"
+    old = [{k: v for k, v in json.loads(line).items() if k != "engine"} for line in log.read_text().splitlines()]
+    log.write_text("".join(json.dumps(r) + "\n" for r in old))  # as a store before the column wrote it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ZdpinWarning)
+        again = run_sweep(small, tmp_path, backend="inline")
+    assert (again.ran, again.skipped) == (0, 1) and again.rows[0]["engine"] is None
+    assert set(again.rows[0]) == set(COLUMNS)
+    assert table(again.rows) == [{**r, "engine": None} for r in table(first.rows)]
+
+
 def test_tables_are_written_as_csv_json_parquet(tmp_path: Path, inline_rows: list[dict[str, Any]]) -> None:
     store = ResultStore(tmp_path)
     files = store.write_tables(inline_rows, COLUMNS, kinds=COLUMN_KINDS)
@@ -337,6 +368,11 @@ def test_cli_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         assert (out / name).is_file(), name
     assert main(argv) == 0
     assert "6 points: 0 run, 6 already done (skipped)" in capsys.readouterr().out
+    rows = json.loads((out / "results.json").read_text())
+    assert {r["engine"] for r in rows} == {"numpy"}  # the default
+    assert main([*argv[:-2], str(tmp_path / "numba"), "--no-progress", "--engine", "numba"]) == 0
+    rows = json.loads((tmp_path / "numba" / "results.json").read_text())
+    assert {r["engine"] for r in rows if r["status"] == "ok"} == {"numba"}
 
 
 def test_cli_sweep_grid_file_on_a_local_dask_cluster(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -438,6 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", metavar="DIR", type=folder_arg, default="sweep-out", help="output folder (default %(default)s)"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_engine_arg(p)  # numpy by default: the stored rows stay the reference engine's, to the last bit
     return parser
 
 

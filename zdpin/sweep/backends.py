@@ -1,6 +1,6 @@
 """Where the points of a sweep run: in-process, a local process pool, or a Dask cluster.
 
-Each backend takes the tasks (point, recording file or ``None``) and yields, as the tasks finish,
+Each backend takes the tasks (point, recording file or ``None``, engine) and yields, as the tasks finish,
 ``(index, row)`` — or ``(index, exception)`` for a task the backend lost (a worker that died):
 that point gets no row, so the next run of the sweep runs it again.
 
@@ -30,11 +30,12 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
+from zdpin.control.options import Engine
 from zdpin.errors import ConfigError
 from zdpin.sweep.worker import run_point
 
 BACKENDS = ("inline", "process", "dask")
-Task = tuple[dict[str, Any], "str | None"]
+Task = tuple[dict[str, Any], "str | None", Engine]  # the point, its recording file or None, the engine
 Outcome = tuple[int, "dict[str, Any] | BaseException"]
 
 
@@ -151,7 +152,7 @@ def _dask(tasks: Sequence[Task], address: str | None, n: int) -> Iterator[Outcom
         except OSError as exc:
             raise ConfigError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
-        futures = client.map(run_point, [t[0] for t in tasks], [t[1] for t in tasks], pure=False)
+        futures = client.map(run_point, *zip(*tasks, strict=True), pure=False)
         index = {fut.key: i for i, fut in enumerate(futures)}
         for fut in distributed.as_completed(futures):
             if fut.status == "finished":

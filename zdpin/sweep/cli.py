@@ -115,6 +115,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
         address=args.address,
         workers=args.workers,
         progress=not args.no_progress,
+        engine=args.engine,
     )
     print(rows_table(result.rows))
     print(

@@ -13,11 +13,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from zdpin.checks import check_choice
+from zdpin.control.options import ENGINES, Engine
 from zdpin.errors import ConfigError, ZdpinWarning
 from zdpin.sweep.backends import check_backend, execute
 from zdpin.sweep.grid import PARAM_NAMES, Grid, Point, point_key
 from zdpin.sweep.store import ResultStore
-from zdpin.sweep.worker import COLUMN_KINDS, COLUMNS, check_point
+from zdpin.sweep.worker import COLUMN_KINDS, COLUMNS, ENGINE_COLUMN, check_point
+
+#: The columns a stored row must have to be kept (the engine's may be missing: older stores).
+_STORED_KINDS = {name: kind for name, kind in COLUMN_KINDS.items() if name != ENGINE_COLUMN}
 
 GridLike = Grid | Mapping[str, Any] | Sequence[Mapping[str, Any]]
 _TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
@@ -64,6 +69,7 @@ def run_sweep(
     record: bool | None = None,
     resume: bool = True,
     progress: bool = False,
+    engine: Engine = "numpy",
 ) -> SweepResult:
     """Run every point of ``grid`` as an independent task and collect one row per point.
 
@@ -86,6 +92,10 @@ def run_sweep(
         resume: Skip the points whose row is already in ``out`` (a crashed or interrupted sweep
             goes on where it stopped; a grown grid runs only its new points).
         progress: A progress bar over points.
+        engine: The tick's engine of every point: ``numpy`` (the reference), ``numba`` or ``auto``
+            (:class:`~zdpin.control.RunOptions`): the same rows to rounding (1e-12), each saying
+            which ran; a worker loads the kernels once (about 0.4 s) and then runs its points
+            7-14x faster a step. A resumed sweep keeps the rows it has, whichever engine made them.
 
     Returns:
         The :class:`SweepResult`.
@@ -96,16 +106,19 @@ def run_sweep(
             :class:`Terminated` for SIGTERM and SIGHUP. The process backend's workers are stopped.
     """
     t0 = time.perf_counter()
+    check_choice("engine", engine, ENGINES)
     g = as_grid(grid)
     points = g.points()
     check_backend(backend, address, workers)
     for p in {(p["robot"], p["frame"], p["task"], str(p["q0"])): p for p in points}.values():
         check_point(p)
     store = ResultStore(out) if out is not None else None
-    done = store.load(COLUMN_KINDS, _belongs) if store is not None and resume else {}
+    done = store.load(_STORED_KINDS, _belongs) if store is not None and resume else {}
+    for row in done.values():  # a row of a store older than the engine column
+        row.setdefault(ENGINE_COLUMN, None)
     keys = [point_key(p) for p in points]
     todo = [(k, p) for k, p in zip(keys, points, strict=True) if k not in done]
-    tasks = [(p, _recording(store, k, p, g, record)) for k, p in todo]
+    tasks = [(p, _recording(store, k, p, g, record), engine) for k, p in todo]
     rows = {k: done[k] for k in keys if k in done}
     result = SweepResult(rows=[], skipped=len(rows), out=store.folder if store else None)
     bar = _bar(len(points), len(rows), progress)

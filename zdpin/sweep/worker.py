@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from zdpin.control import RunInfo, RunOptions, RunResult, Sink, StepBlock, run
+from zdpin.control.options import Engine
 from zdpin.errors import ZdpinWarning
 from zdpin.preflight import check_task
 from zdpin.robot import Robot, load_robot
@@ -50,13 +51,17 @@ RESULT_COLUMNS = (
     "recording",  # the run's .rrd file, relative to the output folder
 )
 TIMING_COLUMNS = ("wall_time_s", "time_per_step_us")
-COLUMNS = ("key", *PARAM_NAMES, *RESULT_COLUMNS, *TIMING_COLUMNS)
+#: Which engine ran the point (``numpy``, ``numba``; null when it failed before its run): the
+#: engines' rows agree to rounding (1e-12), their timing columns do not. A row of an older store
+#: without it is read as null.
+ENGINE_COLUMN = "engine"
+COLUMNS = ("key", *PARAM_NAMES, *RESULT_COLUMNS, ENGINE_COLUMN, *TIMING_COLUMNS)
 
 
 def _kind(name: str) -> str:
     if name in PARAMS:
         return PARAMS[name].kind
-    if name in ("key", "status", "error_type", "error", "warnings", "recording"):
+    if name in ("key", "status", "error_type", "error", "warnings", "recording", ENGINE_COLUMN):
         return "str"
     if name in ("steps", "singular_steps", "damped_steps", "scaled_steps", "events"):
         return "int"
@@ -157,18 +162,20 @@ def _row(
         h_used=None if h is None or math.isnan(h) else float(h),
         gamma_used=None if gamma is None or math.isnan(gamma) else float(gamma),
         recording=None,
+        engine=settings.get("engine"),
         wall_time_s=wall,
         time_per_step_us=(result.time_per_step_us or math.nan) if result is not None else math.nan,
     )
     return row
 
 
-def run_point(point: Mapping[str, Any], record: str | None = None) -> dict[str, Any]:
+def run_point(point: Mapping[str, Any], record: str | None = None, engine: Engine = "numpy") -> dict[str, Any]:
     """Run one sweep point and return its row (see :data:`COLUMNS`).
 
     Args:
         point: A complete point (from :meth:`zdpin.sweep.Grid.points`).
         record: Save the run's Rerun recording to this ``.rrd`` file.
+        engine: The tick's engine (:class:`~zdpin.control.RunOptions`); the row's ``engine`` says which ran.
 
     Returns:
         The row: the point's parameters, ``key``, the run's figures; a failed run's error in
@@ -196,6 +203,7 @@ def run_point(point: Mapping[str, Any], record: str | None = None) -> dict[str, 
                 on_singular=point["on_singular"],
                 keep_arrays=False,
                 progress=False,
+                engine=engine,
             )
             gain = {k: point[k] for k in ("h", "gamma") if point[k] is not None}
             sinks: list[Sink] = [fig]
