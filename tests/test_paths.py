@@ -14,6 +14,7 @@ from zdpin.paths import (
     DesiredPath,
     Line,
     Lissajous,
+    PlanarShape,
     PosePath,
     Square,
     Waypoints,
@@ -119,3 +120,24 @@ def test_bad_paths() -> None:
     bad_later = CallablePath(lambda t: ([0.0, 0.0] if t < 1 else [0.0], [0.0, 0.0]))
     with pytest.raises(ConfigError, match="at t=1"):
         bad_later.evaluate(np.array([0.0, 1.0]))
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        Square(np.array([1.0, 2.0]), 1.3, 4.0),
+        Circle(np.array([0.3, 0.1, 0.5]), 0.1, 10.0, plane="xz"),
+        Lissajous(np.array([0.3, 0.1, 0.5]), 0.1, 0.2, 5.0, p=3, q=2, delta=0.4, plane="yz"),
+        Circle(np.array([0.3, 0.1, 0.5]), 0.1, 3.0, plane=([1.0, 1.0, 0.3], [-1.0, 1.0, 0.0])),  # tilted
+    ],
+    ids=["square", "circle", "lissajous", "tilted-circle"],
+)
+def test_one_sample_is_what_evaluate_gives_bit_for_bit(path: PlanarShape) -> None:
+    """``path(t)`` (one time, scalar arithmetic) gives what ``evaluate`` gives at that time, to the last bit."""
+    rng = np.random.default_rng(3)
+    corners = np.arange(0.0, 3 * path.period, path.period / 4)  # the square's corners, laps' ends
+    ts = np.concatenate([rng.uniform(0.0, 3 * path.period, 500), corners, np.nextafter(corners, -1.0)[1:]])
+    R, V = path.evaluate(ts)
+    for t, r, v in zip(ts, R, V, strict=True):
+        got_r, got_v = path(float(t))
+        assert got_r.shape == r.shape and np.array_equal(got_r, r) and np.array_equal(got_v, v), t

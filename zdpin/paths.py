@@ -102,7 +102,7 @@ class PlanarShape(DesiredPath):
 
     @abstractmethod
     def shape(self, t: Array) -> tuple[Array, Array, Array, Array]:
-        """(s_u, s_w, ṡ_u, ṡ_w) at the times t."""
+        """(s_u, s_w, ṡ_u, ṡ_w) at the times t (an array), or at one time (a float: four scalars)."""
 
     def evaluate(self, t: Array) -> tuple[Array, Array]:
         t = np.asarray(t, dtype=float)
@@ -110,6 +110,17 @@ class PlanarShape(DesiredPath):
         r = self.start + np.outer(su, self.u) + np.outer(sw, self.w)
         v = np.outer(vu, self.u) + np.outer(vw, self.w)
         return r, v
+
+    def __call__(self, t: float) -> tuple[Array, Array]:
+        """r_d(t), ṙ_d(t) at one time [s]: :meth:`evaluate`'s numbers, bit for bit.
+
+        :meth:`shape` takes the one time as a float (the same formulas on numpy scalars) and the
+        embedding is two scaled vectors, not outer products of one-element arrays: a loop that
+        asks for a sample a tick, as a :class:`~zdpin.control.Controller`'s does, paid 20-25 µs a
+        call for those arrays.
+        """
+        su, sw, vu, vw = self.shape(float(t))  # type: ignore[arg-type]
+        return self.start + su * self.u + sw * self.w, vu * self.u + vw * self.w
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "start": self.start.tolist()}
