@@ -74,8 +74,12 @@ def per_step(bench: Bench, quick: bool) -> list[Row]:
     return rows
 
 
-def controller_loop(bench: Bench, robot: Any, path: Any, steps: int, engine: str) -> Loop:
-    """A user loop over ``Controller.step`` (tdtzd-u, κ = 10) and ``robot.integrate``: time per tick [s]."""
+def controller_loop(bench: Bench, robot: Any, path: Any, steps: int, engine: str, sample: bool = False) -> Loop:
+    """A user loop over ``Controller.step`` (tdtzd-u, κ = 10) and ``robot.integrate``: time per tick [s].
+
+    With ``sample`` the loop also asks the path for r_d(t_k), ṙ_d(t_k) every tick (``path(t)``), as
+    the README's loop does; else they are evaluated before, for all ticks at once.
+    """
     from zdpin.control import Controller
 
     R, V = path.evaluate(cases.TAU * np.arange(steps))
@@ -89,7 +93,8 @@ def controller_loop(bench: Bench, robot: Any, path: Any, steps: int, engine: str
         with no_gc():
             t0 = now()
             for k in range(steps):
-                q = integrate(q, step(q, R[k], V[k], k * cases.TAU).qdot, cases.TAU)
+                r_d, rdot_d = path(k * cases.TAU) if sample else (R[k], V[k])
+                q = integrate(q, step(q, r_d, rdot_d, k * cases.TAU).qdot, cases.TAU)
             return (now() - t0) / steps
 
     return go
@@ -104,6 +109,7 @@ def controller(bench: Bench, quick: bool) -> list[Row]:
         {
             "numba": controller_loop(bench, robot, path, steps, "numba"),
             "numpy": controller_loop(bench, robot, path, steps, "numpy"),
+            "numba, path(t)": controller_loop(bench, robot, path, steps, "numba", sample=True),
             "floor": cases.floor(bench, robot, robot.q_reference, steps),
         },
         repeats,
@@ -113,6 +119,12 @@ def controller(bench: Bench, quick: bool) -> list[Row]:
             "13 engines", "Panda: Controller.step + integrate, engine=numba vs the floor", t["numba"], t["floor"]
         ),
         ratio_row("13 engines", "Panda: Controller.step + integrate, engine=numba vs numpy", t["numba"], t["numpy"]),
+        ratio_row(
+            "13 engines",
+            "Panda: the same with path(t) each tick (the README's loop) vs without",
+            t["numba, path(t)"],
+            t["numba"],
+        ),
     ]
 
 
