@@ -14,7 +14,6 @@ from zdpin.paths import (
     DesiredPath,
     Line,
     Lissajous,
-    PlanarShape,
     PosePath,
     Square,
     Waypoints,
@@ -129,14 +128,17 @@ def test_bad_paths() -> None:
         Circle(np.array([0.3, 0.1, 0.5]), 0.1, 10.0, plane="xz"),
         Lissajous(np.array([0.3, 0.1, 0.5]), 0.1, 0.2, 5.0, p=3, q=2, delta=0.4, plane="yz"),
         Circle(np.array([0.3, 0.1, 0.5]), 0.1, 3.0, plane=([1.0, 1.0, 0.3], [-1.0, 1.0, 0.0])),  # tilted
+        PosePath(Circle(np.array([0.3, 0.1, 0.5]), 0.1, 3.0), np.array([0.1, -0.2, 0.3])),
+        PosePath(Square(np.array([0.3, 0.1, 0.5]), 0.2, 4.0, "xz"), np.eye(3), omega=[0.0, 0.4, 0.1]),
     ],
-    ids=["square", "circle", "lissajous", "tilted-circle"],
+    ids=["square", "circle", "lissajous", "tilted-circle", "pose-held", "pose-turning"],
 )
-def test_one_sample_is_what_evaluate_gives_bit_for_bit(path: PlanarShape) -> None:
+def test_one_sample_is_what_evaluate_gives_bit_for_bit(path: DesiredPath) -> None:
     """``path(t)`` (one time, scalar arithmetic) gives what ``evaluate`` gives at that time, to the last bit."""
     rng = np.random.default_rng(3)
-    corners = np.arange(0.0, 3 * path.period, path.period / 4)  # the square's corners, laps' ends
-    ts = np.concatenate([rng.uniform(0.0, 3 * path.period, 500), corners, np.nextafter(corners, -1.0)[1:]])
+    period = path.period or 4.0  # a turning pose path has none: its position path's laps
+    corners = np.arange(0.0, 3 * period, period / 4)  # the square's corners, laps' ends
+    ts = np.concatenate([rng.uniform(0.0, 3 * period, 500), corners, np.nextafter(corners, -1.0)[1:]])
     R, V = path.evaluate(ts)
     for t, r, v in zip(ts, R, V, strict=True):
         got_r, got_v = path(float(t))

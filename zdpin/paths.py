@@ -366,6 +366,14 @@ class PosePath(DesiredPath):
             rot = np.array([pin.log3(pin.exp3(self.omega * ti) @ self.R0) for ti in t])
         return np.hstack([p, rot]), np.hstack([v, np.broadcast_to(self.omega, (t.size, 3))])
 
+    def __call__(self, t: float) -> tuple[Array, Array]:
+        """One sample, :meth:`evaluate`'s bit for bit: the position path's own sample and the orientation."""
+        import pinocchio as pin
+
+        p, v = self.position(t)
+        R = pin.exp3(self.omega * float(t)) @ self.R0 if np.any(self.omega) else self.R0
+        return np.concatenate([p, pin.log3(R)]), np.concatenate([v, self.omega])
+
     def describe(self) -> dict[str, Any]:
         return {**self.position.describe(), "name": self.name, "dim": 6, "omega": self.omega.tolist()}
 
