@@ -14,6 +14,7 @@ from zdpin.paths import (
     DesiredPath,
     Line,
     Lissajous,
+    PlanarShape,
     PosePath,
     Square,
     Waypoints,
@@ -143,3 +144,16 @@ def test_one_sample_is_what_evaluate_gives_bit_for_bit(path: DesiredPath) -> Non
     for t, r, v in zip(ts, R, V, strict=True):
         got_r, got_v = path(float(t))
         assert got_r.shape == r.shape and np.array_equal(got_r, r) and np.array_equal(got_v, v), t
+
+
+def test_a_shape_for_arrays_only_still_gives_one_sample() -> None:
+    class Ramp(PlanarShape):  # a user's shape that indexes its times: it cannot take a float
+        name, period = "ramp", 2.0
+
+        def shape(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            one = np.ones(t.shape[0])
+            return t * one, 0 * one, one, 0 * one
+
+    ramp = Ramp(np.array([1.0, 2.0]))
+    r, v = ramp(0.5)
+    assert np.array_equal(r, [1.5, 2.0]) and np.array_equal(v, [1.0, 0.0])

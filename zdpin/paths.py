@@ -117,9 +117,12 @@ class PlanarShape(DesiredPath):
         :meth:`shape` takes the one time as a float (the same formulas on numpy scalars) and the
         embedding is two scaled vectors, not outer products of one-element arrays: a loop that
         asks for a sample a tick, as a :class:`~zdpin.control.Controller`'s does, paid 20-25 µs a
-        call for those arrays.
+        call for those arrays. A subclass whose ``shape`` takes arrays only gets the array version.
         """
-        su, sw, vu, vw = self.shape(float(t))  # type: ignore[arg-type]
+        try:
+            su, sw, vu, vw = self.shape(float(t))  # type: ignore[arg-type]
+        except Exception:  # a shape written for arrays only: evaluate raises what is really wrong
+            return super().__call__(t)
         return self.start + su * self.u + sw * self.w, vu * self.u + vw * self.w
 
     def describe(self) -> dict[str, Any]:
