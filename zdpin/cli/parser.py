@@ -305,23 +305,25 @@ def takes_option(name: str, option: str) -> bool:
 
     Its ``zd_options`` trait, else whether its constructor has the keyword (``ctzd``: activation only).
     """
-    import inspect
-
     from zdpin.solvers import solver_class
 
-    cls = solver_class(name)
-    if getattr(getattr(cls, "traits", None), "zd_options", False):
+    if getattr(getattr(solver_class(name), "traits", None), "zd_options", False):
         return True
-    return option in inspect.signature(cls.__init__).parameters
+    return _takes_keyword(name, option)
 
 
 def checks_h(name: str) -> bool:
     """Whether solver ``name`` refuses an h outside its stable interval unless told not to (``check_h``)."""
+    return _takes_keyword(name, "check_h")
+
+
+def _takes_keyword(name: str, keyword: str) -> bool:
+    """Whether solver ``name``'s constructor has the keyword ``keyword``."""
     import inspect
 
     from zdpin.solvers import solver_class
 
-    return "check_h" in inspect.signature(solver_class(name).__init__).parameters
+    return keyword in inspect.signature(solver_class(name).__init__).parameters
 
 
 def _check_zd_options(args: argparse.Namespace, names: list[str]) -> None:
