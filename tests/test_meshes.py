@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import warnings
@@ -230,11 +231,11 @@ def test_a_converted_visual_keeps_its_link_origin_and_scale(tmp_path: Path, monk
 def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_read_again(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """What a reading of the URDF gives is kept, in ``robots/<hash>.rrd`` beside the meshes.
+    """What a reading of the URDF gives is kept, in ``robots/<hash>.chunks`` beside the meshes.
 
-    The next process (emulated by clearing the in-memory caches) sends the same chunks without Rerun's
-    loader streaming the visuals again; a file shorter than its record, or a mesh file changed since,
-    is read again.
+    The next process (emulated by clearing the in-memory caches) sends the same chunks, root link and
+    joints without Rerun's loader streaming the visuals again; a file shorter than its record, a
+    record that lacks what it should hold, or a mesh file changed since, is read again.
     """
     import os
 
@@ -257,7 +258,7 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
     def placed() -> dict[str, object]:
         _urdf.clear_caches()  # what a new process knows
         loaded = _urdf._load(robot, "run/")
-        out: dict[str, object] = {"frames": sorted(loaded.frames)}
+        out: dict[str, object] = {"frames": sorted(loaded.frames), "root": loaded.root, "joints": loaded.joints}
         for c in [*loaded.visuals, *(c for _, c in loaded.meshes)]:
             batch = c.to_record_batch()
             cols = {n: batch.column(n).to_pylist() for n in batch.schema.names if "RowId" not in n}
@@ -265,18 +266,25 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
         return out
 
     first = placed()  # read from the URDF, kept in the robot cache
-    files = list((tmp_path / "cache" / "robots").glob("*.rrd"))
+    files = list((tmp_path / "cache" / "robots").glob("*.chunks"))
     assert len(files) == 1 and files[0].with_suffix(".json").is_file() and len(streams) == 1
     assert any(e.endswith("link1/visual_0") for e in first) and first["frames"]
+    assert first["root"] == "base_link" and [j["name"] for j in first["joints"]] == ["j1", "tool"]
     assert placed() == first and len(streams) == 1  # from the file
     os.utime(files[0], ns=(0, 0))
     assert placed() == first and files[0].stat().st_mtime_ns > 0  # marked as used: pruned last
     files[0].write_bytes(files[0].read_bytes()[:-64])  # damaged
     assert placed() == first and len(streams) == 2  # read again, and kept whole again
     assert placed() == first and len(streams) == 2
+    record = files[0].with_suffix(".json")
+    kept = json.loads(record.read_text())
+    record.write_text(json.dumps({**kept, "joints": [{"name": "joint1"}]}))  # a record without a joint's fields
+    assert placed() == first and len(streams) == 3
+    record.write_text(json.dumps({**kept, "segments": kept["segments"][:-1]}))  # a chunk left out
+    assert placed() == first and len(streams) == 4
     mesh = tmp_path / "quad.dae"
     os.utime(mesh, ns=(mesh.stat().st_atime_ns, mesh.stat().st_mtime_ns + 10**9))  # changed since
-    assert placed() == first and len(streams) == 3
+    assert placed() == first and len(streams) == 5
     # a COLLADA file that did not convert may in a later process: that arm is not kept
     monkeypatch.setenv("ZDPIN_CACHE_DIR", str(tmp_path / "other"))
     monkeypatch.setattr(_urdf, "collada_triangles", lambda path: None)
@@ -288,22 +296,26 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
 def test_the_robot_cache_keeps_the_most_recently_used_files(tmp_path: Path) -> None:
     """The oldest robot files beyond ROBOT_FILES go, with their records; a writer's temporary file stays.
 
-    A URDF edited again and again makes a robot file each time.
+    A URDF edited again and again makes a robot file each time. Files of the former format (``.rrd``)
+    all go.
     """
     import os
 
     from zdpin.recording import _urdf
-    from zdpin.recording._cachefiles import prune
+    from zdpin.recording._cachefiles import CHUNKS, prune
 
     n = _urdf.ROBOT_FILES + 4
     for i in range(n):
-        for suffix in (".rrd", ".json"):
+        for suffix in (CHUNKS, ".json"):
             f = tmp_path / f"robot{i:02d}{suffix}"
             f.write_text("x")
             os.utime(f, ns=(i * 10**9, i * 10**9))
-    (tmp_path / ".robot00.123.tmp.rrd").write_text("being written")
-    prune(tmp_path, ".rrd", _urdf.ROBOT_FILES)  # as _write_robot_file calls it
-    left = sorted(f.name for f in tmp_path.glob("robot*.rrd"))
-    assert left == [f"robot{i:02d}.rrd" for i in range(4, n)]
-    assert sorted(f.stem for f in tmp_path.glob("robot*.json")) == [f.removesuffix(".rrd") for f in left]
-    assert (tmp_path / ".robot00.123.tmp.rrd").exists()
+    for suffix in (".rrd", ".json"):
+        (tmp_path / f"former{suffix}").write_text("x")
+    (tmp_path / f".robot00.123.tmp{CHUNKS}").write_text("being written")
+    prune(tmp_path, CHUNKS, _urdf.ROBOT_FILES, former=".rrd")  # as _write_robot_file calls it
+    left = sorted(f.name for f in tmp_path.glob(f"robot*{CHUNKS}"))
+    assert left == [f"robot{i:02d}{CHUNKS}" for i in range(4, n)]
+    assert sorted(f.stem for f in tmp_path.glob("robot*.json")) == [f.removesuffix(CHUNKS) for f in left]
+    assert not list(tmp_path.glob("former*"))
+    assert (tmp_path / f".robot00.123.tmp{CHUNKS}").exists()

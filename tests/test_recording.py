@@ -41,7 +41,7 @@ from zdpin.recording._columns import scalars as scalar_column
 from zdpin.recording._common import series_component
 from zdpin.recording._read import _runs_and_views
 from zdpin.recording._recorder import FLOAT32_RERUN, _Thinning, rerun_version
-from zdpin.recording._urdf import JointSet, _urdf_joints
+from zdpin.recording._urdf import JointSet, _urdf_joints, joint_specs
 from zdpin.robot import Robot
 
 PREFIX = "runs/tdtzd-u"
@@ -475,7 +475,7 @@ def test_a_new_process_records_the_panda_without_pyarrow_compute(tmp_path: Path)
         )
         assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
         assert (tmp_path / f"first{i}.rrd").stat().st_size > 1_000_000  # the meshes are in it
-        assert len(list((cache / "robots").glob("*.rrd"))) == 1  # written by the first, read by the second
+        assert len(list((cache / "robots").glob("*.chunks"))) == 1  # written by the first, read by the second
 
 
 def test_panda_joint_transform_equals_pinocchio_placement(panda: Robot, panda_run: tuple[RunResult, Rrd]) -> None:
@@ -533,7 +533,7 @@ def test_a_robot_read_once_is_sent_again_the_same(planar5: Robot, tmp_path: Path
 
 def test_joint_set_matches_rerun_urdf_transforms(panda: Robot, rng: np.random.Generator) -> None:
     tree = rr.urdf.UrdfTree.from_file_path(panda.urdf_path)
-    joints = _urdf_joints(tree, "")
+    joints = _urdf_joints(joint_specs(tree), "")
     values = rng.uniform(-0.02, 0.02, size=(6, len(joints)))
     t, q = JointSet(joints).transforms(values)
     for i, (j, uj) in enumerate(zip(joints, tree.joints(), strict=True)):

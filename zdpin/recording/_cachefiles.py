@@ -1,8 +1,14 @@
 """The files of the chunk caches beside the mesh cache (``robots/``, ``layouts/``).
 
-Each cached file of chunks has a record beside it, ``<name>.json``, with its size and number of
-chunks: a file cut short (a full disk, a process killed while writing) is not taken for whole, even
-where Rerun's reader reads it without complaint. Each folder keeps its most recently used files.
+A file of chunks (``<name>.chunks``) holds each chunk's Arrow record batch (as
+:meth:`rerun.chunk.Chunk.to_record_batch` gives it: its ids, entity path and components) as an Arrow
+IPC stream of its own, one after the other, uncompressed. It has a record beside it,
+``<name>.json``, with its size, the offset and length of each chunk's stream, and whatever else the
+cache keeps with the chunks: a file cut short (a full disk, a process killed while writing) is not
+taken for whole. Reading one back is an Arrow read and :meth:`rerun.chunk.Chunk.from_record_batch`
+per chunk, without Rerun's ``.rrd`` reader (decompressing and decoding a recording's messages):
+the Panda's 34 chunks in 4 ms rather than 9 (docs/performance.md, "Stop 29"). Each folder keeps
+its most recently used files.
 """
 
 from __future__ import annotations
@@ -10,16 +16,26 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import rerun as rr
+
+#: The suffix of a file of chunks.
+CHUNKS = ".chunks"
 
 
-def write_record(file: Path, chunks: int) -> None:
-    """Note ``file``'s size and its number of ``chunks`` beside it, written whole or not at all.
+def write_record(file: Path, chunks: int, **extra: Any) -> None:
+    """Note ``file``'s size, its number of ``chunks`` and ``extra`` (JSON values) beside it.
+
+    The record is written whole or not at all.
 
     Raises:
         OSError: The record could not be written.
     """
-    record = json.dumps({"chunks": chunks, "bytes": file.stat().st_size})
+    record = json.dumps({"chunks": chunks, "bytes": file.stat().st_size, **extra})
     side = file.with_name(f".{file.stem}.{os.getpid()}.json.tmp")
     try:
         side.write_text(record, encoding="utf-8")
@@ -29,8 +45,8 @@ def write_record(file: Path, chunks: int) -> None:
             side.unlink()
 
 
-def recorded_chunks(file: Path) -> int:
-    """The number of chunks the record of ``file`` names, once its size is the recorded one.
+def read_record(file: Path) -> dict[str, Any]:
+    """The record of ``file``, once the file's size is the recorded one.
 
     Raises:
         OSError: No record, or no file.
@@ -38,12 +54,66 @@ def recorded_chunks(file: Path) -> int:
     """
     try:
         record = json.loads(file.with_suffix(".json").read_text(encoding="utf-8"))
-        size, chunks = int(record["bytes"]), int(record["chunks"])
-    except (KeyError, TypeError) as exc:
+        size, _ = int(record["bytes"]), int(record["chunks"])
+    except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"{file.with_suffix('.json')} is not a record") from exc
     if file.stat().st_size != size:
         raise ValueError(f"{file} is not whole")
-    return chunks
+    return dict(record)
+
+
+def write_chunks(file: Path, chunks: Sequence[rr.chunk.Chunk], **extra: Any) -> None:
+    """Keep ``chunks`` in ``file`` (module docstring) and its record beside it, with ``extra``.
+
+    Each is written whole or not at all (a temporary file beside it, then renamed).
+
+    Raises:
+        OSError: A file could not be written.
+    """
+    tmp = file.with_name(f".{file.stem}.{os.getpid()}.tmp{file.suffix}")
+    segments: list[list[int]] = []
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            for chunk in chunks:
+                batch = chunk.to_record_batch()
+                sink = pa.BufferOutputStream()
+                with pa.ipc.new_stream(sink, batch.schema) as writer:
+                    writer.write_batch(batch)
+                data = sink.getvalue()
+                segments.append([fh.tell(), data.size])
+                fh.write(data)
+        os.replace(tmp, file)
+        write_record(file, len(segments), segments=segments, **extra)
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def read_chunks(file: Path) -> tuple[list[rr.chunk.Chunk], list[pa.RecordBatch], dict[str, Any]]:
+    """The chunks kept in ``file`` by :func:`write_chunks`, their record batches and the file's record.
+
+    Raises:
+        OSError: No file or no record.
+        ValueError: A file that is not whole or not one of chunks, or a record that is not one.
+    """
+    record = read_record(file)
+    segments = record.get("segments")
+    if not isinstance(segments, list) or len(segments) != record["chunks"]:
+        raise ValueError(f"{file.with_suffix('.json')} does not say where its chunks are")
+    whole = pa.py_buffer(file.read_bytes())  # read, not mapped: the chunks outlive the file
+    chunks, batches = [], []
+    try:
+        for offset, size in segments:
+            batch = pa.ipc.open_stream(whole.slice(int(offset), int(size))).read_next_batch()
+            (chunk,) = rr.chunk.Chunk.from_record_batch(batch)
+            chunks.append(chunk)
+            batches.append(batch)
+    except (pa.ArrowException, TypeError) as exc:
+        raise ValueError(f"{file} is not a file of chunks: {exc}") from exc
+    if len(whole) != record["bytes"]:
+        raise ValueError(f"{file} changed while it was read")
+    return chunks, batches, record
 
 
 def mark_used(file: Path) -> None:
@@ -52,11 +122,17 @@ def mark_used(file: Path) -> None:
         os.utime(file)
 
 
-def prune(folder: Path, suffix: str, keep: int) -> None:
+def prune(folder: Path, suffix: str, keep: int, former: str | None = None) -> None:
     """Remove all but the ``keep`` most recently used ``*<suffix>`` files of ``folder`` (and their records).
 
-    Names starting with a dot (a writer's temporary files) are left alone.
+    Every ``*<former>`` file (a format no longer read) goes too, with its record. Names starting
+    with a dot (a writer's temporary files) are left alone.
     """
+    if former is not None:
+        for old in folder.glob(f"*{former}"):
+            for f in (old, old.with_suffix(".json")):
+                with contextlib.suppress(OSError):
+                    f.unlink()
     with contextlib.suppress(OSError):
         files = [f for f in folder.glob(f"*{suffix}") if not f.name.startswith(".")]
         files.sort(key=lambda f: f.stat().st_mtime_ns, reverse=True)

@@ -10,17 +10,15 @@ recorded.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import math
-import os
 import re
 import struct
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,7 +27,7 @@ import numpy as np
 import rerun as rr
 
 from zdpin.errors import ZdpinWarning
-from zdpin.recording._cachefiles import mark_used, prune, recorded_chunks, write_record
+from zdpin.recording._cachefiles import CHUNKS, mark_used, prune, read_chunks, write_chunks
 from zdpin.recording._common import Array
 from zdpin.recording._layouts import forget_layouts
 from zdpin.recording._meshes import FORMAT as MESH_FORMAT
@@ -158,19 +156,36 @@ class JointSet:
         return t, np.cos(half) * self.A + np.sin(half) * self.B
 
 
-def _urdf_joints(tree: rr.urdf.UrdfTree, frame_prefix: str) -> list[_Joint]:
+def joint_specs(tree: rr.urdf.UrdfTree) -> list[dict[str, Any]]:
+    """The joints of Rerun's reading of a URDF as JSON values (what :func:`_urdf_joints` needs; a
+    robot file keeps them, so that a later process need not parse the URDF again)."""
+    return [
+        {
+            "name": j.name,
+            "kind": j.joint_type,
+            "parent": j.parent_link,
+            "child": j.child_link,
+            "xyz": [float(v) for v in j.origin_xyz],
+            "rpy": [float(v) for v in j.origin_rpy],
+            "axis": [float(v) for v in j.axis],
+        }
+        for j in tree.joints()
+    ]
+
+
+def _urdf_joints(specs: Sequence[Mapping[str, Any]], frame_prefix: str) -> list[_Joint]:
     joints = []
-    for j in tree.joints():
-        axis = np.array(j.axis, dtype=float)
+    for j in specs:
+        axis = np.array(j["axis"], dtype=float)
         norm = float(np.linalg.norm(axis))
         joints.append(
             _Joint(
-                name=j.name,
-                kind=j.joint_type,
-                parent=frame_prefix + j.parent_link,
-                child=frame_prefix + j.child_link,
-                xyz=np.array(j.origin_xyz, dtype=float),
-                quat=_quat_rpy(j.origin_rpy),
+                name=str(j["name"]),
+                kind=str(j["kind"]),
+                parent=frame_prefix + str(j["parent"]),
+                child=frame_prefix + str(j["child"]),
+                xyz=np.array(j["xyz"], dtype=float),
+                quat=_quat_rpy(j["rpy"]),
                 axis=axis / norm if norm > 0 else np.array([1.0, 0.0, 0.0]),
             )
         )
@@ -238,16 +253,17 @@ def _recordable_urdf(robot: Robot) -> tuple[str, tuple[tuple[str, int, int], ...
 
 @dataclass
 class _Loaded:
-    """A recordable URDF as Rerun read it: the tree, the chunks of its visuals, the frame each visual
-    (and the root) is attached to, and the COLLADA visuals converted to triangles (by entity path,
-    each a static ``Mesh3D`` chunk; see :mod:`._meshes`).
+    """A recordable URDF as Rerun read it: its root link and joints (:func:`joint_specs`), the chunks
+    of its visuals, the frame each visual is attached to, and the COLLADA visuals converted to
+    triangles (by entity path, each a static ``Mesh3D`` chunk; see :mod:`._meshes`).
 
     Read without a frame prefix, ``frames`` holds the frame names for :func:`log_robot` to prefix per
     run, so one read serves every run of the arm. Where Rerun wrote a frame name elsewhere than in a
     chunk of its own (``rewritable`` false), the URDF is read again under each run's prefix instead.
     """
 
-    tree: rr.urdf.UrdfTree
+    root: str
+    joints: list[dict[str, Any]]
     visuals: list[rr.chunk.Chunk]
     meshes: list[tuple[str, rr.chunk.Chunk]]
     frames: list[tuple[str, str]]
@@ -339,12 +355,13 @@ def _from_urdf(
     for chunk in visuals:
         tri = stand_ins.get(_blob(chunk.to_record_batch()) or b"") if stand_ins else None
         chunks.append(chunk if tri is None else _static_chunk(chunk.entity_path, mesh3d(tri)))
-    loaded = _classified(tree, chunks, frame_prefix)
+    root, joints = tree.root_link().name, joint_specs(tree)
+    loaded = _classified(root, joints, chunks, [c.to_record_batch() for c in chunks], frame_prefix)
     colladas = sum(Path(m[0]).suffix.lower() == ".dae" for m in meshes)
     if not frame_prefix and loaded.rewritable and len(loaded.meshes) == colladas:
         # every COLLADA file converted: one that did not may convert in a later process (trimesh
         # installed, say), so its arm is not kept
-        _write_robot_file(_robot_file(text, meshes), chunks)
+        _write_robot_file(_robot_file(text, meshes), chunks, root, joints)
     return loaded
 
 
@@ -355,14 +372,16 @@ def _tree(robot: Robot, text: str, folder: Path, frame_prefix: str | None = None
     return rr.urdf.UrdfTree.from_file_path(path, frame_prefix=frame_prefix)
 
 
-def _classified(tree: rr.urdf.UrdfTree, chunks: list[rr.chunk.Chunk], frame_prefix: str) -> _Loaded:
-    """The visuals' chunks sorted into triangles, frames (read without a prefix) and the rest."""
+def _classified(
+    root: str, joints: list[dict[str, Any]], chunks: list[rr.chunk.Chunk], batches: list[Any], frame_prefix: str
+) -> _Loaded:
+    """The visuals' chunks (and their record batches) sorted into triangles, frames (read without a
+    prefix) and the rest."""
     kept: list[rr.chunk.Chunk] = []
     triangles: list[tuple[str, rr.chunk.Chunk]] = []
     frames: list[tuple[str, str]] = []
     rewritable = True
-    for chunk in chunks:
-        batch = chunk.to_record_batch()
+    for chunk, batch in zip(chunks, batches, strict=True):
         if _MESH in _components(batch):
             triangles.append((chunk.entity_path, chunk))
             continue
@@ -373,11 +392,11 @@ def _classified(tree: rr.urdf.UrdfTree, chunks: list[rr.chunk.Chunk], frame_pref
         if not frame_prefix and any("frame" in n.lower() for n in _components(batch)):
             rewritable = False  # a frame name inside other data: only Rerun's loader can prefix it
         kept.append(chunk)
-    return _Loaded(tree, kept, triangles, frames, rewritable)
+    return _Loaded(root, joints, kept, triangles, frames, rewritable)
 
 
 #: Bumped when what a robot file holds changes: older files are then not read.
-ROBOT_FORMAT = 1
+ROBOT_FORMAT = 2
 #: Robot files kept (the most recently used): a URDF edited again and again makes a file each time.
 ROBOT_FILES = 16
 
@@ -385,42 +404,34 @@ ROBOT_FILES = 16
 def _robot_file(text: str, meshes: tuple[tuple[str, int, int], ...]) -> Path:
     """The robot cache's file for a URDF copy and its meshes' files (path, size, modification time),
     for this Rerun version and this conversion of COLLADA files (:data:`._meshes.FORMAT`): beside the
-    mesh cache, ``robots/<hash>.rrd``."""
+    mesh cache, ``robots/<hash>.chunks`` (a file of chunks, :mod:`._cachefiles`)."""
     key = f"{ROBOT_FORMAT}|{MESH_FORMAT}|{rr.__version__}|{text}|{meshes!r}"
-    return mesh_cache_dir().parent / "robots" / f"{hashlib.sha256(key.encode()).hexdigest()[:32]}.rrd"
+    return mesh_cache_dir().parent / "robots" / f"{hashlib.sha256(key.encode()).hexdigest()[:32]}{CHUNKS}"
 
 
-def _write_robot_file(file: Path, chunks: list[rr.chunk.Chunk]) -> None:
-    """Keep ``chunks`` in ``file`` and its record beside it (:mod:`._cachefiles`), each written whole
-    or not at all. A folder that cannot be written is left alone: the mesh cache beside it warns about it."""
-    tmp = file.with_name(f".{file.stem}.{os.getpid()}.tmp.rrd")
+def _write_robot_file(file: Path, chunks: list[rr.chunk.Chunk], root: str, joints: list[dict[str, Any]]) -> None:
+    """Keep ``chunks``, the root link and the joints in ``file`` and its record (:mod:`._cachefiles`).
+
+    A folder that cannot be written is left alone: the mesh cache beside it warns about it.
+    """
     try:
-        file.parent.mkdir(parents=True, exist_ok=True)
-        rr.chunk.ChunkStore.from_chunks(chunks).write_rrd(tmp, application_id="zdpin", recording_id=file.stem)
-        os.replace(tmp, file)
-        write_record(file, len(chunks))
-    except Exception:  # a full disk or a Rerun that cannot write it: the next process reads the URDF
-        with contextlib.suppress(OSError):
-            tmp.unlink()
+        write_chunks(file, chunks, root=root, joints=joints)
+    except Exception:  # a full disk or chunks Arrow cannot write: the next process reads the URDF
         return
-    prune(file.parent, ".rrd", ROBOT_FILES)
+    prune(file.parent, CHUNKS, ROBOT_FILES, former=".rrd")
 
 
 def _from_file(robot: Robot, text: str, meshes: tuple[tuple[str, int, int], ...]) -> _Loaded | None:
     """The robot as a former reading left it in the robot cache; None if there is none, or it is not
-    whole (its size or number of chunks is not the recorded one), or it cannot be read."""
+    whole (its size or record is not the recorded one), or it cannot be read."""
     file = _robot_file(text, meshes)
     try:
-        expected = recorded_chunks(file)
-        chunks = list(rr.chunk.RrdReader(file).stream())
-        if len(chunks) != expected:
-            return None
-        mark_used(file)
-        with tempfile.TemporaryDirectory(prefix="zdpin-urdf-") as tmp:
-            tree = _tree(robot, text, Path(tmp))  # for the joints and the root link
+        chunks, batches, record = read_chunks(file)
+        loaded = _classified(str(record["root"]), list(record["joints"]), chunks, batches, "")
+        _urdf_joints(loaded.joints, "")  # a record whose joints lack a field is not one
     except Exception:  # missing, damaged, of another format
         return None
-    loaded = _classified(tree, chunks, "")
+    mark_used(file)
     return loaded if loaded.rewritable else None
 
 
@@ -489,12 +500,11 @@ def log_robot(
     its column in :meth:`Robot.angles` (a follower uses its leader's, scaled and offset).
     """
     loaded = _load(robot, f"{P}/", progress)
-    tree = loaded.tree
     chunks = [*loaded.visuals, *(c for _, c in loaded.meshes)]
     rr.send_chunks((c.with_entity_path(f"/{P}/robot{c.entity_path}") for c in chunks), recording=rec)
     for entity, frame in loaded.frames:  # each visual on its link's frame, under this run's prefix
         rec.log(f"/{P}/robot{entity}", rr.CoordinateFrame(f"{P}/{frame}"), static=True)
-    root = f"{P}/{tree.root_link().name}"
+    root = f"{P}/{loaded.root}"
     # the URDF's root link is Pinocchio's world: attach it to the run's entity frame
     rec.log(f"{P}/robot/root", rr.Transform3D(parent_frame=f"tf#/{P}", child_frame=root), static=True)
     column = {name: i for i, name in enumerate(robot.joint_names)}
@@ -502,7 +512,7 @@ def log_robot(
     mimic = {j.name: j.mimic for j in robot.urdf.joints if j.mimic is not None}
     animated: list[_Joint] = []
     columns: list[int] = []
-    for j in _urdf_joints(tree, f"{P}/"):
+    for j in _urdf_joints(loaded.joints, f"{P}/"):
         follows = mimic.get(j.name)
         leader = j.name if j.name in column else follows[0] if follows is not None else None
         if j.moves and leader is not None and leader in column:
