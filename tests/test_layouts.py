@@ -115,7 +115,7 @@ def test_the_layouts_on_disk_are_pruned(tmp_path: Path, monkeypatch: pytest.Monk
     monkeypatch.setattr(layouts, "LAYOUT_FILES", 2)
     for i in range(4):
         _send(tmp_path / f"{i}.rrd", {f"runs/r{i}": None})
-    assert len(list(layouts.layout_file("x").parent.glob("*.chunks"))) == 2
+    assert len(list(layouts.layout_file("x").parent.glob("*.rbl"))) == 2
 
 
 def test_the_public_way_where_the_bindings_differ(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -273,7 +273,9 @@ def test_the_robot_cache_serves_a_later_process_and_a_damaged_or_stale_file_is_r
     assert placed() == first and len(streams) == 1  # from the file
     os.utime(files[0], ns=(0, 0))
     assert placed() == first and files[0].stat().st_mtime_ns > 0  # marked as used: pruned last
-    files[0].write_bytes(files[0].read_bytes()[:-64])  # damaged
+    damaged = files[0].with_name("damaged")
+    damaged.write_bytes(files[0].read_bytes()[:-64])
+    os.replace(damaged, files[0])  # a cached file is only ever replaced, never written in place
     assert placed() == first and len(streams) == 2  # read again, and kept whole again
     assert placed() == first and len(streams) == 2
     record = files[0].with_suffix(".json")

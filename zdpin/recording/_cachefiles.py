@@ -1,14 +1,18 @@
 """The files of the chunk caches beside the mesh cache (``robots/``, ``layouts/``).
 
-A file of chunks (``<name>.chunks``) holds each chunk's Arrow record batch (as
-:meth:`rerun.chunk.Chunk.to_record_batch` gives it: its ids, entity path and components) as an Arrow
-IPC stream of its own, one after the other, uncompressed. It has a record beside it,
-``<name>.json``, with its size, the offset and length of each chunk's stream, and whatever else the
-cache keeps with the chunks: a file cut short (a full disk, a process killed while writing) is not
-taken for whole. Reading one back is an Arrow read and :meth:`rerun.chunk.Chunk.from_record_batch`
-per chunk, without Rerun's ``.rrd`` reader (decompressing and decoding a recording's messages):
-the Panda's 34 chunks in 4 ms rather than 9 (docs/performance.md, "Stop 29"). Each folder keeps
+Each cached file has a record beside it, ``<name>.json``, with its size and number of chunks (and
+whatever else the cache keeps with them): a file cut short (a full disk, a process killed while
+writing) is not taken for whole, even where a reader reads it without complaint. Each folder keeps
 its most recently used files.
+
+The robot cache's files are files of chunks (``<name>.chunks``, :func:`write_chunks`): each chunk's
+Arrow record batch (as :meth:`rerun.chunk.Chunk.to_record_batch` gives it: its ids, entity path and
+components) as an uncompressed Arrow IPC stream of its own, one after the other, the offset and
+length of each in the record. Mapped into memory and read back with
+:meth:`rerun.chunk.Chunk.from_record_batch`, the Panda's 34 chunks (4.3 MB) cost a new process
+about 3.5 ms, where Rerun's ``.rrd`` reader (decompressing and decoding a recording's messages)
+took about 10 (docs/performance.md, "Stop 29"). The layouts stay ``.rrd`` streams of Rerun's: 52
+small chunks, which its reader reads in about half the time of 52 ``from_record_batch`` calls.
 """
 
 from __future__ import annotations
@@ -55,11 +59,21 @@ def read_record(file: Path) -> dict[str, Any]:
     try:
         record = json.loads(file.with_suffix(".json").read_text(encoding="utf-8"))
         size, _ = int(record["bytes"]), int(record["chunks"])
-    except (KeyError, TypeError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ValueError(f"{file.with_suffix('.json')} is not a record") from exc
     if file.stat().st_size != size:
         raise ValueError(f"{file} is not whole")
     return dict(record)
+
+
+def recorded_chunks(file: Path) -> int:
+    """The number of chunks the record of ``file`` names, once its size is the recorded one.
+
+    Raises:
+        OSError: No record, or no file.
+        ValueError: A record that is not one, or a file of another size.
+    """
+    return int(read_record(file)["chunks"])
 
 
 def write_chunks(file: Path, chunks: Sequence[rr.chunk.Chunk], **extra: Any) -> None:
@@ -101,7 +115,10 @@ def read_chunks(file: Path) -> tuple[list[rr.chunk.Chunk], list[pa.RecordBatch],
     segments = record.get("segments")
     if not isinstance(segments, list) or len(segments) != record["chunks"]:
         raise ValueError(f"{file.with_suffix('.json')} does not say where its chunks are")
-    whole = pa.py_buffer(file.read_bytes())  # read, not mapped: the chunks outlive the file
+    # mapped, not read: the chunks use the file's pages without a copy, and only those the writer
+    # of a recording reads are loaded. A cached file is only ever replaced (a new inode), never
+    # written in place, so what a mapping shows does not change while chunks use it.
+    whole = pa.memory_map(str(file)).read_buffer()
     chunks, batches = [], []
     try:
         for offset, size in segments:

@@ -3,8 +3,8 @@
 Rerun's Python API builds a blueprint one ``log`` call per view, container, property and override
 (a one-run layout: 52 calls, about 7 of the 10 ms it costs to send). The same layout (the same run
 prefixes in the same order, the same cameras) is the same chunks, so they are kept: the last few
-in this process, and on disk beside the mesh cache (``layouts/<key>.chunks``, a file of chunks of
-:mod:`._cachefiles` with its record in ``<key>.json``; at most :data:`LAYOUT_FILES`), the key naming the layout,
+in this process, and on disk beside the mesh cache (``layouts/<key>.rbl``, with its size and
+number of chunks in ``<key>.json``; at most :data:`LAYOUT_FILES`), the key naming the layout,
 Rerun's version and the source of the modules that draw it. A kept layout goes into a new
 blueprint stream as chunks and is sent as ``send_blueprint`` sends one, active and default.
 
@@ -20,6 +20,7 @@ import contextlib
 import hashlib
 import os
 import tempfile
+import warnings
 from collections import OrderedDict
 from collections.abc import Mapping
 from functools import lru_cache
@@ -28,7 +29,7 @@ from typing import Any
 
 import rerun as rr
 
-from zdpin.recording._cachefiles import CHUNKS, mark_used, prune, read_chunks, write_chunks
+from zdpin.recording._cachefiles import mark_used, prune, recorded_chunks, write_record
 from zdpin.recording._common import View
 from zdpin.recording._meshes import mesh_cache_dir
 
@@ -58,8 +59,8 @@ def layout_key(runs: Mapping[str, View | None]) -> str:
 
 
 def layout_file(key: str) -> Path:
-    """Where the layout ``key`` is kept on disk: ``layouts/<key>.chunks`` beside the mesh cache."""
-    return mesh_cache_dir().parent / "layouts" / f"{key}{CHUNKS}"
+    """Where the layout ``key`` is kept on disk: ``layouts/<key>.rbl`` beside the mesh cache."""
+    return mesh_cache_dir().parent / "layouts" / f"{key}.rbl"
 
 
 def forget_layouts() -> None:
@@ -85,28 +86,43 @@ def _blueprint_stream(app: str) -> Any:
     return RecordingStream._from_native(native)
 
 
-def _chunks_of(data: bytes) -> list[rr.chunk.Chunk]:
-    """The chunks of a blueprint stream's bytes (an ``.rbl``), read through a temporary file."""
-    fd, name = tempfile.mkstemp(suffix=".rbl")
+def _chunks_of(data: bytes, folder: Path | None = None) -> list[rr.chunk.Chunk]:
+    """The chunks of a blueprint stream's bytes (an ``.rbl``), read through a file in ``folder``."""
+    fd, name = tempfile.mkstemp(suffix=".rbl", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        reader = rr.chunk.RrdReader(Path(name))
-        (store,) = reader.blueprints()
-        return list(reader.stream(store=store))
+        return _read(Path(name))
     finally:
         with contextlib.suppress(OSError):
             os.unlink(name)
 
 
-def _build(runs: Mapping[str, View | None], app: str) -> list[rr.chunk.Chunk]:
-    """The default blueprint of ``runs`` built by Rerun's API into a memory stream, as chunks."""
+def _read(file: Path, expected: int | None = None) -> list[rr.chunk.Chunk]:
+    """The blueprint chunks of ``file``; with ``expected`` (its recorded number), only if it has them all.
+
+    Raises:
+        ValueError: Not the recorded number of chunks (a file cut short, say).
+    """
+    with warnings.catch_warnings():  # a damaged file (no footer) is built again, not warned about
+        warnings.simplefilter("ignore")
+        reader = rr.chunk.RrdReader(file)
+        (store,) = reader.blueprints()
+        chunks = list(reader.stream(store=store))
+    if expected is not None and len(chunks) != expected:
+        raise ValueError(f"{file} is not whole")
+    return chunks
+
+
+def _build(runs: Mapping[str, View | None], app: str) -> tuple[list[rr.chunk.Chunk], bytes]:
+    """The default blueprint of ``runs`` built by Rerun's API into a memory stream: its chunks and bytes."""
     from rerun.blueprint.api import create_in_memory_blueprint
 
     from zdpin.recording._streams import default_blueprint
 
     memory = create_in_memory_blueprint(application_id=app, blueprint=default_blueprint(list(runs), views=runs))
-    return _chunks_of(memory.drain_as_bytes())
+    data = memory.drain_as_bytes()
+    return _chunks_of(data), data
 
 
 def _keep(key: str, chunks: list[rr.chunk.Chunk]) -> None:
@@ -116,16 +132,27 @@ def _keep(key: str, chunks: list[rr.chunk.Chunk]) -> None:
         _MEMORY.popitem(last=False)
 
 
-def _write(file: Path, chunks: list[rr.chunk.Chunk]) -> None:
-    """Keep ``chunks`` in ``file`` and its record beside it (:mod:`._cachefiles`).
+def _write(file: Path, data: bytes, chunks: int) -> None:
+    """Keep ``data`` in ``file``, and its record beside it (:mod:`._cachefiles`).
 
     Each is written whole or not at all; a folder that cannot be written is left alone.
     """
     try:
-        write_chunks(file, chunks)
-    except Exception:  # a full disk or chunks Arrow cannot write: built again next time
+        file.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=".", suffix=".tmp")
+    except OSError:
         return
-    prune(file.parent, CHUNKS, LAYOUT_FILES, former=".rbl")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, file)
+        write_record(file, chunks)
+    except OSError:
+        return
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    prune(file.parent, ".rbl", LAYOUT_FILES)
 
 
 def _layout(runs: Mapping[str, View | None], app: str) -> list[rr.chunk.Chunk]:
@@ -135,11 +162,11 @@ def _layout(runs: Mapping[str, View | None], app: str) -> list[rr.chunk.Chunk]:
     if chunks is None:
         file = layout_file(key)
         try:
-            chunks = read_chunks(file)[0]
+            chunks = _read(file, recorded_chunks(file))
             mark_used(file)
         except Exception:  # missing, damaged, of another format
-            chunks = _build(runs, app)
-            _write(file, chunks)
+            chunks, data = _build(runs, app)
+            _write(file, data, len(chunks))
     _keep(key, chunks)
     return chunks
 
