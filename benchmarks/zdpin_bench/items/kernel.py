@@ -236,7 +236,9 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
     The fixed cost is a 2-step run recorded minus unrecorded, in this process (the recorder keeps
     the robot it read and the meshes it checked), under a new prefix each run (several runs of the arm
     in one recording) and with those caches cleared before each run (what a new process's first run
-    pays); the cost per step is what remains of the 10 s run's difference.
+    pays); the cost per step is what remains of the 10 s run's difference. The 60 s run is also
+    recorded into memory (Rerun's memory sink: the same recorder and ``send_columns`` calls, no
+    encoding, compression or file), which parts the recorder's cost from Rerun's file writer's.
     """
     from zdpin.control import run
     from zdpin.recording import Recorder, clear_caches, close_recording, open_recording
@@ -253,7 +255,8 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
 
     def recorded_run(duration: float, engine: str = "numba", robot: Any = robot, path: Any = path,
                      q0: Any = q0, kappa: float = 10.0, cold: bool = False,
-                     new_prefix: bool = False, precision: str = "float64") -> Loop:  # fmt: skip
+                     new_prefix: bool = False, precision: str = "float64",
+                     memory: bool = False) -> Loop:  # fmt: skip
         opts = cases.options(duration, kappa, engine=engine)
 
         def go() -> float:
@@ -263,16 +266,19 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
                 clear_caches()
             with no_gc():
                 t0 = now()
-                rec = open_recording(recording_name="bench", save=str(file))
+                rec = open_recording(recording_name="bench", save=None if memory else str(file))
+                kept = rec.memory_recording() if memory else None  # what the run sends stays in it
                 try:
                     sinks = [Recorder(rec, prefix=prefix, precision=precision)]
                     res = run(robot, path, "tdtzd-u", q0=q0, options=opts, sinks=sinks, h=0.3)
                 finally:
                     close_recording(rec)
                 elapsed = now() - t0
-            sizes.append(file.stat().st_size)
-            go.bytes_per_step = file.stat().st_size / res.steps_done  # type: ignore[attr-defined]
-            file.unlink()
+            del kept
+            if not memory:
+                sizes.append(file.stat().st_size)
+                go.bytes_per_step = file.stat().st_size / res.steps_done  # type: ignore[attr-defined]
+                file.unlink()
             return elapsed
 
         return go
@@ -342,6 +348,7 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             "plain": plain_run(duration),
             "recorded long": recorded_run(long),
             **({"recorded long, float32": recorded_run(long, precision="float32")} if float32 else {}),
+            "recorded long, into memory": recorded_run(long, memory=True),
             "plain long": plain_run(long),
             "recorded short": recorded_run(0.002),
             "recorded short, new prefix": recorded_run(0.002, new_prefix=True),  # before the cold one
@@ -397,6 +404,15 @@ def recording(bench: Bench, quick: bool) -> list[Row]:
             t["plain long"],
             "≤ 2×",
             2.0,
+            unit="s",
+            scale=1.0,
+        ),
+        ratio_row(
+            "13 recording",
+            f"Panda circle {round(long / cases.TAU)} steps: the same into memory (no Rerun file writer: "
+            "the recorder's own part)",
+            t["recorded long, into memory"],
+            t["plain long"],
             unit="s",
             scale=1.0,
         ),
