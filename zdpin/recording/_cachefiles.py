@@ -118,7 +118,10 @@ def read_chunks(file: Path) -> tuple[list[rr.chunk.Chunk], list[pa.RecordBatch],
     # mapped, not read: the chunks use the file's pages without a copy, and only those the writer
     # of a recording reads are loaded. A cached file is only ever replaced (a new inode), never
     # written in place, so what a mapping shows does not change while chunks use it.
-    whole = pa.memory_map(str(file)).read_buffer()
+    try:
+        whole = pa.memory_map(str(file)).read_buffer()
+    except OSError:  # a file system that cannot map files
+        whole = pa.py_buffer(file.read_bytes())
     chunks, batches = [], []
     try:
         for offset, size in segments:
@@ -126,7 +129,7 @@ def read_chunks(file: Path) -> tuple[list[rr.chunk.Chunk], list[pa.RecordBatch],
             (chunk,) = rr.chunk.Chunk.from_record_batch(batch)
             chunks.append(chunk)
             batches.append(batch)
-    except (pa.ArrowException, TypeError) as exc:
+    except (pa.ArrowException, TypeError, IndexError) as exc:
         raise ValueError(f"{file} is not a file of chunks: {exc}") from exc
     if len(whole) != record["bytes"]:
         raise ValueError(f"{file} changed while it was read")

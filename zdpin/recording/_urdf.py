@@ -270,7 +270,7 @@ class _Loaded:
     rewritable: bool = True
 
 
-def _static_chunk(entity: str, archetype: rr.Mesh3D) -> rr.chunk.Chunk:
+def _static_chunk(entity: str, archetype: rr.AsComponents) -> rr.chunk.Chunk:
     """One static row of ``archetype`` as a chunk, sent as it is with the visuals' chunks rather than
     ``log``-ged through Rerun's batcher."""
     columns = [
