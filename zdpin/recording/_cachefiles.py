@@ -11,8 +11,9 @@ components) as an uncompressed Arrow IPC stream of its own, one after the other,
 length of each in the record. Mapped into memory and read back with
 :meth:`rerun.chunk.Chunk.from_record_batch`, the Panda's 34 chunks (4.3 MB) cost a new process
 about 3.5 ms, where Rerun's ``.rrd`` reader (decompressing and decoding a recording's messages)
-took about 10 (docs/performance.md, "Stop 29"). The layouts stay ``.rrd`` streams of Rerun's: 52
-small chunks, which its reader reads in about half the time of 52 ``from_record_batch`` calls.
+took about 10 (docs/performance.md, "Stop 29"). The layouts stay ``.rbl`` files (a blueprint
+stream as Rerun encodes it): 52 small chunks, which Rerun's reader reads in about half the time of
+52 ``from_record_batch`` calls.
 """
 
 from __future__ import annotations
