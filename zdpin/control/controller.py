@@ -287,6 +287,9 @@ class Controller:
             (numba when covered and compiled in numba's cache, else numpy); :attr:`engine` says
             which runs, :attr:`engine_reason` why numpy when ``auto`` chose it.
         block: With the numba engine, the ticks a :class:`Command`'s arrays stay valid (its buffer's rows).
+        preload: With the numba engine, the first :meth:`reset` loads the kernels :meth:`step`
+            calls, so that the first tick is on time; a :func:`~zdpin.control.run`, which calls its
+            block kernels instead and loads them itself, passes False.
         jacobian_noise: Measurement noise ΔJ_k on the Jacobian the solver sees (its estimate and its
             advance take J_k + ΔJ_k; the kinematics and the task error stay exact): a spec such as
             ``"uniform:1e-3,2"`` or a :class:`~zdpin.noise.Noise`, restarted at every :meth:`reset`.
@@ -314,6 +317,7 @@ class Controller:
         jacobian_noise: Noise | str | None = None,
         engine: str = "numpy",
         block: int = 1000,
+        preload: bool = True,
         **options: Any,
     ) -> None:
         loop = {k: options.pop(k) for k in list(options) if k in ControlSettings.__dataclass_fields__}
@@ -369,7 +373,7 @@ class Controller:
             engine, solver, "measurement noise (jacobian_noise) is not in the kernels" if self._J_noise else None
         )
         self._tick: CompiledTick | None = None
-        self._loaded = False  # whether the compiled tick's kernels are loaded (at the first reset)
+        self._loaded = not preload  # whether the kernels step calls are loaded (else at the first reset)
         if self.engine == "numba":
             self._compiled(block)
 

@@ -212,8 +212,8 @@ class Run:
             if measured is not None and measured.q is not None and opts.engine == "auto"
             else opts.engine,
             block=opts.block,
+            preload=False,  # a run loads the kernels of its blocks itself (before its first step)
         )
-        self.controller._loaded = True  # a run loads the kernels of its blocks itself (before its first step)
         self._q_noise = parse_noise(measured.q) if measured else None  # a Noise: MeasurementNoise parsed it
         names = residual_names(opts.pinv_error)
         _check_memory(opts, robot.nq, robot.nv, robot.m, len(names))
